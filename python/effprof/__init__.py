@@ -1,0 +1,43 @@
+"""effprof: effective terrain profiles from vehicle vibration, by RobustICA.
+
+The public names are loaded lazily so that ``import effprof`` (and the CLI) stays fast and a
+module's optional dependencies are only needed when it is used.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from effprof._core import __version__
+
+# public name -> module that defines it
+_EXPORTS = {
+    "robustica": "effprof.ica",
+    "RobustICA": "effprof.ica",
+    "RobustICAResult": "effprof.ica",
+    "whiten": "effprof.ica",
+    "Whitening": "effprof.ica",
+    "StreamSeparator": "effprof.ica",
+    "Run": "effprof.io",
+    "read_run": "effprof.io",
+    "EstimateConfig": "effprof.pipeline",
+    "Estimate": "effprof.pipeline",
+    "estimate": "effprof.pipeline",
+    "validate": "effprof.pipeline",
+}
+
+__all__ = ["__version__", *_EXPORTS]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'effprof' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
