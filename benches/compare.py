@@ -1,0 +1,294 @@
+"""Peer benchmark: effprof's RobustICA against its NumPy reference, FastICA and Picard.
+
+Run as a script (not a test), with the optional benchmark extra installed::
+
+    pip install '.[bench]'
+    python benches/compare.py            # full table, JSON next to this file
+    python benches/compare.py --quick    # smaller T, fewer repetitions
+
+Every method sees the same data in the same process. Times are medians over repetitions run in a
+shuffled order and are also given as "passes of X": the time of one read pass ``w @ X`` measured in
+the same run, so ratios stay meaningful on a shared, noisy machine. Peak memory is the resident
+set high-water mark above the level before the call (Linux ``/proc/self/clear_refs``), which also
+sees allocations made by native code. Separation quality is the Amari index of the global matrix
+(estimated unmixing times true mixing).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import random
+import statistics
+import sys
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import effprof
+from effprof import reference
+
+
+@dataclass
+class Case:
+    name: str
+    n: int
+    T: int
+    kind: str  # "profile" (2 sub-Gaussian + 1 heavy-tailed) or "mixed" (sub/super alternating)
+
+
+@dataclass
+class Outcome:
+    times_s: list[float] = field(default_factory=list)
+    n_iter: int | None = None
+    amari: float | None = None
+    peak_mib: float | None = None
+    error: str | None = None
+
+
+def make_sources(case: Case, rng: np.random.Generator) -> np.ndarray:
+    """Independent unit-variance sources, ``n × T``."""
+    t = np.arange(case.T)
+    rows = []
+    for k in range(case.n):
+        if case.kind == "profile" and k == 2 or case.kind == "mixed" and k % 2 == 1:
+            rows.append(rng.standard_t(5, case.T))  # heavy-tailed: noise bursts
+        elif k % 3 == 0:
+            # profile-like sub-Gaussian: a slowly phase-modulated oscillation
+            phase = np.cumsum(rng.normal(0.0, 0.02, case.T))
+            rows.append(np.sin(2 * np.pi * (0.003 + 0.001 * k) * t + phase))
+        else:
+            rows.append(rng.uniform(-1.0, 1.0, case.T))
+    s = np.asarray(rows)
+    s -= s.mean(axis=1, keepdims=True)
+    s /= s.std(axis=1, keepdims=True)
+    return s
+
+
+def amari_index(g: np.ndarray) -> float:
+    """Amari index of a global (unmixing · mixing) matrix: 0 for a scaled permutation."""
+    p = np.abs(g)
+    n = p.shape[0]
+    if n < 2:
+        return 0.0
+    rows = (p.sum(axis=1) / p.max(axis=1) - 1).sum()
+    cols = (p.sum(axis=0) / p.max(axis=0) - 1).sum()
+    return float((rows + cols) / (2 * n * (n - 1)))
+
+
+def unmixing_from_sources(x: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """The linear map B with ``s = B (x - mean)``, by least squares (exact for linear methods)."""
+    xc = x - x.mean(axis=1, keepdims=True)
+    sc = s - s.mean(axis=1, keepdims=True)
+    return np.linalg.solve(xc @ xc.T, xc @ sc.T).T
+
+
+def _rss_reset() -> int | None:
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return _status_kib("VmRSS")
+    except OSError:
+        return None
+
+
+def _status_kib(key: str) -> int | None:
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith(key + ":"):
+                    return int(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
+def run_effprof(x: np.ndarray) -> tuple[np.ndarray, int]:
+    r = effprof.robustica(x)
+    return r.sources, int(np.sum(r.n_iter))
+
+
+def run_reference(x: np.ndarray) -> tuple[np.ndarray, int]:
+    r = reference.robustica(x)
+    return r.sources, int(np.sum(r.n_iter))
+
+
+def _fastica(algorithm: str) -> Callable[[np.ndarray], tuple[np.ndarray, int]]:
+    def run(x: np.ndarray) -> tuple[np.ndarray, int]:
+        from sklearn.decomposition import FastICA
+
+        model = FastICA(algorithm=algorithm, whiten="unit-variance", random_state=0)
+        s = model.fit_transform(x.T).T
+        return s, int(model.n_iter_)
+
+    return run
+
+
+def _picard(**options: bool) -> Callable[[np.ndarray], tuple[np.ndarray, int]]:
+    def run(x: np.ndarray) -> tuple[np.ndarray, int]:
+        from picard import picard
+
+        _, _, y, n_iter = picard(x, random_state=0, return_n_iter=True, **options)
+        return y, int(n_iter)
+
+    return run
+
+
+METHODS: dict[str, Callable[[np.ndarray], tuple[np.ndarray, int]]] = {
+    "effprof.robustica": run_effprof,
+    "effprof.reference": run_reference,
+    "FastICA parallel": _fastica("parallel"),
+    "FastICA deflation": _fastica("deflation"),
+    "Picard ortho": _picard(ortho=True),
+    "Picard extended": _picard(ortho=True, extended=True),
+}
+
+
+def available(name: str) -> str | None:
+    """None when the method can run, else why not."""
+    module = {"FastICA": "sklearn", "Picard": "picard"}.get(name.split()[0])
+    if module is None:
+        return None
+    try:
+        __import__(module)
+    except ImportError:
+        return f"{module} not installed (pip install 'effprof[bench]')"
+    return None
+
+
+def read_pass_time(x: np.ndarray, reps: int) -> float:
+    w = np.ones(x.shape[0])
+    times = []
+    for _ in range(max(reps, 5)):
+        t0 = time.perf_counter()
+        w @ x
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def bench_case(case: Case, reps: int, seed: int) -> dict:
+    rng = np.random.default_rng(seed)
+    s = make_sources(case, rng)
+    a = rng.normal(size=(case.n, case.n))
+    x = np.ascontiguousarray(a @ s)
+    outcomes = {name: Outcome() for name in METHODS}
+    for name, outcome in outcomes.items():
+        outcome.error = available(name)
+
+    schedule = [name for name in METHODS if outcomes[name].error is None] * reps
+    random.Random(seed).shuffle(schedule)
+    for name in schedule:
+        outcome = outcomes[name]
+        if outcome.error is not None:
+            continue
+        before = _rss_reset()
+        t0 = time.perf_counter()
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                est, n_iter = METHODS[name](x)
+        except Exception as exc:  # a peer failing is a result to report, not a crash
+            outcome.error = f"{type(exc).__name__}: {exc}"
+            continue
+        outcome.times_s.append(time.perf_counter() - t0)
+        peak = _status_kib("VmHWM")
+        if before is not None and peak is not None:
+            mib = max(peak - before, 0) / 1024
+            outcome.peak_mib = max(outcome.peak_mib or 0.0, mib)
+        if outcome.amari is None:
+            outcome.n_iter = n_iter
+            outcome.amari = amari_index(unmixing_from_sources(x, est) @ a)
+
+    one_pass = read_pass_time(x, reps)
+    rows = {}
+    for name, o in outcomes.items():
+        med = statistics.median(o.times_s) if o.times_s else None
+        rows[name] = {
+            "median_s": med,
+            "passes_of_x": med / one_pass if med else None,
+            "n_iter": o.n_iter,
+            "amari": o.amari,
+            "peak_mib": o.peak_mib,
+            "error": o.error,
+            "repetitions": len(o.times_s),
+        }
+    return {
+        "case": case.__dict__,
+        "input_mib": x.nbytes / 2**20,
+        "read_pass_s": one_pass,
+        "methods": rows,
+    }
+
+
+def fmt(value: float | None, spec: str) -> str:
+    return "—" if value is None else format(value, spec)
+
+
+def print_table(result: dict) -> None:
+    c = result["case"]
+    print(
+        f"\n{c['name']}: n = {c['n']}, T = {c['T']:.0e}, input {result['input_mib']:.1f} MiB, "
+        f"one read pass {result['read_pass_s'] * 1e3:.2f} ms"
+    )
+    base = result["methods"]["effprof.robustica"]["median_s"]
+    header = (
+        f"{'method':<20}{'median':>10}{'passes':>9}{'vs effprof':>12}{'iters':>7}"
+        f"{'Amari':>9}{'peak MiB':>10}"
+    )
+    print(header)
+    print("-" * len(header))
+    for name, r in result["methods"].items():
+        if r["error"]:
+            print(f"{name:<20}  skipped: {r['error']}")
+            continue
+        ratio = r["median_s"] / base if base else None
+        print(
+            f"{name:<20}{fmt(r['median_s'] * 1e3, '9.1f')}ms{fmt(r['passes_of_x'], '9.1f')}"
+            f"{fmt(ratio, '11.1f')}×{fmt(r['n_iter'], '7d')}{fmt(r['amari'], '9.4f')}"
+            f"{fmt(r['peak_mib'], '10.1f')}"
+        )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="T up to 1e5, 3 repetitions")
+    parser.add_argument("--reps", type=int, default=None, help="repetitions per method (≥ 5)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=Path(__file__).with_name("compare.json"))
+    args = parser.parse_args(argv)
+    reps = args.reps or (3 if args.quick else 5)
+    cases = [
+        Case("n3-T1e4", 3, 10_000, "profile"),
+        Case("n3-T1e5", 3, 100_000, "profile"),
+        Case("n3-T1e6", 3, 1_000_000, "profile"),
+        Case("n8-T1e5", 8, 100_000, "mixed"),
+        Case("n16-T1e5", 16, 100_000, "mixed"),
+    ]
+    if args.quick:
+        cases = [c for c in cases if c.T <= 100_000]
+    results = []
+    for case in cases:
+        result = bench_case(case, reps, args.seed)
+        print_table(result)
+        results.append(result)
+    payload = {
+        "effprof_version": effprof.__version__,
+        "python": sys.version.split()[0],
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+        "repetitions": reps,
+        "results": results,
+    }
+    args.out.write_text(json.dumps(payload, indent=2))
+    print(f"\nwrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
