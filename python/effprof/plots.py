@@ -1,0 +1,500 @@
+"""Figures of an estimate (optional extra ``effprof[plot]``: matplotlib).
+
+:func:`write_figures` draws, for one :class:`effprof.pipeline.Estimate`:
+
+* ``profiles``: left and right effective profiles over distance in mm, with the profiler
+  measurement (and the simulator's truth) overlaid (paper Figs 7-9, 13);
+* ``psd``: log-log displacement PSD of the estimate and the reference with the fitted
+  ``C n^-W`` lines, the fit band shaded and the ISO 8608 class limits (Figs 10-12, 14);
+* ``density``: probability densities of each profile with a Gaussian of equal mean and
+  variance (Figs 5-6);
+* ``checks``: the assumption checks: correlation matrix and normalised kurtosis (Figs 3-4).
+
+Matplotlib is imported only when a figure is drawn, through ``matplotlib.figure.Figure`` (no
+pyplot, so no global backend is changed; files are rendered by Agg). Without matplotlib,
+:class:`PlotsUnavailable` is raised and everything else in effprof keeps working.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["PlotsUnavailable", "FORMATS", "write_figures", "validation_figure"]
+
+#: file formats write_figures accepts
+FORMATS = ("png", "svg", "pdf")
+
+# ISO 8608: class geometric means of Gd(n0) in m³ at n0 = 0.1 cycles/m (limits at x0.5 and x2)
+_ISO_N0_CPM = 0.1
+_ISO_MEANS_M3 = {c: 16e-6 * 4**i for i, c in enumerate("ABCDEFGH")}
+
+_TRACKS = ("left", "right")
+_COLORS = {"estimate": "#1f5fa8", "reference": "#d1495b", "truth": "#2a9d55", "fit": "#222222"}
+
+
+def _label_color(label: str) -> str:
+    """Bar colour of a kurtosis label ("sub-Gaussian", "super-Gaussian", "Gaussian", ...)."""
+    text = str(label).lower()
+    if text.startswith("sub"):
+        return "#1f5fa8"
+    if text.startswith("super"):
+        return "#d1495b"
+    return "#888888"
+
+
+class PlotsUnavailable(ImportError):
+    """matplotlib is not installed: ``pip install 'effprof[plot]'``."""
+
+
+def _figure_class() -> Any:
+    try:
+        from matplotlib.figure import Figure
+    except ImportError as exc:
+        raise PlotsUnavailable(
+            "figures need matplotlib, which is not installed: pip install 'effprof[plot]'"
+        ) from exc
+    return Figure
+
+
+def _check_formats(formats: Iterable[str]) -> tuple[str, ...]:
+    if isinstance(formats, str):
+        formats = (formats,)
+    out = tuple(str(f).lower().lstrip(".") for f in formats)
+    if not out:
+        raise ValueError("formats is empty; give at least one of " + ", ".join(FORMATS))
+    unknown = [f for f in out if f not in FORMATS]
+    if unknown:
+        raise ValueError(
+            f"unknown figure format(s) {', '.join(map(repr, unknown))}; use {', '.join(FORMATS)}"
+        )
+    return out
+
+
+def _save(fig: Any, fig_dir: Path, stem: str, formats: Sequence[str], dpi: int) -> list[Path]:
+    paths = []
+    for fmt in formats:
+        path = fig_dir / f"{stem}.{fmt}"
+        fig.savefig(path, format=fmt, dpi=dpi, metadata=_metadata(fmt))
+        paths.append(path)
+    return paths
+
+
+def _metadata(fmt: str) -> dict | None:
+    # reproducible files: no creation date in SVG/PDF
+    if fmt == "svg":
+        return {"Date": None}
+    if fmt == "pdf":
+        return {"CreationDate": None}
+    return None
+
+
+def write_figures(
+    estimate: Any,
+    fig_dir: str | os.PathLike,
+    formats: Iterable[str] = ("png", "svg"),
+    *,
+    dpi: int = 150,
+) -> list[Path]:
+    """Draw the figures of ``estimate`` into ``fig_dir`` (created if needed).
+
+    Args:
+        estimate: an :class:`effprof.pipeline.Estimate`.
+        fig_dir: output directory.
+        formats: any of ``"png"``, ``"svg"``, ``"pdf"``.
+        dpi: resolution of raster formats.
+
+    Returns:
+        The paths written, figure by figure and format by format.
+
+    Raises:
+        PlotsUnavailable: matplotlib is not installed.
+        ValueError: unknown format.
+    """
+    formats = _check_formats(formats)
+    Figure = _figure_class()
+    fig_dir = Path(fig_dir)
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+    for stem, draw in (
+        ("profiles", _draw_profiles),
+        ("psd", _draw_psd),
+        ("density", _draw_density),
+        ("checks", _draw_checks),
+    ):
+        fig = draw(Figure, estimate)
+        if fig is not None:
+            paths += _save(fig, fig_dir, stem, formats, dpi)
+    return paths
+
+
+# ------------------------------------------------------------------------------------ helpers
+
+
+def _title(estimate: Any, what: str) -> str:
+    name = getattr(estimate, "run_name", "") or "run"
+    method = getattr(estimate, "method", None)
+    return f"{name}: {what}" + (f" (method: {method})" if method else "")
+
+
+def _band(estimate: Any) -> tuple[float, float] | None:
+    config = getattr(estimate, "config", None)
+    band = getattr(config, "band_cpm", None)
+    if band is None:
+        return None
+    return float(band[0]), float(band[1])
+
+
+def _others(estimate: Any, track: str) -> list[tuple[str, str, np.ndarray]]:
+    """(kind, legend label, profile) of the comparison profiles present for ``track``."""
+    out = []
+    reference = getattr(estimate, "reference", None)
+    if reference and track in reference:
+        out.append(("reference", "measured (profiler)", np.asarray(reference[track])))
+    truth = getattr(estimate, "truth", None)
+    if truth and track in truth:
+        out.append(("truth", "true effective (simulation)", np.asarray(truth[track])))
+    return out
+
+
+def _excess_kurtosis(x: np.ndarray) -> float:
+    x = np.asarray(x, dtype=float)
+    x = x - x.mean()
+    m2 = float(np.mean(x**2))
+    return float(np.mean(x**4) / m2**2 - 3.0) if m2 > 0 else float("nan")
+
+
+# ------------------------------------------------------------------------------------ figures
+
+
+def _draw_profiles(Figure: Any, estimate: Any) -> Any:
+    distance = np.asarray(estimate.distance_m)
+    fig = Figure(figsize=(10, 6.2), layout="constrained")
+    axes = fig.subplots(2, 1, sharex=True)
+    validation = getattr(estimate, "validation", None) or {}
+    for ax, track in zip(axes, _TRACKS, strict=True):
+        profile = np.asarray(getattr(estimate, f"{track}_m"))
+        for kind, label, other in _others(estimate, track):
+            style = "--" if kind == "truth" else "-"
+            ax.plot(distance, other * 1e3, style, color=_COLORS[kind], lw=1.0, label=label)
+        ax.plot(
+            distance,
+            profile * 1e3,
+            color=_COLORS["estimate"],
+            lw=1.2,
+            label="effective (estimated)",
+        )
+        ax.set_ylabel(f"{track} track height [mm]")
+        ax.grid(True, alpha=0.3)
+        metrics = validation.get(track)
+        if metrics:
+            text = _metrics_text(metrics)
+            if text:
+                ax.text(
+                    0.01,
+                    0.97,
+                    text,
+                    transform=ax.transAxes,
+                    va="top",
+                    ha="left",
+                    fontsize=9,
+                    bbox={"boxstyle": "round", "fc": "white", "alpha": 0.8},
+                )
+        ax.legend(loc="upper right", fontsize=9, framealpha=0.85)
+        ax.set_title(f"{track} wheel track", fontsize=10, loc="left")
+    axes[-1].set_xlabel("distance [m]")
+    axes[0].set_xlim(distance[0], distance[-1])
+    band = _band(estimate)
+    band_text = f", band {band[0]:g}-{band[1]:g} cycles/m" if band else ""
+    fig.suptitle(_title(estimate, f"effective profiles{band_text}"), fontsize=11)
+    return fig
+
+
+def _metrics_text(metrics: dict) -> str:
+    parts = []
+    if _finite(metrics.get("rmse_m")):
+        parts.append(f"RMSE {metrics['rmse_m'] * 1e3:.2f} mm")
+    if _finite(metrics.get("ef_percent")):
+        parts.append(f"E_f {metrics['ef_percent']:.1f} %")
+    if _finite(metrics.get("correlation")):
+        parts.append(f"r = {metrics['correlation']:.3f}")
+    if _finite(metrics.get("lag_m")):
+        parts.append(f"lag {metrics['lag_m']:.2f} m")
+    return ", ".join(parts)
+
+
+def _finite(value: Any) -> bool:
+    try:
+        return value is not None and math.isfinite(float(value))
+    except (TypeError, ValueError):
+        return False
+
+
+def _draw_psd(Figure: Any, estimate: Any) -> Any:
+    roughness = getattr(estimate, "roughness", None) or {}
+    if not any(track in roughness for track in _TRACKS):
+        return None
+    fig = Figure(figsize=(11, 5), layout="constrained")
+    axes = fig.subplots(1, 2, sharey=True)
+    for ax, track in zip(axes, _TRACKS, strict=True):
+        curves = [
+            ("estimate", "effective (estimated)", roughness.get(track)),
+            ("reference", "measured (profiler)", roughness.get(f"reference_{track}")),
+            ("truth", "true effective", roughness.get(f"truth_{track}")),
+        ]
+        curves = [c for c in curves if c[2] is not None]
+        lows, highs, n_lo, n_hi = [], [], [], []
+        band = None
+        for kind, label, stats in curves:
+            n = np.asarray(stats.n_cpm)
+            g = np.asarray(stats.psd_m3)
+            keep = (n > 0) & (g > 0)
+            n, g = n[keep], g[keep]
+            if n.size == 0:
+                continue
+            band = tuple(stats.band_cpm)
+            ax.loglog(n, g, color=_COLORS[kind], lw=0.9, alpha=0.75, label=label)
+            fit_n = np.geomspace(band[0], band[1], 50)
+            ax.loglog(
+                fit_n,
+                stats.C_m3 * fit_n ** (-stats.W),
+                "--",
+                color=_COLORS[kind],
+                lw=1.8,
+                label=(
+                    f"fit C = {stats.C_m3 * 1e8:.3g}×10⁻⁸ m³, W = {stats.W:.2f}, "
+                    f"R² = {stats.r2:.2f}; ISO {stats.iso_class}"
+                ),
+            )
+            inside = (n >= band[0] / 2) & (n <= band[1] * 2)
+            if inside.any():
+                lows.append(g[inside].min())
+                highs.append(g[inside].max())
+            n_lo.append(n.min())
+            n_hi.append(n.max())
+        if not lows:
+            continue
+        y_lo, y_hi = min(lows) / 3, max(highs) * 3
+        x_lo, x_hi = max(min(n_lo), band[0] / 5), max(n_hi)
+        ax.set_xlim(x_lo, x_hi)
+        ax.set_ylim(y_lo, y_hi)
+        ax.axvspan(
+            band[0],
+            band[1],
+            color="#f2c14e",
+            alpha=0.15,
+            lw=0,
+            label=f"fit band {band[0]:g}-{band[1]:g} cycles/m",
+        )
+        _draw_iso_lines(ax, x_lo, x_hi, y_lo, y_hi)
+        ax.set_xlabel("spatial frequency n [cycles/m]")
+        ax.set_title(f"{track} wheel track", fontsize=10, loc="left")
+        ax.grid(True, which="major", alpha=0.3)
+        ax.legend(loc="lower left", fontsize=7.5, framealpha=0.9)
+    axes[0].set_ylabel("displacement PSD G(n) [m³]")
+    fig.suptitle(_title(estimate, "PSD, power-law fit and ISO 8608 classes"), fontsize=11)
+    return fig
+
+
+def _draw_iso_lines(ax: Any, x_lo: float, x_hi: float, y_lo: float, y_hi: float) -> None:
+    """ISO 8608 class limits Gd(n) = limit (n/n0)^-2 and class letters between them."""
+    n = np.geomspace(x_lo, x_hi, 20)
+    letters = list(_ISO_MEANS_M3)
+    for letter in letters[:-1]:
+        limit = 2.0 * _ISO_MEANS_M3[letter]  # upper limit of this class = lower of the next
+        ax.loglog(n, limit * (n / _ISO_N0_CPM) ** -2.0, color="#777777", lw=0.6, ls=":")
+    # letters on the class means, at a spatial frequency where the mean line is in view
+    for letter in letters:
+        mean = _ISO_MEANS_M3[letter]
+        # n where the mean line crosses the vertical middle of the view
+        y_mid = math.sqrt(y_lo * y_hi)
+        n_at = _ISO_N0_CPM * math.sqrt(mean / y_mid)
+        if x_lo * 1.2 < n_at < x_hi / 1.2:
+            ax.text(
+                n_at,
+                y_mid,
+                letter,
+                color="#555555",
+                fontsize=9,
+                ha="center",
+                va="center",
+                bbox={"boxstyle": "circle,pad=0.15", "fc": "white", "ec": "#999999", "lw": 0.5},
+            )
+
+
+def _draw_density(Figure: Any, estimate: Any) -> Any:
+    fig = Figure(figsize=(11, 4.6), layout="constrained")
+    axes = fig.subplots(1, 2)
+    for ax, track in zip(axes, _TRACKS, strict=True):
+        series = [
+            ("estimate", "effective (estimated)", np.asarray(getattr(estimate, f"{track}_m")))
+        ]
+        series += _others(estimate, track)
+        for index, (kind, label, profile) in enumerate(series):
+            mm = profile[np.isfinite(profile)] * 1e3
+            if mm.size < 2 or np.std(mm) == 0:
+                continue
+            mu, sigma = float(np.mean(mm)), float(np.std(mm))
+            kurt = _excess_kurtosis(mm)
+            bins = int(np.clip(np.sqrt(mm.size), 20, 80))
+            ax.hist(
+                mm,
+                bins=bins,
+                density=True,
+                histtype="stepfilled" if index == 0 else "step",
+                alpha=0.35 if index == 0 else 1.0,
+                color=_COLORS[kind],
+                lw=1.2,
+                label=f"{label}: σ = {sigma:.2f} mm, excess kurtosis {kurt:+.2f}",
+            )
+            x = np.linspace(mu - 4 * sigma, mu + 4 * sigma, 300)
+            gauss = np.exp(-0.5 * ((x - mu) / sigma) ** 2) / (sigma * math.sqrt(2 * math.pi))
+            ax.plot(
+                x,
+                gauss,
+                "--",
+                color=_COLORS[kind],
+                lw=1.3,
+                label="dashed: Gaussian of equal mean and variance" if index == 0 else None,
+            )
+        ax.set_xlabel(f"{track} track height [mm]")
+        ax.set_ylabel("probability density [1/mm]")
+        ax.set_title(f"{track} wheel track", fontsize=10, loc="left")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7.5, loc="upper right", framealpha=0.9)
+    fig.suptitle(_title(estimate, "probability densities of the profiles"), fontsize=11)
+    return fig
+
+
+def _draw_checks(Figure: Any, estimate: Any) -> Any:
+    checks = getattr(estimate, "checks", None)
+    if checks is None:
+        return None
+    names = list(checks.names)
+    corr = np.asarray(checks.correlation, dtype=float)
+    kurt = np.asarray(checks.normalized_kurtosis, dtype=float)
+    labels = list(checks.labels)
+    fig = Figure(figsize=(11, 4.6), layout="constrained")
+    ax_corr, ax_kurt = fig.subplots(1, 2, width_ratios=[1, 1.2])
+    image = ax_corr.imshow(corr, cmap="RdBu_r", vmin=-1, vmax=1)
+    ax_corr.set_xticks(range(len(names)), names)
+    ax_corr.set_yticks(range(len(names)), names)
+    for i in range(len(names)):
+        for j in range(len(names)):
+            value = corr[i, j]
+            ax_corr.text(
+                j,
+                i,
+                f"{value:.2f}",
+                ha="center",
+                va="center",
+                fontsize=10,
+                color="white" if abs(value) > 0.6 else "black",
+            )
+    fig.colorbar(image, ax=ax_corr, shrink=0.85, label="correlation coefficient")
+    cond = getattr(checks, "condition_number", float("nan"))
+    ax_corr.set_title(
+        f"correlation of the displacements (cond = {cond:.3g})", fontsize=10, loc="left"
+    )
+
+    x = np.arange(len(names))
+    colors = [_label_color(label) for label in labels]
+    se = np.asarray(getattr(checks, "kurtosis_se", []), dtype=float)
+    yerr = se if se.shape == kurt.shape and np.all(np.isfinite(se)) else None
+    ax_kurt.bar(
+        x,
+        kurt,
+        color=colors,
+        yerr=yerr,
+        capsize=4,
+        width=0.6,
+        error_kw={"lw": 1, "ecolor": "#444444"},
+    )
+    ax_kurt.axhline(0.0, color="black", lw=0.8)
+    ax_kurt.set_xticks(x, names)
+    ax_kurt.set_ylabel("normalised excess kurtosis  E{s⁴}/E{s²}² − 3")
+    span = max(float(np.nanmax(np.abs(kurt))) if kurt.size else 1.0, 0.1)
+    if yerr is not None:
+        span = max(span, float(np.max(np.abs(kurt) + yerr)))
+    ax_kurt.set_ylim(-1.35 * span, 1.35 * span)
+    for xi, value, label in zip(x, kurt, labels, strict=True):
+        offset = 0.08 * span if value >= 0 else -0.08 * span
+        top = value + (yerr[xi] if yerr is not None else 0) * np.sign(value or 1)
+        ax_kurt.text(
+            xi,
+            top + offset,
+            f"{value:+.2f}\n{label}",
+            ha="center",
+            va="bottom" if value >= 0 else "top",
+            fontsize=8.5,
+        )
+    ax_kurt.grid(True, axis="y", alpha=0.3)
+    ax_kurt.set_title("non-Gaussianity (< 0 sub-, > 0 super-Gaussian)", fontsize=10, loc="left")
+    fig.suptitle(_title(estimate, "assumption checks"), fontsize=11)
+    return fig
+
+
+def validation_figure(
+    rows: Sequence[dict],
+    path: str | os.PathLike,
+    formats: Iterable[str] = ("png",),
+    *,
+    dpi: int = 150,
+) -> list[Path]:
+    """Bar chart of RMSE (mm) and E_f (%) per run and track, from Table-1 rows.
+
+    ``rows`` are dicts with keys ``run``, ``speed_kmh``, ``track``, ``rmse_mm`` and
+    ``ef_percent`` (as built by :func:`effprof.batch.table1_rows`). ``path`` is the file path
+    without extension; one file per format is written.
+    """
+    formats = _check_formats(formats)
+    Figure = _figure_class()
+    rows = [r for r in rows if _finite(r.get("rmse_mm"))]
+    if not rows:
+        raise ValueError("no rows with an RMSE to plot")
+    groups: list[str] = []
+    for r in rows:
+        key = _group_label(r)
+        if key not in groups:
+            groups.append(key)
+    fig = Figure(figsize=(max(6.0, 1.4 * len(groups) + 3), 4.4), layout="constrained")
+    ax_rmse, ax_ef = fig.subplots(1, 2)
+    width = 0.38
+    for k, track in enumerate(_TRACKS):
+        rmse = [_lookup(rows, g, track, "rmse_mm") for g in groups]
+        ef = [_lookup(rows, g, track, "ef_percent") for g in groups]
+        pos = np.arange(len(groups)) + (k - 0.5) * width
+        color = ["#1f5fa8", "#d1495b"][k]
+        ax_rmse.bar(pos, rmse, width, label=f"{track} track", color=color)
+        ax_ef.bar(pos, ef, width, label=f"{track} track", color=color)
+    for ax, label in ((ax_rmse, "RMSE [mm]"), (ax_ef, "E_f [%]")):
+        ax.set_xticks(np.arange(len(groups)), groups, rotation=20, ha="right", fontsize=8)
+        ax.set_ylabel(label)
+        ax.grid(True, axis="y", alpha=0.3)
+        ax.legend(fontsize=8)
+    ax_rmse.set_title("RMSE (Eq. 9)", fontsize=10, loc="left")
+    ax_ef.set_title("E_f (Eq. 10)", fontsize=10, loc="left")
+    fig.suptitle("validation against the profiler", fontsize=11)
+    base = Path(path)
+    base.parent.mkdir(parents=True, exist_ok=True)
+    return _save(fig, base.parent, base.name, formats, dpi)
+
+
+def _group_label(row: dict) -> str:
+    speed = row.get("speed_kmh")
+    text = str(row.get("run", ""))
+    if _finite(speed):
+        text += f"\n{float(speed):.2f} km/h"
+    return text
+
+
+def _lookup(rows: Sequence[dict], group: str, track: str, key: str) -> float:
+    for r in rows:
+        if _group_label(r) == group and r.get("track") == track and _finite(r.get(key)):
+            return float(r[key])
+    return float("nan")
