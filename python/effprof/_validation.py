@@ -1,0 +1,340 @@
+"""Input and option validation shared by :mod:`effprof.ica` and :mod:`effprof.reference`.
+
+Both implementations call these helpers so that the same bad input raises the same exception
+with the same message, whichever implementation is used. Channels and samples are numbered from
+0 (NumPy row and column indices) in every message.
+"""
+
+from __future__ import annotations
+
+import numbers
+import warnings
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "ConvergenceWarning",
+    "DEFLATIONS",
+    "as_data_matrix",
+    "check_channels",
+    "check_options",
+    "check_n_components",
+    "check_rcond",
+    "singular_covariance_message",
+    "warn_not_converged",
+]
+
+DEFLATIONS = ("orthogonalization", "regression")
+
+
+class ConvergenceWarning(UserWarning):
+    """A source reached ``max_iter`` iterations without meeting a termination test."""
+
+
+_SHAPE_HINT = "expected a 2-D array of shape (channels, samples)"
+
+
+def as_data_matrix(X: Any, name: str = "X") -> np.ndarray:
+    """Return ``X`` as a 2-D float64 or complex128 array, without copying when it already is one.
+
+    float64 and complex128 arrays are returned as they are, whatever their memory layout (C, F,
+    transposed, negative or non-unit strides). Other integer and floating dtypes are converted to
+    float64, complex64 (and wider complex) to complex128. Booleans, objects, strings, dates and
+    structured dtypes raise ``TypeError``; arrays that are not 2-D or have too few samples raise
+    ``ValueError``. Values are not inspected here (see :func:`check_channels`).
+    """
+    if isinstance(X, np.ndarray):
+        array = X if type(X) is np.ndarray else np.asarray(X)
+    else:
+        try:
+            array = np.asarray(X)
+        except (TypeError, ValueError) as error:
+            raise TypeError(
+                f"{name} must be a numeric array ({_SHAPE_HINT}); could not convert a "
+                f"{type(X).__name__}: {error}"
+            ) from error
+    kind = array.dtype.kind
+    if kind in "iuf":
+        if array.dtype != np.float64:
+            array = array.astype(np.float64)
+    elif kind == "c":
+        if array.dtype != np.complex128:
+            array = array.astype(np.complex128)
+    else:
+        raise TypeError(
+            f"{name} has dtype {array.dtype} ({_dtype_kind_name(kind)}); expected real or complex "
+            "numbers (float64 or complex128; other integer/float/complex dtypes are converted)"
+        )
+    if array.ndim != 2:
+        hint = ""
+        if array.ndim == 1:
+            hint = "; for a single channel use X[np.newaxis, :]"
+        elif array.ndim > 2:
+            hint = "; pass one recording at a time"
+        raise ValueError(
+            f"{name} has {array.ndim} dimension(s) with shape {array.shape}; {_SHAPE_HINT}{hint}"
+        )
+    n_channels, n_samples = array.shape
+    if n_channels == 0 or n_samples == 0:
+        raise ValueError(f"{name} is empty (shape {array.shape}); {_SHAPE_HINT}")
+    if n_samples <= n_channels:
+        raise ValueError(
+            f"too few samples: {name} has shape {array.shape}, i.e. {n_channels} channels and "
+            f"{n_samples} samples, but RobustICA needs more samples than channels; {_SHAPE_HINT}"
+            f" (if your array is (samples, channels), pass {name}.T)"
+        )
+    return array
+
+
+def _dtype_kind_name(kind: str) -> str:
+    return {
+        "b": "boolean",
+        "O": "Python objects",
+        "U": "text",
+        "S": "bytes",
+        "M": "datetime",
+        "m": "timedelta",
+        "V": "structured/void",
+    }.get(kind, "not numeric")
+
+
+def check_channels(x: np.ndarray, name: str = "X") -> None:
+    """Reject non-finite values and constant channels of the 2-D array ``x`` (no copy).
+
+    Per-channel minima and maxima are computed by reductions, which propagate NaN and reveal
+    infinities; only when one is not finite is the offending channel scanned to name the sample.
+    """
+    parts = (x.real, x.imag) if np.iscomplexobj(x) else (x,)
+    constant = np.ones(x.shape[0], dtype=bool)
+    for part in parts:
+        with np.errstate(invalid="ignore"):
+            lowest = part.min(axis=1)
+            highest = part.max(axis=1)
+        bad = ~(np.isfinite(lowest) & np.isfinite(highest))
+        if bad.any():
+            channel = int(np.flatnonzero(bad)[0])
+            row = x[channel]
+            sample = int(np.flatnonzero(~np.isfinite(row))[0])
+            raise ValueError(
+                f"{name} contains a non-finite value ({row[sample]}) at channel {channel}, sample "
+                f"{sample}; remove or interpolate NaN/inf samples before separating"
+            )
+        constant &= lowest == highest
+    if constant.any():
+        channels = [int(c) for c in np.flatnonzero(constant)]
+        which = f"channel {channels[0]} is" if len(channels) == 1 else f"channels {channels} are"
+        raise ValueError(
+            f"{which} constant in {name} (zero variance): a constant channel carries no signal "
+            "and makes the covariance singular; remove it (e.g. a disconnected sensor)"
+        )
+
+
+def singular_covariance_message(
+    covariance: np.ndarray, eigenvalues: np.ndarray, index: int, rcond: float
+) -> str:
+    """Explain why whitening failed: eigenvalue ``index`` (descending order) is below ``rcond``.
+
+    Names a constant channel or a pair of duplicate / linearly dependent channels when the
+    covariance shows one, and always suggests reducing ``n_components`` to the numerical rank.
+    """
+    largest = float(eigenvalues[0])
+    ratio = float(eigenvalues[index]) / largest if largest > 0 else 0.0
+    rank = int(np.sum(eigenvalues > rcond * largest)) if largest > 0 else 0
+    variances = np.real(np.diag(covariance))
+    diagnosis = ""
+    tiny = variances <= rcond * max(largest, np.finfo(float).tiny)
+    if tiny.any():
+        diagnosis = f"channel {int(np.flatnonzero(tiny)[0])} is constant (zero variance); "
+    else:
+        scale = np.sqrt(variances)
+        correlation = np.abs(covariance) / np.outer(scale, scale)
+        np.fill_diagonal(correlation, 0.0)
+        i, j = np.unravel_index(int(np.argmax(correlation)), correlation.shape)
+        if correlation[i, j] >= 1.0 - 1e-8:
+            first, second = sorted((int(i), int(j)))
+            diagnosis = (
+                f"channels {first} and {second} are duplicates / linearly dependent "
+                f"(|corr| = {correlation[i, j]:.9f}); "
+            )
+        else:
+            diagnosis = "the channels are linearly dependent; "
+    fix = (
+        f"pass n_components={rank} to whiten to the {rank} significant component(s)"
+        if rank >= 1
+        else "check the data"
+    )
+    return (
+        f"cannot whiten: the covariance is singular, eigenvalue {index} / largest = {ratio:.3g} "
+        f"< rcond = {rcond:g}; {diagnosis}remove the redundant channel(s) or {fix}"
+    )
+
+
+def _is_integer(value: Any) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
+def _is_bool(value: Any) -> bool:
+    return isinstance(value, (bool, np.bool_))
+
+
+def check_n_components(n_components: Any, n_channels: int, name: str = "n_components") -> int:
+    """Return the number of components to keep (``n_channels`` when ``None``)."""
+    if n_components is None:
+        return n_channels
+    if not _is_integer(n_components):
+        raise TypeError(f"{name} must be an integer or None; got {n_components!r}")
+    n_components = int(n_components)
+    if not 1 <= n_components <= n_channels:
+        raise ValueError(
+            f"{name}={n_components} is out of range: it must be between 1 and the number of "
+            f"channels ({n_channels})"
+        )
+    return n_components
+
+
+def check_rcond(rcond: Any) -> float:
+    """Return ``rcond`` as a float in (0, 1)."""
+    if not isinstance(rcond, numbers.Real) or _is_bool(rcond):
+        raise TypeError(f"rcond must be a real number; got {rcond!r}")
+    rcond = float(rcond)
+    if not (0.0 < rcond < 1.0):
+        raise ValueError(f"rcond={rcond!r} must be in (0, 1), e.g. 1e-10")
+    return rcond
+
+
+def _check_flag(value: Any, name: str) -> bool:
+    if not _is_bool(value):
+        raise TypeError(f"{name} must be True or False; got {value!r}")
+    return bool(value)
+
+
+def check_options(
+    x: np.ndarray,
+    *,
+    n_sources: Any,
+    kurtsign: Any,
+    tol: Any,
+    max_iter: Any,
+    prewhiten: Any,
+    deflation: Any,
+    dimred: Any,
+    w_init: Any,
+    stop_on_small_gradient: Any,
+) -> dict[str, Any]:
+    """Validate the RobustICA options for data ``x`` (already through :func:`as_data_matrix`).
+
+    Returns them normalised: ``n_sources`` an int, ``kurtsign`` a float64 array of length
+    ``n_sources``, ``w_init`` None or an array of shape ``(dim, n_sources)`` with the dtype of
+    ``x`` (``dim = n_sources`` with prewhitening, the number of channels without).
+    """
+    n_channels = x.shape[0]
+    n_sources = check_n_components(n_sources, n_channels, "n_sources")
+    prewhiten = _check_flag(prewhiten, "prewhiten")
+    dimred = _check_flag(dimred, "dimred")
+    stop_on_small_gradient = _check_flag(stop_on_small_gradient, "stop_on_small_gradient")
+
+    if not isinstance(deflation, str):
+        raise TypeError(f"deflation must be a string, one of {DEFLATIONS}; got {deflation!r}")
+    if deflation not in DEFLATIONS:
+        raise ValueError(
+            f"unknown deflation {deflation!r}; expected 'orthogonalization' or 'regression'"
+        )
+    if dimred and deflation != "regression":
+        raise ValueError(
+            "dimred=True (dimension reduction) only applies to deflation='regression'; "
+            "pass deflation='regression' or dimred=False"
+        )
+
+    if not isinstance(tol, numbers.Real) or _is_bool(tol):
+        raise TypeError(f"tol must be a real number; got {tol!r}")
+    tol = float(tol)
+    if not np.isfinite(tol):
+        raise ValueError(
+            f"tol={tol!r} must be finite (e.g. 1e-3; a negative value runs exactly max_iter "
+            "iterations per source)"
+        )
+    if not _is_integer(max_iter):
+        raise TypeError(f"max_iter must be an integer; got {max_iter!r}")
+    max_iter = int(max_iter)
+    if max_iter < 1:
+        raise ValueError(f"max_iter={max_iter} must be at least 1")
+
+    kurtsign = _check_kurtsign(kurtsign, n_sources)
+    dim = n_sources if prewhiten else n_channels
+    w_init = _check_w_init(w_init, x, dim, n_sources, deflation == "regression" and dimred)
+    return {
+        "n_sources": n_sources,
+        "kurtsign": kurtsign,
+        "tol": tol,
+        "max_iter": max_iter,
+        "prewhiten": prewhiten,
+        "deflation": deflation,
+        "dimred": dimred,
+        "w_init": w_init,
+        "stop_on_small_gradient": stop_on_small_gradient,
+    }
+
+
+def _check_kurtsign(kurtsign: Any, n_sources: int) -> np.ndarray:
+    if kurtsign is None:
+        return np.zeros(n_sources)
+    values = np.asarray(kurtsign)
+    if values.dtype.kind not in "iuf":
+        raise TypeError(f"kurtsign must contain the numbers -1, 0 or +1; got dtype {values.dtype}")
+    if values.ndim != 1 or values.shape[0] != n_sources:
+        raise ValueError(
+            f"kurtsign must have one entry per source, length {n_sources}; got shape "
+            f"{values.shape} (use e.g. [0] * {n_sources})"
+        )
+    values = values.astype(np.float64)
+    if not np.all(np.isin(values, (-1.0, 0.0, 1.0))):
+        raise ValueError(
+            f"kurtsign values must be -1 (sub-Gaussian), +1 (super-Gaussian) or 0 (either); "
+            f"got {values.tolist()}"
+        )
+    return values
+
+
+def _check_w_init(
+    w_init: Any, x: np.ndarray, dim: int, n_sources: int, reduced: bool
+) -> np.ndarray | None:
+    if w_init is None:
+        return None
+    values = np.asarray(w_init)
+    kind = values.dtype.kind
+    if kind not in "iufc":
+        raise TypeError(f"w_init must be a real or complex array; got dtype {values.dtype}")
+    if kind == "c" and not np.iscomplexobj(x):
+        raise TypeError("w_init is complex but X is real; pass a real w_init for real data")
+    if values.shape != (dim, n_sources):
+        raise ValueError(
+            f"w_init must have shape (dim, n_sources) = ({dim}, {n_sources}) (dim = n_sources "
+            f"with prewhitening, the number of channels without); got shape {values.shape}"
+        )
+    values = values.astype(x.dtype, copy=False)
+    if not np.all(np.isfinite(values)):
+        raise ValueError("w_init contains NaN or inf")
+    for k in range(n_sources):
+        # with regression + dimension reduction source k only uses the last dim - k entries
+        used = values[k:, k] if reduced else values[:, k]
+        if not np.any(used != 0):
+            part = f"entries {k}.. of column {k}" if reduced else f"column {k}"
+            raise ValueError(
+                f"w_init {part} is zero; every initial extracting vector must be non-zero"
+            )
+    return values
+
+
+def warn_not_converged(converged: np.ndarray, tol: float, max_iter: int) -> None:
+    """Warn (ConvergenceWarning) about sources that stopped at ``max_iter`` (only when tol > 0)."""
+    if tol <= 0:
+        return
+    failed = np.flatnonzero(~np.asarray(converged, dtype=bool))
+    if failed.size:
+        warnings.warn(
+            f"source(s) {failed.tolist()} did not converge within max_iter={max_iter} "
+            f"iterations (tol={tol:g}); increase max_iter or tol",
+            ConvergenceWarning,
+            stacklevel=3,
+        )
