@@ -136,37 +136,40 @@ def singular_covariance_message(
     """Explain why whitening failed: eigenvalue ``index`` (descending order) is below ``rcond``.
 
     Names a constant channel or a pair of duplicate / linearly dependent channels when the
-    covariance shows one, and always suggests reducing ``n_components`` to the numerical rank.
+    covariance shows one, and suggests ``n_components`` = the numerical rank. The wording and
+    thresholds are those of the Rust core (``rust/whiten.rs``).
     """
     largest = float(eigenvalues[0])
     ratio = float(eigenvalues[index]) / largest if largest > 0 else 0.0
-    rank = int(np.sum(eigenvalues > rcond * largest)) if largest > 0 else 0
+    rank = 0
+    for value in eigenvalues:
+        if not (largest > 0 and value > 0 and value / largest >= rcond):
+            break
+        rank += 1
+    rank = max(rank, 1)
     variances = np.real(np.diag(covariance))
-    diagnosis = ""
-    tiny = variances <= rcond * max(largest, np.finfo(float).tiny)
-    if tiny.any():
-        diagnosis = f"channel {int(np.flatnonzero(tiny)[0])} is constant (zero variance); "
-    else:
-        scale = np.sqrt(variances)
-        correlation = np.abs(covariance) / np.outer(scale, scale)
-        np.fill_diagonal(correlation, 0.0)
-        i, j = np.unravel_index(int(np.argmax(correlation)), correlation.shape)
-        if correlation[i, j] >= 1.0 - 1e-8:
-            first, second = sorted((int(i), int(j)))
-            diagnosis = (
-                f"channels {first} and {second} are duplicates / linearly dependent "
-                f"(|corr| = {correlation[i, j]:.9f}); "
-            )
-        else:
-            diagnosis = "the channels are linearly dependent; "
-    fix = (
-        f"pass n_components={rank} to whiten to the {rank} significant component(s)"
-        if rank >= 1
-        else "check the data"
-    )
+    tiny = max(rcond, np.finfo(np.float64).eps) * variances.max()
+    constant = np.flatnonzero(variances <= tiny)
+    if constant.size:
+        return (
+            f"covariance is singular (eigenvalue ratio {ratio:.3e}): channel {constant[0]} is "
+            "constant (zero variance); remove it or pass n_components to reduce the dimension"
+        )
+    tolerance = max(rcond, 1e-12)
+    n = covariance.shape[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            correlation2 = abs(covariance[i, j]) ** 2 / (variances[i] * variances[j])
+            if 1.0 - correlation2 <= tolerance:
+                return (
+                    f"covariance is singular (eigenvalue ratio {ratio:.3e}): channels {i} and "
+                    f"{j} are duplicates / linearly dependent (|corr| = 1); remove one of them "
+                    f"or pass n_components={rank} to reduce instead"
+                )
     return (
-        f"cannot whiten: the covariance is singular, eigenvalue {index} / largest = {ratio:.3g} "
-        f"< rcond = {rcond:g}; {diagnosis}remove the redundant channel(s) or {fix}"
+        f"covariance is singular or ill-conditioned: eigenvalue {index} / largest = {ratio:.3e} "
+        f"< rcond = {rcond:.1e}; the channels are linearly dependent (numerical rank {rank}); "
+        f"pass n_components={rank} to reduce instead"
     )
 
 
@@ -194,12 +197,12 @@ def check_n_components(n_components: Any, n_channels: int, name: str = "n_compon
 
 
 def check_rcond(rcond: Any) -> float:
-    """Return ``rcond`` as a float in (0, 1)."""
+    """Return ``rcond`` as a float in [0, 1)."""
     if not isinstance(rcond, numbers.Real) or _is_bool(rcond):
         raise TypeError(f"rcond must be a real number; got {rcond!r}")
     rcond = float(rcond)
-    if not (0.0 < rcond < 1.0):
-        raise ValueError(f"rcond={rcond!r} must be in (0, 1), e.g. 1e-10")
+    if not (0.0 <= rcond < 1.0):
+        raise ValueError(f"rcond={rcond!r} must be a finite number in [0, 1), e.g. 1e-10")
     return rcond
 
 

@@ -80,7 +80,8 @@ def _whiten_centered(xc: np.ndarray, mean: np.ndarray, m: int, rcond: float) -> 
     vectors = vectors[:, ::-1]
     largest = eigenvalues[0]
     for index in range(m):
-        if not eigenvalues[index] >= rcond * largest or largest <= 0:
+        value = eigenvalues[index]
+        if not (largest > 0 and value > 0 and value / largest >= rcond):
             raise ValueError(singular_covariance_message(covariance, eigenvalues, index, rcond))
     vectors = _canonical_phase(vectors[:, :m])
     root = np.sqrt(eigenvalues[:m])
