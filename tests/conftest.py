@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import os
 
+import pytest
 from hypothesis import HealthCheck, settings
+
+from effprof import reference
 
 # "ci": reproducible (derandomised) and without per-example deadlines, which are unreliable on
 # shared CI machines; "dev": random exploration, fewer examples for a fast edit-test loop.
@@ -34,3 +37,43 @@ def pytest_report_header(config):  # noqa: ARG001 - pytest hook signature
         f"effprof {effprof.__version__} from {os.path.dirname(effprof.__file__)}",
         f"effprof._core from {core.__file__} (exports: {', '.join(functions) or 'none'})",
     ]
+
+
+class RecordingCore:
+    """Stands in for ``effprof._core``: records the arrays it is given, computes with the
+    reference (so the wrapper's handling of the results is exercised too)."""
+
+    def __init__(self):
+        self.calls = []
+
+    def whiten(self, x, n_components=None, rcond=1e-10):
+        self.calls.append(("whiten", x))
+        w = reference.whiten(x, n_components, rcond=rcond)
+        return w.mean, w.matrix, w.dewhitening, w.eigenvalues
+
+    def robustica(self, x, **options):
+        self.calls.append(("robustica", x, options))
+        r = reference.robustica(x, **options)
+        whitening = r.whitening
+        if whitening is not None:
+            whitening = (whitening.mean, whitening.matrix, whitening.dewhitening,
+                         whitening.eigenvalues)  # fmt: skip
+        return {
+            "sources": r.sources,
+            "mixing": r.mixing,
+            "n_iter": r.n_iter,
+            "extracting": r.extracting,
+            "converged": r.converged,
+            "mean": r.mean,
+            "whitening": whitening,
+        }
+
+
+@pytest.fixture
+def recording_core(monkeypatch):
+    """Replace the Rust core seen by ``effprof.ica`` by a :class:`RecordingCore`."""
+    from effprof import ica
+
+    core = RecordingCore()
+    monkeypatch.setattr(ica, "_core", core)
+    return core
