@@ -306,6 +306,16 @@ class RobustICA:
             setattr(self, name, value)
         return self
 
+    def __sklearn_tags__(self) -> Any:
+        """Estimator tags for scikit-learn >= 1.6 (only called by scikit-learn itself)."""
+        from sklearn.utils import Tags, TargetTags, TransformerTags
+
+        return Tags(
+            estimator_type=None,
+            target_tags=TargetTags(required=False),
+            transformer_tags=TransformerTags(preserves_dtype=["float64"]),
+        )
+
     def __repr__(self) -> str:
         defaults = RobustICA().get_params()
         changed = [
