@@ -422,16 +422,16 @@ def _draw_checks(Figure: Any, estimate: Any) -> Any:
     if yerr is not None:
         span = max(span, float(np.max(np.abs(kurt) + yerr)))
     ax_kurt.set_ylim(-1.35 * span, 1.35 * span)
+    # value and label in a row along the top, clear of bars and error bars
     for xi, value, label in zip(x, kurt, labels, strict=True):
-        offset = 0.08 * span if value >= 0 else -0.08 * span
-        top = value + (yerr[xi] if yerr is not None else 0) * np.sign(value or 1)
         ax_kurt.text(
             xi,
-            top + offset,
+            1.3 * span,
             f"{value:+.2f}\n{label}",
             ha="center",
-            va="bottom" if value >= 0 else "top",
+            va="top",
             fontsize=8.5,
+            color=_label_color(label),
         )
     ax_kurt.grid(True, axis="y", alpha=0.3)
     ax_kurt.set_title("non-Gaussianity (< 0 sub-, > 0 super-Gaussian)", fontsize=10, loc="left")

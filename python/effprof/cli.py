@@ -1,0 +1,925 @@
+"""The ``effprof`` command line: estimate, check, validate, psd, batch and demo.
+
+Exit codes: 0 success, 1 a problem with the data or the run description (message on stderr, no
+traceback), 2 wrong usage (argparse), 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+import textwrap
+import typing
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+__all__ = ["build_parser", "main"]
+
+PROG = "effprof"
+
+# run-description options: (flag, read_run keyword, metavar, type, help)
+_RUN_OPTIONS: tuple[tuple[str, str, str, Any, str], ...] = (
+    ("--file", "file", "PATH", str, "data file (replaces [run] file of a TOML run)"),
+    ("--fs", "sample_rate_hz", "HZ", float, "sampling rate in Hz ([run] sample_rate_hz)"),
+    ("--time-column", "time_column", "COLUMN", str, "time column in seconds ([run] time_column)"),
+    ("--speed-kmh", "speed_kmh", "KMH", float, "constant speed in km/h ([run] speed_kmh)"),
+    ("--speed-column", "speed_column", "COLUMN", str, "speed column in m/s ([run] speed_column)"),
+    ("--name", "name", "NAME", str, "run name ([run] name; default: the data file's stem)"),
+    ("--left", "left", "COLUMN", str, "left wheel-centre acceleration ([channels] left)"),
+    ("--right", "right", "COLUMN", str, "right wheel-centre acceleration ([channels] right)"),
+    ("--noise", "noise", "COLUMN", str, "axle-midpoint acceleration ([channels] noise)"),
+    ("--units", "units", "UNIT", str, "acceleration units: m/s2 or g ([channels] units)"),
+    ("--reference-left", "reference_left", "COLUMN", str, "measured left profile ([reference])"),
+    ("--reference-right", "reference_right", "COLUMN", str, "measured right profile"),
+    ("--reference-units", "reference_units", "UNIT", str, "profile units: m or mm"),
+    ("--truth-left", "truth_left", "COLUMN", str, "true left effective profile ([truth])"),
+    ("--truth-right", "truth_right", "COLUMN", str, "true right effective profile ([truth])"),
+    ("--truth-units", "truth_units", "UNIT", str, "true-profile units: m or mm"),
+)
+
+# help of the EstimateConfig fields (a field missing here still gets an option, named after it)
+_CONFIG_HELP = {
+    "method": "separation method: sources (paper: one source per track), subspace (ICA "
+    "removes noise sources), integrate (no separation, baseline)",
+    "inverse_filter": "inverse tyre/axle filter: none, vehicle ([vehicle] parameters) or data "
+    "(resonances found in the data)",
+    "band_cpm": "analysis band in cycles/m (integration, band-pass, RMS)",
+    "dx_m": "spatial step of the output distance grid in metres",
+    "detrend_order": "order of the polynomial removed after double integration",
+    "filter_order": "Butterworth filter order (zero-phase)",
+    "pad_periods": "filter padding in periods of the lowest band frequency",
+    "antialias_fraction": "anti-alias cut-off as a fraction of the grid's Nyquist wavenumber",
+    "n_sources": "number of ICA sources (none: one per channel, fewer if singular)",
+    "kurtsign": "kurtosis signs of the sources to extract, e.g. -1,-1,1 (none: any)",
+    "tol": "RobustICA convergence tolerance",
+    "max_iter": "RobustICA maximum iterations per source",
+    "deflation": "RobustICA deflation",
+    "kinematic_threshold": "rigid-axle residual above which a source counts as noise",
+    "inverse_max_gain": "largest gain of the inverse filter (regularisation)",
+    "psd_band_cpm": "band of the C/W power-law fit in cycles/m",
+    "psd_min_segments": "minimum number of Welch segments",
+    "psd_bins_per_decade": "log-spaced bins per decade of the fit",
+    "gaussian_se": "kurtosis within this many standard errors of 0 counts as Gaussian",
+    "ef_threshold_rel": "E_f excludes points with |measured| below this fraction of its RMS",
+    "ef_threshold_m": "E_f excludes points with |measured| below this height in metres",
+    "max_lag_m": "largest alignment lag searched, in metres",
+}
+
+# estimation options that get a short alias (the field name without its unit suffix)
+_UNIT_SUFFIXES = ("_cpm", "_m", "_hz", "_s")
+
+_RUN_HELP = """\
+A RUN is a TOML run description (channel names, units, sampling, speed; data path relative
+to the TOML file) or a bare data file (.csv/.mat/.npz/.tdms/.h5) described by the options
+below. Options override the TOML fields."""
+
+_EXAMPLES = {
+    "estimate": """\
+examples:
+  effprof estimate field-road.toml -o out/
+  effprof estimate run.csv --left acc_l --right acc_r --noise acc_mid --fs 1000 \\
+      --speed-kmh 3.58 -o out/
+  effprof estimate run.toml -o out/ --method integrate --band 0.05 2 --dx 0.02
+  effprof estimate run.toml -o out/ --json > report.json
+
+writes OUT/profiles.csv (distance_m,left_m,right_m), OUT/profiles.npz, OUT/report.json and
+OUT/figures/; OUT appears complete or not at all.""",
+    "check": """\
+examples:
+  effprof check field-road.toml
+  effprof check run.csv --left acc_l --right acc_r --noise acc_mid --fs 1000 --speed-kmh 3.58
+  effprof check run.toml --json""",
+    "validate": """\
+examples:
+  effprof validate road-2.56.toml road-3.58.toml road-5.41.toml
+  effprof validate runs/*.toml --csv table1.csv --figure table1
+  effprof validate run.csv --left acc_l --right acc_r --fs 1000 --speed-kmh 3.58 \\
+      --reference-left prof_l --reference-right prof_r --reference-units mm""",
+    "psd": """\
+examples:
+  effprof psd grass-field.toml
+  effprof psd grass-field.toml --psd-band 0.1 2 --json""",
+    "batch": """\
+examples:
+  effprof batch runs/*.toml -o results/
+  effprof batch a.csv b.csv --left acc_l --right acc_r --fs 500 --speed-kmh 4 -o results/""",
+    "demo": """\
+examples:
+  effprof demo
+  effprof demo --quick --out /tmp/effprof-demo""",
+}
+
+
+class _Usage(Exception):
+    """A usage problem found after parsing (reported like an argparse error, exit 2)."""
+
+
+# ------------------------------------------------------------------------ estimation options
+
+
+def _config_class() -> Any:
+    try:
+        from effprof.pipeline import EstimateConfig
+    except ImportError:
+        return None
+    return EstimateConfig
+
+
+def _choices_for(name: str) -> tuple[str, ...] | None:
+    sources = {
+        "method": ("effprof.profile", "METHODS"),
+        "inverse_filter": ("effprof.pipeline", "INVERSE_FILTERS"),
+        "deflation": ("effprof.pipeline", "DEFLATIONS"),
+    }
+    if name not in sources:
+        return None
+    import importlib
+
+    module, attr = sources[name]
+    try:
+        value = getattr(importlib.import_module(module), attr, None)
+    except ImportError:
+        return None
+    return tuple(value) if value else None
+
+
+def _none_or(convert: Any) -> Any:
+    def parse(text: str) -> Any:
+        if text.strip().lower() in ("none", "auto", "default"):
+            return None
+        return convert(text)
+
+    parse.__name__ = getattr(convert, "__name__", "value")
+    return parse
+
+
+def _int_list(text: str) -> Any:
+    """'-1,1,0' -> [-1, 1, 0]; '1' -> 1 (used for array-like options such as kurtsign)."""
+    parts = [p for p in text.replace(" ", "").split(",") if p]
+    try:
+        values = [int(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected integers separated by commas, got {text!r}"
+        ) from None
+    return values[0] if len(values) == 1 else values
+
+
+def _add_config_options(parser: argparse.ArgumentParser, taken: set[str]) -> None:
+    """One option per EstimateConfig field (introspected, so they stay in sync)."""
+    config = _config_class()
+    group = parser.add_argument_group(
+        "estimation options (EstimateConfig fields; defaults in parentheses)"
+    )
+    if config is None:
+        return
+    try:
+        hints = typing.get_type_hints(config)
+    except Exception:  # unresolvable annotations: fall back to the defaults' types
+        hints = {}
+    primary = {f"--{f.name.replace('_', '-')}" for f in dataclasses.fields(config)}
+    for field in dataclasses.fields(config):
+        if field.default is not dataclasses.MISSING:
+            default = field.default
+        elif field.default_factory is not dataclasses.MISSING:
+            default = field.default_factory()
+        else:
+            default = None
+        kind = hints.get(field.name, type(default))
+        flags = [f"--{field.name.replace('_', '-')}"]
+        for suffix in _UNIT_SUFFIXES:
+            if field.name.endswith(suffix):
+                alias = f"--{field.name[: -len(suffix)].replace('_', '-')}"
+                if alias not in primary and alias not in taken:
+                    flags.insert(0, alias)
+                break
+        if any(flag in taken for flag in flags):
+            continue
+        taken.update(flags)
+        help_text = (field.metadata or {}).get("help") or _CONFIG_HELP.get(
+            field.name, f"EstimateConfig.{field.name}"
+        )
+        kwargs: dict[str, Any] = {"dest": f"cfg__{field.name}", "default": argparse.SUPPRESS}
+        origin = typing.get_origin(kind)
+        args = typing.get_args(kind)
+        optional = type(None) in args
+        if optional:
+            inner = [a for a in args if a is not type(None)]
+            kind = inner[0] if len(inner) == 1 else Any
+            origin, args = typing.get_origin(kind), typing.get_args(kind)
+        if kind is bool:
+            kwargs["action"] = argparse.BooleanOptionalAction
+        elif origin is tuple or isinstance(default, tuple):
+            element = args[0] if args else float
+            kwargs.update(
+                nargs=len(args) if args else 2,
+                type=element,
+                metavar=("LOW", "HIGH") if len(args or (0, 0)) == 2 else None,
+            )
+        elif kind in (int, float, str):
+            convert = _none_or(kind) if optional else kind
+            kwargs.update(type=convert, metavar=_metavar(field.name, kind))
+            choices = _choices_for(field.name)
+            if choices:
+                kwargs.update(choices=choices, metavar="{" + ",".join(choices) + "}")
+        else:
+            kwargs.update(type=_none_or(_int_list), metavar="INTS")
+        if isinstance(default, tuple):
+            shown = " ".join(f"{v:g}" if isinstance(v, float) else str(v) for v in default)
+        else:
+            shown = "none" if default is None else default
+        kwargs["help"] = f"{help_text} ({shown})"
+        group.add_argument(*flags, **kwargs)
+
+
+def _metavar(name: str, kind: Any) -> str:
+    for suffix, metavar in (("_cpm", "CPM"), ("_m", "METRES"), ("_hz", "HZ")):
+        if name.endswith(suffix):
+            return metavar
+    return "N" if kind is int else ("X" if kind is float else "TEXT")
+
+
+def _make_config(args: argparse.Namespace) -> Any:
+    config = _config_class()
+    if config is None:
+        raise _PipelineMissing()
+    given = {
+        key[len("cfg__") :]: value for key, value in vars(args).items() if key.startswith("cfg__")
+    }
+    for key, value in given.items():
+        if isinstance(value, list) and key.endswith("_cpm"):
+            given[key] = tuple(value)
+    try:
+        return config(**given)
+    except (ValueError, TypeError) as exc:
+        raise _Usage(f"invalid estimation option: {exc}") from exc
+
+
+class _PipelineMissing(Exception):
+    pass
+
+
+# ------------------------------------------------------------------------------- the parser
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    def __init__(self, prog: str) -> None:
+        super().__init__(prog, max_help_position=32, width=100)
+
+
+def _add_common(parser: argparse.ArgumentParser, top: bool = False) -> None:
+    default = False if top else argparse.SUPPRESS
+    parser.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        default=default,
+        help="print nothing but errors (and --json output); no progress bars",
+    )
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        default=default,
+        help="machine-readable JSON on stdout instead of the summary",
+    )
+
+
+def _add_run_options(parser: argparse.ArgumentParser) -> set[str]:
+    group = parser.add_argument_group("run description (override or replace the TOML fields)")
+    for flag, key, metavar, kind, help_text in _RUN_OPTIONS:
+        group.add_argument(
+            flag, dest=f"run__{key}", metavar=metavar, type=kind, default=None, help=help_text
+        )
+    return {flag for flag, *_ in _RUN_OPTIONS}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argparse parser of the ``effprof`` command."""
+    from effprof import __version__
+
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        formatter_class=_Formatter,
+        description=textwrap.fill(
+            "Effective terrain profiles under a tractor's front wheels from wheel-centre "
+            "accelerations (RobustICA), with roughness statistics (PSD, C, W, ISO 8608) and "
+            "validation against a profiler (RMSE, E_f).",
+            96,
+        ),
+        epilog="examples:\n"
+        "  effprof estimate field-road.toml -o out/\n"
+        "  effprof check field-road.toml\n"
+        "  effprof validate road-2.56.toml road-3.58.toml road-5.41.toml\n"
+        "  effprof psd grass-field.toml\n"
+        "  effprof demo --quick\n\n"
+        "exit codes: 0 success, 1 error in the data or run description, 2 wrong usage.\n"
+        "'effprof COMMAND --help' shows the options of each command.",
+    )
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    _add_common(parser, top=True)
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    def command(name: str, help_text: str, description: str) -> argparse.ArgumentParser:
+        paragraphs = [textwrap.fill(p, 96) for p in description.split("\n\n")]
+        sub = commands.add_parser(
+            name,
+            help=help_text,
+            description="\n\n".join(paragraphs),
+            epilog=_EXAMPLES[name],
+            formatter_class=_Formatter,
+        )
+        _add_common(sub)
+        return sub
+
+    sub = command(
+        "estimate",
+        "estimate effective profiles and write them with a report",
+        "Estimate the left and right effective profiles of a run, check the method's "
+        "assumptions, compute roughness statistics (and validation errors when the "
+        "run has a profiler reference), and write everything to OUT.\n\n" + _RUN_HELP,
+    )
+    sub.add_argument("run", metavar="RUN", help="run description (.toml) or data file")
+    sub.add_argument("-o", "--out", required=True, metavar="OUT", help="output directory")
+    sub.add_argument("--no-figures", action="store_true", help="do not draw figures")
+    sub.add_argument(
+        "--formats",
+        nargs="+",
+        default=["png", "svg"],
+        metavar="FMT",
+        choices=["png", "svg", "pdf"],
+        help="figure formats (png svg)",
+    )
+    _add_config_options(sub, _add_run_options(sub))
+    sub.set_defaults(handler=_cmd_estimate)
+
+    sub = command(
+        "check",
+        "print the checks of the method's assumptions",
+        "Covariance and correlation of the channel displacements, kurtosis and "
+        "normalised kurtosis with sub/super-Gaussian labels, channel count vs sources "
+        "and the covariance condition number.\n\n" + _RUN_HELP,
+    )
+    sub.add_argument("run", metavar="RUN", help="run description (.toml) or data file")
+    _add_config_options(sub, _add_run_options(sub))
+    sub.set_defaults(handler=_cmd_check)
+
+    sub = command(
+        "validate",
+        "compare estimates with profiler measurements (Table 1)",
+        "Estimate each run and compare with its measured profiles: RMSE (Eq. 9), "
+        "E_f (Eq. 10, near-zero points excluded), normalised RMSE, correlation and "
+        "lag, in the layout of the paper's Table 1.\n\n" + _RUN_HELP,
+    )
+    sub.add_argument("runs", nargs="+", metavar="RUN", help="run descriptions or data files")
+    sub.add_argument("--csv", metavar="FILE", help="also write the table as CSV")
+    sub.add_argument(
+        "--figure",
+        metavar="PATH",
+        help="also draw the table as a bar chart (PATH.png and PATH.svg)",
+    )
+    _add_config_options(sub, _add_run_options(sub))
+    sub.set_defaults(handler=_cmd_validate)
+
+    sub = command(
+        "psd",
+        "roughness statistics: PSD fit C, W, ISO 8608 class, RMS",
+        "Spatial PSD (Welch), power-law fit G(n) = C n^-W with R2 over the band, "
+        "ISO 8608 class and Gd(n0), band RMS; the profiler's original profile next to "
+        "the effective one when the run has a reference.\n\n" + _RUN_HELP,
+    )
+    sub.add_argument("run", metavar="RUN", help="run description (.toml) or data file")
+    _add_config_options(sub, _add_run_options(sub))
+    sub.set_defaults(handler=_cmd_psd)
+
+    sub = command(
+        "batch",
+        "estimate many runs into one directory with a summary table",
+        "Estimate every run into OUT/<run name>/ (each written completely or not at "
+        "all) and write OUT/summary.csv.\n\n" + _RUN_HELP,
+    )
+    sub.add_argument("runs", nargs="+", metavar="RUN", help="run descriptions or data files")
+    sub.add_argument("-o", "--out", required=True, metavar="OUT", help="output directory")
+    sub.add_argument("--no-figures", action="store_true", help="do not draw figures")
+    _add_config_options(sub, _add_run_options(sub))
+    sub.set_defaults(handler=_cmd_batch)
+
+    sub = command(
+        "demo",
+        "simulate runs, estimate and validate them (end-to-end demo)",
+        "Simulate tractor runs, estimate their effective profiles and compare with "
+        "the simulated truth; writes everything to --out.",
+    )
+    sub.add_argument(
+        "--out", default="effprof-demo", metavar="DIR", help="output directory (./effprof-demo)"
+    )
+    sub.add_argument("--quick", action="store_true", help="short runs, a fast demo")
+    sub.set_defaults(handler=_cmd_demo)
+    return parser
+
+
+# --------------------------------------------------------------------------------- helpers
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    return {
+        key[len("run__") :]: value
+        for key, value in vars(args).items()
+        if key.startswith("run__") and value is not None
+    }
+
+
+def _read(args: argparse.Namespace, path: str) -> Any:
+    from effprof.io import read_run
+
+    return read_run(path, progress=None if not args.quiet else False, **_overrides(args))
+
+
+def _progress(args: argparse.Namespace, total: int, desc: str) -> Any:
+    if args.quiet or not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, file=sys.stderr, leave=False)
+
+
+def _estimate(args: argparse.Namespace, run: Any, config: Any) -> Any:
+    from effprof import pipeline
+
+    stages = getattr(pipeline, "STAGES", ())
+    bar = _progress(args, len(stages), run.name)
+    try:
+        return pipeline.estimate(run, config, progress=bar)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _jsonable(value: Any) -> Any:
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        number = float(value)
+        return number if math.isfinite(number) else None
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        to_dict = getattr(value, "to_dict", None)
+        return _jsonable(to_dict() if callable(to_dict) else dataclasses.asdict(value))
+    return value
+
+
+def _emit_json(data: Any) -> None:
+    json.dump(_jsonable(data), sys.stdout, indent=2, allow_nan=False)
+    sys.stdout.write("\n")
+
+
+def _say(args: argparse.Namespace, text: str = "") -> None:
+    if not args.quiet and not args.json:
+        print(text)
+
+
+def _fmt(value: Any, digits: int = 2, scale: float = 1.0) -> str:
+    try:
+        number = float(value) * scale
+    except (TypeError, ValueError):
+        return "-"
+    return f"{number:.{digits}f}" if math.isfinite(number) else "-"
+
+
+def _run_line(run: Any) -> str:
+    import numpy as np
+
+    speed = np.asarray(run.speed_mps) * 3.6
+    speed_text = (
+        f"{speed.mean():.2f} km/h"
+        if np.ptp(speed) < 1e-9
+        else f"{speed.mean():.2f} km/h mean ({speed.min():.2f}-{speed.max():.2f})"
+    )
+    return (
+        f"run {run.name}: {run.n_samples} samples at {run.fs_hz:g} Hz ({run.duration_s:.1f} s), "
+        f"{speed_text}, {run.distance_m:.1f} m; channels "
+        + ", ".join(f"{role}={column}" for role, column in run.meta.get("channels", {}).items())
+    )
+
+
+def _roughness_table(estimate: Any) -> str:
+    from effprof.batch import format_table
+
+    rough = estimate.roughness
+    labels = (
+        ("reference", "measured (original)"),
+        ("truth", "true effective"),
+        ("", "effective (estimated)"),
+    )
+    rows = []
+    for track in ("left", "right"):
+        for prefix, label in labels:
+            key = f"{prefix}_{track}" if prefix else track
+            stats = rough.get(key)
+            if stats is None:
+                continue
+            rows.append(
+                [
+                    track,
+                    label,
+                    _fmt(stats.rms_m, 2, 1e3),
+                    _fmt(stats.C_m3, 1, 1e8),
+                    _fmt(stats.W, 2),
+                    _fmt(stats.r2, 3),
+                    _fmt(stats.Gd_n0_m3, 1, 1e6),
+                    stats.iso_class,
+                    stats.iso_class_free_w,
+                ]
+            )
+    headers = [
+        "track",
+        "profile",
+        "RMS mm",
+        "C 1e-8 m3",
+        "W",
+        "R2",
+        "Gd(n0) 1e-6 m3",
+        "ISO w=2",
+        "ISO free W",
+    ]
+    return format_table(headers, rows, align="llrrrrrll")
+
+
+def _band_text(estimate: Any) -> str:
+    stats = estimate.roughness.get("left")
+    band = getattr(stats, "band_cpm", None)
+    rms_band = getattr(stats, "rms_band_cpm", None)
+    text = f"fit band {band[0]:g}-{band[1]:g} cycles/m" if band else ""
+    if rms_band:
+        text += f", RMS band {rms_band[0]:g}-{rms_band[1]:g} cycles/m"
+    return text
+
+
+def _validation_table(estimate: Any, run: Any) -> str | None:
+    from effprof.batch import BatchResult, format_table1, table1_rows
+
+    if not estimate.validation:
+        return None
+    result = BatchResult(
+        path=Path(run.meta.get("file", run.name)),
+        run=run,
+        estimate=estimate,
+        validation=estimate.validation,
+    )
+    return format_table1(table1_rows([result]))
+
+
+def _warnings_block(messages: Sequence[str]) -> str:
+    unique = list(dict.fromkeys(str(m) for m in messages))
+    return "\n".join(["warnings:"] + [f"  - {m}" for m in unique]) if unique else ""
+
+
+def _estimate_warnings(estimate: Any, run: Any) -> list[str]:
+    report = getattr(estimate, "report", {}) or {}
+    return list(report.get("warnings", [])) or list(run.meta.get("warnings", []))
+
+
+# -------------------------------------------------------------------------------- commands
+
+
+def _cmd_estimate(args: argparse.Namespace) -> int:
+    from effprof import report as report_mod
+
+    config = _make_config(args)
+    run = _read(args, args.run)
+    estimate = _estimate(args, run, config)
+    report = report_mod.write_outputs(
+        estimate, args.out, figures=not args.no_figures, formats=tuple(args.formats)
+    )
+    if args.json:
+        _emit_json({"out": str(args.out), "report": report})
+        return 0
+    _say(args, _run_line(run))
+    _say(
+        args,
+        f"method {estimate.method}; {_band_text(estimate)}; grid step "
+        f"{estimate.config.dx_m:g} m, {estimate.distance_m.size} points",
+    )
+    _say(args, f"wrote {args.out}: " + _written_text(report))
+    _say(args)
+    _say(args, "roughness (" + _band_text(estimate) + ")")
+    _say(args, _roughness_table(estimate))
+    table = _validation_table(estimate, run)
+    if table:
+        _say(args)
+        _say(args, "validation (estimate vs measured profile)")
+        _say(args, table)
+    block = _warnings_block(_estimate_warnings(estimate, run))
+    if block:
+        _say(args)
+        _say(args, block)
+    return 0
+
+
+def _written_text(report: dict) -> str:
+    """What write_outputs wrote (it returns the report, with the figures entry filled in)."""
+    text = "profiles.csv, profiles.npz, report.json"
+    figures = report.get("figures")
+    if isinstance(figures, list) and figures:
+        text += f" and {len(figures)} figure files in figures/"
+    elif isinstance(figures, dict):
+        text += f" (figures skipped: {figures.get('skipped', 'no reason given')})"
+    return text
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from effprof import pipeline
+
+    config = _make_config(args)
+    run = _read(args, args.run)
+    check = getattr(pipeline, "check", None)
+    checks = check(run, config) if callable(check) else _estimate(args, run, config).checks
+    if args.json:
+        _emit_json({"run": run.name, "checks": checks.to_dict()})
+        return 0
+    _say(args, _run_line(run))
+    _say(args, "assumption checks on the band-limited channel displacements")
+    _say(args, checks.table())
+    return 0
+
+
+def _cmd_psd(args: argparse.Namespace) -> int:
+    config = _make_config(args)
+    run = _read(args, args.run)
+    estimate = _estimate(args, run, config)
+    if args.json:
+        _emit_json(
+            {
+                "run": run.name,
+                "method": estimate.method,
+                "roughness": {
+                    k: r.to_dict(include_spectrum=False) for k, r in estimate.roughness.items()
+                },
+            }
+        )
+        return 0
+    _say(args, _run_line(run))
+    _say(args, f"method {estimate.method}; {_band_text(estimate)}")
+    _say(args, _roughness_table(estimate))
+    if not estimate.reference:
+        _say(
+            args,
+            "(no profiler reference in this run: add [reference] to compare the original "
+            "profile with the effective one)",
+        )
+    block = _warnings_block(_estimate_warnings(estimate, run))
+    if block:
+        _say(args)
+        _say(args, block)
+    return 0
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from effprof.batch import TABLE1_COLUMNS, format_table1, run_batch, table1_rows, write_rows_csv
+
+    config = _make_config(args)
+    results = run_batch(
+        args.runs,
+        config,
+        overrides=_overrides(args),
+        validate=True,
+        require_reference=True,
+        progress=None if not args.quiet else False,
+    )
+    rows = table1_rows(results)
+    failed = [r for r in results if not r.ok]
+    if args.csv and rows:
+        write_rows_csv(rows, args.csv, TABLE1_COLUMNS)
+    figure_paths = []
+    if args.figure and rows:
+        from effprof.plots import validation_figure
+
+        figure_paths = validation_figure(
+            [r for r in rows if r["against"] == "reference"] or rows,
+            args.figure,
+            formats=("png", "svg"),
+        )
+    if args.json:
+        _emit_json(
+            {
+                "rows": rows,
+                "errors": {str(r.path): r.error for r in failed},
+                "csv": args.csv if args.csv and rows else None,
+                "figures": figure_paths,
+            }
+        )
+    else:
+        if rows:
+            _say(args, "validation (paper's Table 1 layout; RMSE Eq. 9, E_f Eq. 10)")
+            _say(args, format_table1(rows))
+        if args.csv and rows:
+            _say(args, f"wrote {args.csv}")
+        if figure_paths:
+            _say(args, "wrote " + ", ".join(str(p) for p in figure_paths))
+        messages = [w for r in results if r.ok for w in _estimate_warnings(r.estimate, r.run)]
+        block = _warnings_block(messages)
+        if block and not args.quiet:
+            _say(args)
+            _say(args, block)
+    for result in failed:
+        print(f"{PROG}: error: {result.path}: {result.error}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _cmd_batch(args: argparse.Namespace) -> int:
+    from effprof import report as report_mod
+    from effprof.batch import format_table, run_batch, write_rows_csv
+
+    config = _make_config(args)
+    out = Path(args.out)
+    used_names: set[str] = set()
+    summary: list[dict] = []
+
+    def write(result: Any) -> None:
+        if not result.ok:
+            return
+        name = _safe_name(result.name)
+        base, k = name, 2
+        while name in used_names:
+            name, k = f"{base}-{k}", k + 1
+        used_names.add(name)
+        try:
+            report_mod.write_outputs(result.estimate, out / name, figures=not args.no_figures)
+        except (OSError, ValueError) as exc:
+            result.error = f"writing {out / name}: {exc}"
+            return
+        summary.append(_summary_row(result, name))
+
+    results = run_batch(
+        args.runs,
+        config,
+        overrides=_overrides(args),
+        validate=True,
+        progress=None if not args.quiet else False,
+        on_result=write,
+    )
+    failed = [r for r in results if not r.ok]
+    if summary:
+        write_rows_csv(summary, out / "summary.csv")
+    if args.json:
+        _emit_json(
+            {"out": str(out), "runs": summary, "errors": {str(r.path): r.error for r in failed}}
+        )
+    elif summary:
+        headers = [
+            "run",
+            "speed km/h",
+            "method",
+            "RMS L mm",
+            "RMS R mm",
+            "C L 1e-8",
+            "C R 1e-8",
+            "W L",
+            "W R",
+            "ISO L/R",
+            "RMSE L mm",
+            "RMSE R mm",
+        ]
+        body = [
+            [
+                s["run"],
+                _fmt(s["speed_kmh"]),
+                s["method"],
+                _fmt(s["left_rms_mm"]),
+                _fmt(s["right_rms_mm"]),
+                _fmt(s["left_C_1e-8_m3"], 1),
+                _fmt(s["right_C_1e-8_m3"], 1),
+                _fmt(s["left_W"]),
+                _fmt(s["right_W"]),
+                f"{s['left_iso_class']}/{s['right_iso_class']}",
+                _fmt(s["left_rmse_mm"]),
+                _fmt(s["right_rmse_mm"]),
+            ]
+            for s in summary
+        ]
+        _say(args, format_table(headers, body, align="lrlrrrrrrlrr"))
+        _say(args, f"wrote {len(summary)} run directories and {out / 'summary.csv'}")
+    for result in failed:
+        print(f"{PROG}: error: {result.path}: {result.error}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _safe_name(name: str) -> str:
+    cleaned = "".join(c if c.isalnum() or c in "-_.+" else "_" for c in name).strip(".")
+    return cleaned or "run"
+
+
+def _summary_row(result: Any, directory: str) -> dict:
+    est = result.estimate
+    row: dict[str, Any] = {
+        "run": result.name,
+        "directory": directory,
+        "speed_kmh": result.speed_kmh,
+        "method": est.method,
+    }
+    for track in ("left", "right"):
+        stats = est.roughness.get(track)
+        row[f"{track}_rms_mm"] = stats.rms_m * 1e3
+        row[f"{track}_C_1e-8_m3"] = stats.C_m3 * 1e8
+        row[f"{track}_W"] = stats.W
+        row[f"{track}_iso_class"] = stats.iso_class
+        metrics = (result.validation or {}).get(track) or {}
+        rmse = metrics.get("rmse_m")
+        row[f"{track}_rmse_mm"] = float(rmse) * 1e3 if rmse is not None else float("nan")
+        row[f"{track}_ef_percent"] = metrics.get("ef_percent", float("nan"))
+    return row
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    try:
+        from effprof import demo
+    except ModuleNotFoundError as exc:
+        if exc.name not in ("effprof.demo", "effprof"):
+            raise
+        print(
+            f"{PROG}: error: the demo is not available in this installation (the module "
+            "effprof.demo is missing)",
+            file=sys.stderr,
+        )
+        return 1
+    result = demo.run_demo(Path(args.out), quick=args.quick, progress=not args.quiet)
+    if args.json:
+        _emit_json({"out": args.out, "result": result})
+    elif isinstance(result, str):
+        _say(args, result)
+    else:
+        _say(args, f"demo written to {args.out}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------ main
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``effprof`` command; returns the exit code (0 ok, 1 data error, 2 usage)."""
+    from effprof.io import RunError, RunWarning
+
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, usage errors
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
+    if not getattr(args, "command", None):
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        with warnings.catch_warnings():
+            # run warnings reach the user through the summary's warning list
+            warnings.simplefilter("ignore", RunWarning)
+            return int(args.handler(args))
+    except _Usage as exc:
+        parser_for = _subparser(parser, args.command)
+        parser_for.print_usage(sys.stderr)
+        print(f"{PROG} {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except _PipelineMissing:
+        print(
+            f"{PROG}: error: the estimation pipeline (effprof.pipeline) is not available in "
+            "this installation",
+            file=sys.stderr,
+        )
+        return 1
+    except (RunError, ValueError) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 1
+    except ImportError as exc:  # e.g. PlotsUnavailable from --figure, a missing format extra
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _subparser(parser: argparse.ArgumentParser, name: str) -> argparse.ArgumentParser:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return action.choices.get(name, parser)
+    return parser
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
