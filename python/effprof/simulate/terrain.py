@@ -83,10 +83,9 @@ class TerrainSpec:
         for value in (w_left, w_right):
             if not (math.isfinite(value) and 0.5 <= value <= 4.0):
                 raise ValueError(f"W (waviness) must lie in 0.5..4, got {value}")
-        if not (math.isfinite(self.n_low_cpm) and self.n_low_cpm > 0):
-            raise ValueError(
-                f"n_low_cpm must be a positive frequency in cycles/m, got {self.n_low_cpm}"
-            )
+        for value in _pair(self.n_low_cpm, "n_low_cpm"):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"n_low_cpm must be a positive frequency in cycles/m, got {value}")
         if not (math.isfinite(self.excess_kurtosis) and -1.6 <= self.excess_kurtosis <= 0.0):
             raise ValueError(
                 "excess_kurtosis must lie in -1.6..0 (0 = Gaussian, negative = sub-Gaussian), "
