@@ -113,12 +113,16 @@ def zero_phase(
 ) -> np.ndarray:
     """Apply ``sos`` forwards and backwards (zero phase) along the last axis.
 
-    The record is extended by odd reflection over ``pad_periods`` periods of ``lowest`` (the
-    lowest frequency the filter must pass undistorted), capped at the record length, so the
-    start-up transient falls in the padding rather than in the data.
+    The record is extended by odd reflection (value and slope continuous) over ``pad_periods``
+    periods of ``lowest`` (the lowest frequency the filter must pass undistorted), capped at the
+    record length, so the start-up transient falls in the padding rather than in the data.
+    Odd padding suits the low-frequency-dominated displacements filtered here; a strong
+    out-of-band component at the very last sample still leaks a short end transient.
     """
     arr = _as_signal(x, "x")
     padlen = _padlen(arr.shape[-1], fs, lowest, pad_periods)
+    if padlen < 1:
+        return signal.sosfiltfilt(sos, arr, axis=-1, padtype=None)
     return signal.sosfiltfilt(sos, arr, axis=-1, padtype="odd", padlen=padlen)
 
 
