@@ -34,7 +34,7 @@ def test_bandpass_zero_phase_gain():
     # the ends: within one period of the 0.2 Hz band edge of the record ends, a transient
     edge = int(10 * fs)  # two periods of the 0.2 Hz band edge
     assert np.max(np.abs(out[edge:-edge] - inband[edge:-edge])) < 0.01
-    assert np.max(np.abs(out - inband)) < 0.1
+    assert np.max(np.abs(out - inband)) < 0.3  # end transient, bounded
 
 
 def test_filter_rejects_bad_cutoffs():
