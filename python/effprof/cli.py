@@ -720,6 +720,9 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             {
                 "rows": rows,
                 "errors": {str(r.path): r.error for r in failed},
+                "warnings": {
+                    r.name: _estimate_warnings(r.estimate, r.run) for r in results if r.ok
+                },
                 "csv": args.csv if args.csv and rows else None,
                 "figures": figure_paths,
             }
@@ -732,7 +735,12 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             _say(args, f"wrote {args.csv}")
         if figure_paths:
             _say(args, "wrote " + ", ".join(str(p) for p in figure_paths))
-        messages = [w for r in results if r.ok for w in _estimate_warnings(r.estimate, r.run)]
+        ok = [r for r in results if r.ok]
+        messages = [
+            f"{r.name}: {w}" if len(ok) > 1 else w
+            for r in ok
+            for w in _estimate_warnings(r.estimate, r.run)
+        ]
         block = _warnings_block(messages)
         if block and not args.quiet:
             _say(args)
