@@ -441,3 +441,82 @@ def test_batch_writes_run_directories_and_summary(capsys, run_dir, tmp_path):
     assert (out_dir / "synthetic-5.4" / "profiles.csv").exists()
     summary = (out_dir / "summary.csv").read_text().splitlines()
     assert len(summary) == 3 and summary[0].startswith("run,directory,speed_kmh,method")
+
+
+@needs_pipeline
+def test_validate_figure_option(capsys, run_dir, tmp_path):
+    pytest.importorskip("matplotlib")
+    code, out, err = run_cli(
+        capsys,
+        "validate",
+        str(run_dir / "synthetic-3.6.toml"),
+        "--method",
+        "integrate",
+        "--figure",
+        str(tmp_path / "table1"),
+    )
+    assert code == 0, err
+    assert (tmp_path / "table1.png").stat().st_size > 5000
+    assert (tmp_path / "table1.svg").exists()
+
+
+# ------------------------------------------------------------------- batch helpers
+
+
+def test_validation_pairs_flat_and_nested():
+    from effprof.batch import validation_pairs
+
+    metrics = {"rmse_m": 0.004}
+    flat = {"left": metrics, "right": metrics, "truth": {"left": metrics, "right": metrics}}
+    pairs = sorted((a, t) for a, t, _ in validation_pairs(flat))
+    assert pairs == [
+        ("reference", "left"),
+        ("reference", "right"),
+        ("truth", "left"),
+        ("truth", "right"),
+    ]
+    assert list(validation_pairs({"truth_left": metrics})) == [("truth", "left", metrics)]
+    assert list(validation_pairs(None)) == []
+
+
+def test_table1_rows_and_format(tmp_path):
+    from types import SimpleNamespace
+
+    from effprof.batch import BatchResult, format_table1, table1_rows, write_rows_csv
+
+    def result(name, kmh, rmse):
+        run = SimpleNamespace(name=name, speed_mps=np.full(10, kmh / 3.6))
+        metrics = {
+            "rmse_m": rmse,
+            "ef_percent": 6.1,
+            "ef_excluded": 3,
+            "nrmse": 0.2,
+            "correlation": 0.95,
+            "energy_ratio": 0.2,
+            "lag_m": 0.04,
+        }
+        return BatchResult(
+            path=Path(f"{name}.toml"),
+            run=run,
+            estimate=object(),
+            validation={"left": metrics, "right": dict(metrics, rmse_m=2 * rmse)},
+        )
+
+    failed = BatchResult(path=Path("bad.toml"), error="broken")
+    rows = table1_rows([result("fast", 5.41, 0.005), failed, result("slow", 2.56, 0.0037)])
+    assert [(r["run"], r["track"]) for r in rows] == [
+        ("slow", "left"),
+        ("slow", "right"),
+        ("fast", "left"),
+        ("fast", "right"),
+    ]
+    assert rows[0]["rmse_mm"] == pytest.approx(3.7) and rows[1]["rmse_mm"] == pytest.approx(7.4)
+    assert rows[0]["speed_kmh"] == pytest.approx(2.56)
+    text = format_table1(rows)
+    lines = text.splitlines()
+    assert lines[0].split()[:5] == ["run", "speed", "km/h", "track", "RMSE"]
+    assert "3.70" in lines[2] and "2.56" in lines[2] and "6.1" in lines[2]
+    path = write_rows_csv(rows, tmp_path / "t.csv")
+    content = path.read_text().splitlines()
+    assert len(content) == 5 and content[1].startswith("slow,2.56")
+    assert (path.stat().st_mode & 0o777) != 0o600  # not left with mkstemp's private mode

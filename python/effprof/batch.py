@@ -274,6 +274,10 @@ def write_rows_csv(
             writer.writeheader()
             for row in rows:
                 writer.writerow({k: _csv_value(row.get(k)) for k in columns})
+        # mkstemp creates 0600 files; give the table the permissions of an ordinary new file
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp_name, 0o666 & ~umask)
         os.replace(tmp_name, path)
     except BaseException:
         Path(tmp_name).unlink(missing_ok=True)

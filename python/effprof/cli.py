@@ -914,6 +914,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ImportError as exc:  # e.g. PlotsUnavailable from --figure, a missing format extra
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 1
+    except BrokenPipeError:
+        # the reader went away (e.g. `effprof ... | head`): stop quietly
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):  # stdout without a file descriptor (captured)
+            pass
+        return 1
     except OSError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 1
