@@ -56,8 +56,8 @@ def test_double_integration_with_bias_no_drift():
     t = np.arange(int(120 * fs)) / fs
     f1, f2 = 0.5, 1.7
     disp = 0.01 * np.sin(2 * np.pi * f1 * t + 0.3) + 0.004 * np.sin(2 * np.pi * f2 * t)
-    acc = -(2 * np.pi * f1) ** 2 * 0.01 * np.sin(2 * np.pi * f1 * t + 0.3)
-    acc += -(2 * np.pi * f2) ** 2 * 0.004 * np.sin(2 * np.pi * f2 * t)
+    acc = -((2 * np.pi * f1) ** 2) * 0.01 * np.sin(2 * np.pi * f1 * t + 0.3)
+    acc += -((2 * np.pi * f2) ** 2) * 0.004 * np.sin(2 * np.pi * f2 * t)
     acc += 0.05  # constant accelerometer bias (m/s²)
     est = preprocess.accel_to_displacement(acc, fs, (0.2, 5.0))
     err = est - disp

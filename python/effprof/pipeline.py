@@ -1,0 +1,552 @@
+"""The stages chained once: Run -> displacements -> checks -> separation -> profiles -> statistics.
+
+The CLI, demo, batch and benchmarks call :func:`estimate` and :func:`validate` rather than
+re-chaining the stages. Everything is SI inside (m, s, m/s); the report shows mm/km/h only as
+extra display fields.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+
+from effprof import checks as checks_mod
+from effprof import metrics, preprocess, psd
+from effprof import profile as profile_mod
+
+#: provisional default estimation method (see the accuracy benchmark; one place to change it)
+DEFAULT_METHOD = "subspace"
+INVERSE_FILTERS = ("none", "vehicle", "data")
+DEFLATIONS = ("orthogonalization", "regression")
+#: covariance condition number above which the separation is reduced to the numerical rank
+SINGULAR_CONDITION = 1e10
+
+
+def _band(value: Any, name: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a pair (low, high) in cycles/m, got {value!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+        raise ValueError(f"{name} must satisfy 0 < low < high (cycles/m), got {value!r}")
+    return lo, hi
+
+
+@dataclass
+class EstimateConfig:
+    """All parameters of :func:`estimate`, with defaults (echoed in the report).
+
+    Spatial frequencies are in cycles/m, distances in metres.
+    """
+
+    method: str = DEFAULT_METHOD
+    inverse_filter: str = "none"
+    band_cpm: tuple[float, float] = (0.05, 2.0)
+    dx_m: float = 0.02
+    # integration / filtering
+    detrend_order: int = 3
+    filter_order: int = 4
+    pad_periods: float = preprocess.DEFAULT_PAD_PERIODS
+    antialias_fraction: float = preprocess.DEFAULT_ANTIALIAS_FRACTION
+    # ICA
+    n_sources: int | None = None
+    kurtsign: Any = None
+    tol: float = 1e-3
+    max_iter: int = 1000
+    deflation: str = "orthogonalization"
+    # profiles
+    kinematic_threshold: float = profile_mod.DEFAULT_KINEMATIC_THRESHOLD
+    inverse_max_gain: float = profile_mod.DEFAULT_MAX_INVERSE_GAIN
+    # statistics
+    psd_band_cpm: tuple[float, float] = psd.DEFAULT_BAND_CPM
+    psd_min_segments: int = psd.DEFAULT_MIN_SEGMENTS
+    psd_bins_per_decade: int = psd.DEFAULT_BINS_PER_DECADE
+    gaussian_se: float = checks_mod.DEFAULT_GAUSSIAN_SE
+    # validation
+    ef_threshold_rel: float = metrics.DEFAULT_EF_THRESHOLD_REL
+    ef_threshold_m: float | None = None
+    max_lag_m: float = metrics.DEFAULT_MAX_LAG_M
+
+    def __post_init__(self) -> None:
+        if self.method not in profile_mod.METHODS:
+            raise ValueError(
+                f"method must be one of {', '.join(profile_mod.METHODS)}, got {self.method!r}"
+            )
+        if self.inverse_filter not in INVERSE_FILTERS:
+            raise ValueError(
+                f"inverse_filter must be one of {', '.join(INVERSE_FILTERS)}, "
+                f"got {self.inverse_filter!r}"
+            )
+        if self.deflation not in DEFLATIONS:
+            raise ValueError(f"deflation must be one of {DEFLATIONS}, got {self.deflation!r}")
+        self.band_cpm = _band(self.band_cpm, "band_cpm")
+        self.psd_band_cpm = _band(self.psd_band_cpm, "psd_band_cpm")
+        for name in ("dx_m", "pad_periods", "antialias_fraction", "inverse_max_gain"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise ValueError(f"{name} must be a positive number, got {value!r}")
+        for name, lo in (
+            ("detrend_order", 0),
+            ("filter_order", 1),
+            ("max_iter", 1),
+            ("psd_min_segments", 1),
+            ("psd_bins_per_decade", 1),
+        ):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
+                raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
+        if self.n_sources is not None and (
+            isinstance(self.n_sources, bool)
+            or not isinstance(self.n_sources, (int, np.integer))
+            or self.n_sources < 2
+        ):
+            raise ValueError(f"n_sources must be None or an integer >= 2, got {self.n_sources!r}")
+        if not 0 < self.antialias_fraction <= 1:
+            raise ValueError(f"antialias_fraction must be in (0, 1], got {self.antialias_fraction}")
+        for name in ("kinematic_threshold", "gaussian_se", "ef_threshold_rel", "max_lag_m"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be a non-negative number, got {value!r}")
+        if self.ef_threshold_m is not None and not float(self.ef_threshold_m) >= 0:
+            raise ValueError(f"ef_threshold_m must be None or >= 0, got {self.ef_threshold_m!r}")
+        if not isinstance(self.tol, (int, float)) or not math.isfinite(self.tol):
+            raise ValueError(f"tol must be a finite number, got {self.tol!r}")
+        if self.band_cpm[1] >= 0.5 / self.dx_m:
+            raise ValueError(
+                f"band upper edge {self.band_cpm[1]:g} cycles/m must lie below the grid's Nyquist "
+                f"wavenumber {0.5 / self.dx_m:g} cycles/m (dx_m = {self.dx_m:g}); use a smaller "
+                "dx_m"
+            )
+
+    def to_dict(self) -> dict:
+        """Plain dict of every parameter (tuples as lists)."""
+        out = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, tuple):
+                value = list(value)
+            elif isinstance(value, np.ndarray):
+                value = value.tolist()
+            out[f.name] = value
+        return out
+
+    @classmethod
+    def from_dict(cls, values: dict) -> EstimateConfig:
+        """Build from a dict (unknown keys are an error naming the key)."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown estimate parameter(s) {unknown}; known: {sorted(known)}")
+        return cls(**values)
+
+
+@dataclass
+class Estimate:
+    """Result of :func:`estimate` (see the domain contract)."""
+
+    run_name: str
+    method: str
+    config: EstimateConfig
+    distance_m: np.ndarray
+    left_m: np.ndarray
+    right_m: np.ndarray
+    reference: dict[str, np.ndarray] | None
+    truth: dict[str, np.ndarray] | None
+    displacements: np.ndarray
+    channel_names: list[str]
+    separation: dict | None
+    checks: checks_mod.CheckReport
+    roughness: dict[str, psd.Roughness]
+    validation: dict[str, dict] | None
+    report: dict = field(default_factory=dict)
+    run: Any = None  # the io.Run this came from (not serialised)
+
+    @property
+    def dx_m(self) -> float:
+        return self.config.dx_m
+
+
+class _Progress:
+    """Adapter for a callable(stage) or a tqdm-like object (set_description/update)."""
+
+    def __init__(self, progress: Any) -> None:
+        self._p = progress
+
+    def __call__(self, stage: str) -> None:
+        p = self._p
+        if p is None:
+            return
+        if hasattr(p, "update"):
+            if hasattr(p, "set_description"):
+                p.set_description(stage)
+            p.update(1)
+        elif callable(p):
+            p(stage)
+
+
+STAGES = ("integrate", "resample", "band-pass", "checks", "separate", "profiles", "statistics")
+
+
+def _check_run(run: Any) -> list[str]:
+    for attr in ("fs_hz", "time_s", "accel", "speed_mps"):
+        if not hasattr(run, attr):
+            raise TypeError(f"estimate() needs an effprof.io.Run, got {type(run).__name__}")
+    accel = run.accel
+    for role in ("left", "right"):
+        if role not in accel:
+            raise ValueError(
+                f"the run has no {role!r} acceleration channel; map one in [channels] {role} = ..."
+            )
+    unknown = sorted(set(accel) - {"left", "right", "noise"})
+    if unknown:
+        raise ValueError(f"unknown channel role(s) {unknown}; roles are left, right, noise")
+    names = [r for r in ("left", "right", "noise") if r in accel]
+    t = np.asarray(run.time_s)
+    for r in names:
+        a = np.asarray(accel[r])
+        if a.shape != t.shape:
+            raise ValueError(f"channel {r!r} has shape {a.shape}, time has {t.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"channel {r!r} contains NaN or inf")
+    if np.asarray(run.speed_mps).shape != t.shape:
+        raise ValueError("speed_mps must have one value per sample")
+    return names
+
+
+def _profiles_on_grid(
+    profiles: dict[str, np.ndarray] | None, x: np.ndarray, cfg: EstimateConfig, what: str
+) -> dict[str, np.ndarray] | None:
+    """Measured/true profiles (heights per time sample) onto the grid, band-limited like y."""
+    if not profiles:
+        return None
+    roles = [r for r in ("left", "right") if r in profiles]
+    if not roles:
+        return None
+    stack = np.vstack([np.asarray(profiles[r], dtype=float) for r in roles])
+    if stack.shape[1] != x.size:
+        raise ValueError(f"{what} profiles must have one value per sample ({x.size})")
+    if not np.all(np.isfinite(stack)):
+        raise ValueError(f"{what} profiles contain NaN or inf")
+    stack = preprocess.detrend(stack, cfg.detrend_order)
+    _, on_grid, _ = preprocess.resample_to_distance(
+        stack, x, cfg.dx_m, antialias_fraction=cfg.antialias_fraction, filter_order=cfg.filter_order
+    )
+    on_grid = preprocess.bandpass(
+        on_grid, 1.0 / cfg.dx_m, cfg.band_cpm, cfg.filter_order, cfg.pad_periods
+    )
+    return {r: on_grid[i] for i, r in enumerate(roles)}
+
+
+def _roughness(y: np.ndarray, cfg: EstimateConfig) -> psd.Roughness:
+    return psd.roughness(
+        y,
+        cfg.dx_m,
+        cfg.psd_band_cpm,
+        rms_band_cpm=cfg.band_cpm,
+        min_segments=cfg.psd_min_segments,
+        bins_per_decade=cfg.psd_bins_per_decade,
+        filter_order=cfg.filter_order,
+    )
+
+
+def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = None) -> Estimate:
+    """Estimate the left/right effective profiles of a run and their statistics.
+
+    ``progress``: None (quiet), a callable receiving each stage name, or a tqdm-like object
+    (``set_description`` / ``update``). Validation against the run's reference/truth is done
+    automatically when present (see :func:`validate`).
+    """
+    cfg = EstimateConfig() if config is None else config
+    if not isinstance(cfg, EstimateConfig):
+        raise TypeError(f"config must be an EstimateConfig, got {type(cfg).__name__}")
+    step = _Progress(progress)
+    names = _check_run(run)
+    warnings: list[str] = list(getattr(run, "meta", {}).get("warnings", []) or [])
+    fs = float(run.fs_hz)
+    speed = np.asarray(run.speed_mps, dtype=float)
+
+    step("integrate")
+    accel = np.vstack([np.asarray(run.accel[r], dtype=float) for r in names])
+    disp_t = preprocess.integrate_twice(accel, fs, cfg.detrend_order)
+
+    step("resample")
+    x = preprocess.distance_from_speed(np.asarray(run.time_s, dtype=float), speed)
+    grid, disp, rs_info = preprocess.resample_to_distance(
+        disp_t,
+        x,
+        cfg.dx_m,
+        antialias_fraction=cfg.antialias_fraction,
+        filter_order=cfg.filter_order,
+    )
+    if rs_info.dropped_stationary_samples:
+        warnings.append(
+            f"{rs_info.dropped_stationary_samples} samples without forward motion were dropped"
+        )
+    if rs_info.native_dx_m > cfg.dx_m:
+        warnings.append(
+            f"the samples are {rs_info.native_dx_m:.3g} m apart, coarser than dx_m = "
+            f"{cfg.dx_m:g} m: the grid interpolates between samples"
+        )
+
+    step("band-pass")
+    fs_space = 1.0 / cfg.dx_m
+    if grid.size < 32:
+        raise ValueError(f"the distance grid has only {grid.size} points; record too short")
+    longest = 1.0 / cfg.band_cpm[0]
+    if grid[-1] < 2 * longest:
+        warnings.append(
+            f"the record ({grid[-1]:.1f} m) is shorter than two of the longest wavelengths in "
+            f"band ({longest:.0f} m): the lowest band is poorly resolved"
+        )
+    disp = preprocess.bandpass(disp, fs_space, cfg.band_cpm, cfg.filter_order, cfg.pad_periods)
+    reference = _profiles_on_grid(getattr(run, "reference", None), x, cfg, "reference")
+    truth = _profiles_on_grid(getattr(run, "truth", None), x, cfg, "truth")
+    n_grid = grid.size
+    for d in (reference, truth):
+        if d:
+            for r in d:
+                d[r] = d[r][:n_grid]
+
+    step("checks")
+    report_checks = checks_mod.check_assumptions(
+        disp, names, cfg.n_sources, gaussian_se=cfg.gaussian_se
+    )
+    warnings.extend(report_checks.warnings)
+
+    step("separate")
+    separation = None
+    if cfg.method != "integrate":
+        n_sources = cfg.n_sources
+        if n_sources is not None and n_sources > len(names):
+            raise ValueError(
+                f"n_sources = {n_sources} exceeds the {len(names)} channels: ICA needs at least "
+                "as many channels as sources"
+            )
+        if report_checks.condition_number > SINGULAR_CONDITION and n_sources is None:
+            n_sources = max(2, report_checks.numerical_rank)
+            if n_sources < len(names):
+                warnings.append(
+                    "covariance numerically singular (condition "
+                    f"{report_checks.condition_number:.3g}): separating {n_sources} sources "
+                    f"from {len(names)} channels"
+                )
+        dup = [
+            (names[i], names[j])
+            for i in range(len(names))
+            for j in range(i + 1, len(names))
+            if abs(report_checks.correlation[i, j]) > 1 - 1e-10
+        ]
+        if dup:
+            raise ValueError(
+                f"channels {dup[0][0]!r} and {dup[0][1]!r} are duplicates (correlation 1): map "
+                "distinct sensors to the roles or drop one"
+            )
+        from effprof.ica import robustica
+
+        result = robustica(
+            disp,
+            n_sources=n_sources,
+            kurtsign=cfg.kurtsign,
+            tol=cfg.tol,
+            max_iter=cfg.max_iter,
+            deflation=cfg.deflation,
+        )
+        separation = {
+            "sources": np.asarray(result.sources, dtype=float),
+            "mixing": np.asarray(result.mixing, dtype=float),
+            "n_iter": np.asarray(result.n_iter).tolist(),
+            "converged": np.asarray(result.converged).tolist(),
+            "source_kurtosis": np.asarray(result.kurtosis, dtype=float).tolist(),
+        }
+        if not all(separation["converged"]):
+            warnings.append(
+                f"RobustICA did not converge for every source within max_iter = {cfg.max_iter}"
+            )
+
+    step("profiles")
+    if cfg.method == "integrate":
+        left, right, info = profile_mod.profiles_from_integration(disp, names)
+    elif cfg.method == "sources":
+        left, right, info = profile_mod.profiles_from_sources(
+            disp, names, separation["mixing"], separation["sources"]
+        )
+    else:
+        left, right, info = profile_mod.profiles_from_subspace(
+            disp,
+            names,
+            separation["mixing"],
+            separation["sources"],
+            kinematic_threshold=cfg.kinematic_threshold,
+        )
+    if separation is not None:
+        separation["roles"] = info["roles"]
+        separation["reasons"] = info["reasons"]
+        for key in ("kinematic_residuals", "energy_share", "assignment"):
+            if key in info:
+                separation[key] = info[key]
+    inverse_info: dict = {"kind": cfg.inverse_filter}
+    if cfg.inverse_filter != "none":
+        if cfg.inverse_filter == "vehicle":
+            modes = profile_mod.vehicle_modes(dict(getattr(run, "vehicle", {}) or {}))
+        else:
+            modes, mode_warnings = profile_mod.identify_modes(
+                np.asarray(run.accel["left"], dtype=float),
+                np.asarray(run.accel["right"], dtype=float),
+                fs,
+            )
+            warnings.extend(mode_warnings)
+        v_mean = float(np.mean(speed))
+        left, right = profile_mod.inverse_filter(
+            left, right, cfg.dx_m, v_mean, modes, max_gain=cfg.inverse_max_gain
+        )
+        inverse_info.update(
+            {
+                "modes": [m.to_dict() for m in modes],
+                "speed_mps": v_mean,
+                "max_gain": cfg.inverse_max_gain,
+                "note": "1-DOF transmissibilities of bounce (L+R)/2 and roll (L-R)/2 inverted at "
+                "the mean speed with Tikhonov regularisation",
+            }
+        )
+        if np.ptp(speed) > 0.2 * v_mean:
+            warnings.append(
+                "speed varies by more than 20 %: the inverse filter used the mean speed"
+            )
+
+    step("statistics")
+    rough: dict[str, psd.Roughness] = {
+        "left": _roughness(left, cfg),
+        "right": _roughness(right, cfg),
+    }
+    for prefix, d in (("reference", reference), ("truth", truth)):
+        if d:
+            for r, y in d.items():
+                rough[f"{prefix}_{r}"] = _roughness(y, cfg)
+    for key, r in rough.items():
+        warnings.extend(f"roughness {key}: {w}" for w in r.warnings)
+
+    est = Estimate(
+        run_name=str(getattr(run, "name", "run")),
+        method=cfg.method,
+        config=cfg,
+        distance_m=grid,
+        left_m=left,
+        right_m=right,
+        reference=reference,
+        truth=truth,
+        displacements=disp,
+        channel_names=names,
+        separation=separation,
+        checks=report_checks,
+        roughness=rough,
+        validation=None,
+        run=run,
+    )
+    preprocessing = {
+        "integration": "cumulative trapezoidal x2 after removing the mean acceleration, then "
+        f"polynomial detrend of order {cfg.detrend_order}; zero-phase Butterworth band-pass of "
+        f"order {cfg.filter_order} on the distance grid",
+        "detrend_order": cfg.detrend_order,
+        "filter_order": cfg.filter_order,
+        "pad_periods": cfg.pad_periods,
+        **preprocess.band_hz_from_cpm(cfg.band_cpm, speed),
+        "resampling": rs_info.to_dict(),
+        "inverse_filter": inverse_info,
+    }
+    est.report = _build_report(est, run, preprocessing, warnings)
+    if reference or truth:
+        validate(est)
+    return est
+
+
+def _speed_summary(speed: np.ndarray) -> dict:
+    return {
+        "mean_mps": float(np.mean(speed)),
+        "min_mps": float(np.min(speed)),
+        "max_mps": float(np.max(speed)),
+        "mean_kmh": float(np.mean(speed)) * 3.6,
+    }
+
+
+def _build_report(est: Estimate, run: Any, preprocessing: dict, warnings: list[str]) -> dict:
+    from effprof import __version__
+
+    meta = dict(getattr(run, "meta", {}) or {})
+    sep = None
+    if est.separation is not None:
+        sep = {k: v for k, v in est.separation.items() if k != "sources"}
+        sep["mixing"] = np.asarray(sep["mixing"]).tolist()
+    return {
+        "effprof_version": __version__,
+        "run": {
+            "name": est.run_name,
+            "file": meta.get("file"),
+            "format": meta.get("format"),
+            "channels": meta.get("channels", {r: r for r in est.channel_names}),
+            "units": meta.get("units"),
+            "fs_hz": float(run.fs_hz),
+            "n_samples": int(np.asarray(run.time_s).size),
+            "speed": _speed_summary(np.asarray(run.speed_mps, dtype=float)),
+            "duration_s": float(np.asarray(run.time_s).size / float(run.fs_hz)),
+            "distance_m": float(est.distance_m[-1]),
+            "simulation": meta.get("simulation"),
+        },
+        "method": est.method,
+        "parameters": est.config.to_dict(),
+        "preprocessing": preprocessing,
+        "separation": sep,
+        "checks": est.checks.to_dict(),
+        "roughness": {k: r.to_dict(include_spectrum=False) for k, r in est.roughness.items()},
+        "validation": None,
+        "figures": None,
+        "warnings": list(dict.fromkeys(warnings)),
+    }
+
+
+def validate(
+    est: Estimate,
+    *,
+    max_lag_m: float | None = None,
+    ef_threshold_rel: float | None = None,
+    ef_threshold_m: float | None = None,
+) -> dict:
+    """Error measures of the estimate vs the profiler reference (keys "left"/"right") and vs the
+    simulator's truth (under "truth"), on the same grid and band; stored in the estimate.
+
+    Raises ValueError when the run has neither reference nor truth profiles.
+    """
+    cfg = est.config
+    max_lag_m = cfg.max_lag_m if max_lag_m is None else max_lag_m
+    ef_rel = cfg.ef_threshold_rel if ef_threshold_rel is None else ef_threshold_rel
+    ef_abs = cfg.ef_threshold_m if ef_threshold_m is None else ef_threshold_m
+    if not est.reference and not est.truth:
+        raise ValueError(
+            "nothing to validate against: the run has no [reference] (profiler) profiles"
+        )
+    estimates = {"left": est.left_m, "right": est.right_m}
+
+    def _vs(target: dict[str, np.ndarray]) -> dict:
+        return {
+            r: metrics.compare(
+                estimates[r],
+                target[r],
+                cfg.dx_m,
+                max_lag_m=max_lag_m,
+                ef_threshold_m=ef_abs,
+                ef_threshold_rel=ef_rel,
+            )
+            for r in ("left", "right")
+            if r in target
+        }
+
+    out: dict = {}
+    if est.reference:
+        out.update(_vs(est.reference))
+    if est.truth:
+        out["truth"] = _vs(est.truth)
+    est.validation = out
+    est.report["validation"] = out
+    return out

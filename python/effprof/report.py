@@ -1,0 +1,186 @@
+"""Writing an Estimate to an output directory (profiles CSV/NPZ, report JSON, figures), atomically.
+
+The directory is built under a temporary sibling name and renamed into place only when complete;
+an existing output directory is replaced only after the new one is finished, so a failure
+mid-write leaves the previous output untouched.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def to_jsonable(value: Any) -> Any:
+    """Convert numpy scalars/arrays, tuples and Paths to JSON types; NaN/inf -> None."""
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return to_jsonable(value.tolist())
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.floating, float)):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    if isinstance(value, (np.complexfloating, complex)):
+        return {"re": to_jsonable(value.real), "im": to_jsonable(value.imag)}
+    if isinstance(value, Path):
+        return str(value)
+    if value is None or isinstance(value, (str, int)):
+        return value
+    if hasattr(value, "to_dict"):
+        return to_jsonable(value.to_dict())
+    return str(value)
+
+
+def _write_profiles_csv(path: Path, est: Any) -> None:
+    cols = [("distance_m", est.distance_m), ("left_m", est.left_m), ("right_m", est.right_m)]
+    data = np.column_stack([c for _, c in cols])
+    header = ",".join(name for name, _ in cols)
+    np.savetxt(path, data, delimiter=",", header=header, comments="", fmt="%.9g")
+
+
+def _write_profiles_npz(path: Path, est: Any) -> None:
+    arrays = {
+        "distance_m": est.distance_m,
+        "left_m": est.left_m,
+        "right_m": est.right_m,
+        "displacements": est.displacements,
+        "channel_names": np.array(est.channel_names),
+    }
+    for prefix, d in (("reference", est.reference), ("truth", est.truth)):
+        for role, y in (d or {}).items():
+            arrays[f"{prefix}_{role}_m"] = y
+    if est.separation is not None:
+        arrays["sources"] = est.separation["sources"]
+        arrays["mixing"] = est.separation["mixing"]
+    for key, r in est.roughness.items():
+        arrays[f"psd_{key}_n_cpm"] = r.n_cpm
+        arrays[f"psd_{key}_m3"] = r.psd_m3
+    np.savez(path, **arrays)
+
+
+def write_outputs(
+    estimate: Any,
+    out_dir: str | os.PathLike,
+    *,
+    figures: bool = True,
+    formats: tuple[str, ...] = ("png", "svg"),
+) -> dict:
+    """Write OUT/profiles.csv, OUT/profiles.npz, OUT/report.json and OUT/figures/*.
+
+    Returns the report dict that was written (with the ``figures`` entry filled in: a list of
+    paths relative to OUT, or ``{"skipped": reason}``). Raises ValueError when ``out_dir`` exists
+    and is not a directory.
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output path {out} exists and is not a directory; choose another -o")
+    parent = out.parent if str(out.parent) else Path(".")
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
+    try:
+        _write_profiles_csv(tmp / "profiles.csv", estimate)
+        _write_profiles_npz(tmp / "profiles.npz", estimate)
+        report = dict(estimate.report)
+        if figures:
+            report["figures"] = _write_figures(estimate, tmp / "figures", tuple(formats), tmp)
+        else:
+            report["figures"] = {"skipped": "figures not requested"}
+        with open(tmp / "report.json", "w", encoding="utf-8") as fh:
+            json.dump(to_jsonable(report), fh, indent=2, allow_nan=False)
+            fh.write("\n")
+        _replace_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    estimate.report["figures"] = report["figures"]
+    return report
+
+
+def _write_figures(estimate: Any, fig_dir: Path, formats: tuple[str, ...], root: Path) -> Any:
+    try:
+        from effprof.plots import write_figures
+    except ImportError as exc:
+        return {"skipped": f"effprof.plots unavailable: {exc}"}
+    fig_dir.mkdir()
+    try:
+        paths = write_figures(estimate, fig_dir, formats=formats)
+    except ImportError as exc:  # PlotsUnavailable subclasses ImportError
+        shutil.rmtree(fig_dir, ignore_errors=True)
+        return {"skipped": str(exc)}
+    return [str(Path(p).resolve().relative_to(root.resolve())) for p in paths]
+
+
+def _replace_dir(new: Path, target: Path) -> None:
+    """Move the finished directory ``new`` to ``target``, replacing an old one last."""
+    if not target.exists():
+        os.replace(new, target)
+        return
+    backup = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
+    backup.rmdir()
+    os.replace(target, backup)
+    try:
+        os.replace(new, target)
+    except BaseException:
+        os.replace(backup, target)  # put the old output back
+        raise
+    shutil.rmtree(backup, ignore_errors=True)
+
+
+def format_summary(estimate: Any) -> str:
+    """A printed summary: method, roughness table, validation (when present), warnings."""
+    lines = [f"run {estimate.run_name}: method {estimate.method}"]
+    lines.append(
+        f"{'profile':<16} {'RMS mm':>8} {'C 1e-8 m3':>10} {'W':>6} {'R2':>6} "
+        f"{'Gd(n0) 1e-6 m3':>15} {'ISO':>4} {'ISO free W':>10}"
+    )
+    for key, r in estimate.roughness.items():
+        lines.append(
+            f"{key:<16} {r.rms_m * 1e3:>8.2f} {r.C_m3 * 1e8:>10.1f} {r.W:>6.2f} {r.r2:>6.3f} "
+            f"{r.Gd_n0_m3 * 1e6:>15.1f} {r.iso_class:>4} {r.iso_class_free_w:>10}"
+        )
+    band = estimate.config.psd_band_cpm
+    lines.append(f"(fit band {band[0]:g}-{band[1]:g} cycles/m; RMS in the analysis band)")
+    val = estimate.validation or {}
+    rows = [(k, v) for k, v in val.items() if k in ("left", "right")]
+    rows += [(f"truth {k}", v) for k, v in (val.get("truth") or {}).items()]
+    if rows:
+        lines.append(
+            f"{'vs':<12} {'RMSE mm':>8} {'E_f %':>8} {'excl.':>6} {'nRMSE':>6} {'corr':>6} "
+            f"{'lag m':>6}"
+        )
+        for k, v in rows:
+            lines.append(
+                f"{k:<12} {v['rmse_m'] * 1e3:>8.2f} {v['ef_percent']:>8.2f} "
+                f"{v['ef_excluded']:>6d} {v['nrmse']:>6.3f} {v['correlation']:>6.3f} "
+                f"{v['lag_m']:>6.2f}"
+            )
+    for w in estimate.report.get("warnings", []):
+        lines.append(f"warning: {w}")
+    return "\n".join(lines)
+
+
+def roughness_comparison(estimate: Any) -> str:
+    """Original (profiler) vs effective comparison of RMS, C and W (paper's grass-field table)."""
+    lines = [f"{'track':<6} {'':<10} {'RMS mm':>8} {'C 1e-8 m3':>10} {'W':>6}"]
+    for track in ("left", "right"):
+        for label, key in (("original", f"reference_{track}"), ("effective", track)):
+            r = estimate.roughness.get(key)
+            if r is None:
+                continue
+            lines.append(
+                f"{track:<6} {label:<10} {r.rms_m * 1e3:>8.2f} {r.C_m3 * 1e8:>10.1f} {r.W:>6.2f}"
+            )
+    return "\n".join(lines)
