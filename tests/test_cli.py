@@ -520,3 +520,50 @@ def test_table1_rows_and_format(tmp_path):
     content = path.read_text().splitlines()
     assert len(content) == 5 and content[1].startswith("slow,2.56")
     assert (path.stat().st_mode & 0o777) != 0o600  # not left with mkstemp's private mode
+
+
+BAD_INPUTS = {
+    # name: (csv text, extra options, expected message fragment)
+    "unknown units": ("a,b\n1,2\n3,4\n", ["--units", "furlong/s2"], "unknown unit"),
+    "non-monotonic time": (
+        "t,a,b\n0,1,2\n0.1,1,2\n0.05,1,2\n",
+        ["--time-column", "t"],
+        "not strictly increasing",
+    ),
+    "non-uniform time": (
+        "t,a,b\n0,1,2\n0.1,1,2\n0.3,1,2\n0.4,1,2\n",
+        ["--time-column", "t"],
+        "not uniformly sampled",
+    ),
+    "non-numeric cell": ("a,b\n1,2\n3,x\n", [], "non-numeric"),
+    "ragged row": ("a,b\n1,2\n3\n", [], "cells"),
+    "empty file": ("", [], "empty"),
+    "missing column": ("a,c\n1,2\n3,4\n", [], "no column 'b'"),
+    "no speed": ("a,b\n1,2\n3,4\n", ["--no-speed"], "no speed"),
+    "zero speed": ("a,b\n1,2\n3,4\n", ["--speed-kmh", "0"], "positive"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_INPUTS))
+def test_bad_input_exits_1_with_message(capsys, tmp_path, case):
+    text, extra, fragment = BAD_INPUTS[case]
+    path = tmp_path / "run.csv"
+    path.write_text(text)
+    options = ["--left", "a", "--right", "b"]
+    if "--time-column" not in extra:
+        options += ["--fs", "100"]
+    if "--no-speed" in extra:
+        extra = []
+    elif "--speed-kmh" not in extra:
+        options += ["--speed-kmh", "3"]
+    code, out, err = run_cli(capsys, "check", str(path), *options, *extra)
+    assert code == 1, (out, err)
+    assert fragment in err and "Traceback" not in err
+
+
+def test_unknown_toml_key_exits_1(capsys, tmp_path):
+    (tmp_path / "run.csv").write_text("a,b\n1,2\n3,4\n")
+    toml = tmp_path / "run.toml"
+    toml.write_text('[run]\nfile = "run.csv"\nsample_rate = 100\n')
+    code, _, err = run_cli(capsys, "check", str(toml))
+    assert code == 1 and "unknown key 'sample_rate'" in err and "sample_rate_hz" in err

@@ -240,7 +240,7 @@ def _draw_psd(Figure: Any, estimate: Any) -> Any:
     if not any(track in roughness for track in _TRACKS):
         return None
     fig = Figure(figsize=(11, 5), layout="constrained")
-    axes = fig.subplots(1, 2, sharey=True)
+    axes = fig.subplots(1, 2)
     for ax, track in zip(axes, _TRACKS, strict=True):
         curves = [
             ("estimate", "effective (estimated)", roughness.get(track)),
@@ -271,7 +271,8 @@ def _draw_psd(Figure: Any, estimate: Any) -> Any:
                     f"R² = {stats.r2:.2f}; ISO {stats.iso_class}"
                 ),
             )
-            inside = (n >= band[0] / 2) & (n <= band[1] * 2)
+            # the view follows the fit band: outside it the estimate is band-limited away
+            inside = (n >= band[0]) & (n <= band[1])
             if inside.any():
                 lows.append(g[inside].min())
                 highs.append(g[inside].max())
@@ -279,8 +280,8 @@ def _draw_psd(Figure: Any, estimate: Any) -> Any:
             n_hi.append(n.max())
         if not lows:
             continue
-        y_lo, y_hi = min(lows) / 3, max(highs) * 3
-        x_lo, x_hi = max(min(n_lo), band[0] / 5), max(n_hi)
+        y_lo, y_hi = min(lows) / 10, max(highs) * 5
+        x_lo, x_hi = max(min(n_lo), band[0] / 2.5), min(max(n_hi), band[1] * 3)
         ax.set_xlim(x_lo, x_hi)
         ax.set_ylim(y_lo, y_hi)
         ax.axvspan(
@@ -293,10 +294,10 @@ def _draw_psd(Figure: Any, estimate: Any) -> Any:
         )
         _draw_iso_lines(ax, x_lo, x_hi, y_lo, y_hi)
         ax.set_xlabel("spatial frequency n [cycles/m]")
+        ax.set_ylabel("displacement PSD G(n) [m³]")
         ax.set_title(f"{track} wheel track", fontsize=10, loc="left")
         ax.grid(True, which="major", alpha=0.3)
         ax.legend(loc="lower left", fontsize=7.5, framealpha=0.9)
-    axes[0].set_ylabel("displacement PSD G(n) [m³]")
     fig.suptitle(_title(estimate, "PSD, power-law fit and ISO 8608 classes"), fontsize=11)
     return fig
 
