@@ -108,6 +108,11 @@ def test_lift_off_is_detected_and_clipped():
     assert nonlinear.contact_lost
     assert np.all(nonlinear.tyre_force_n >= 0)
     assert np.any(nonlinear.tyre_force_n[0] == 0)  # the wheel hangs in the air for a while
+    # before the hole both agree; the hybrid solver equals one nonlinear integration throughout
+    np.testing.assert_allclose(nonlinear.q[:, :199], linear.q[:, :199], atol=1e-12)
+    full = model.simulate_contact_loss(r, r_dot, FS, hybrid=False)
+    scale = np.abs(full.sensor_acceleration).max()
+    assert np.max(np.abs(nonlinear.sensor_acceleration - full.sensor_acceleration)) < 1e-3 * scale
 
 
 @pytest.mark.parametrize(

@@ -262,8 +262,9 @@ def _adjust_amplitudes(
     n_points = track.size
     y = track
     for _ in range(iterations):
-        ranks = np.argsort(np.argsort(y, kind="stable"), kind="stable")
-        y = target_sorted[ranks] * np.std(y)
+        remapped = np.empty_like(y)
+        remapped[np.argsort(y)] = target_sorted  # rank-order remap: one sort
+        y = remapped * np.std(y)
         spectrum = sp_fft.rfft(y)
         spectrum = target_amplitude * np.exp(1j * np.angle(spectrum))
         y = sp_fft.irfft(spectrum, n=n_points)

@@ -16,7 +16,8 @@ midpoint ``z + a θ`` is exactly the mean of the two front wheel centres.
 
 The linear model (tyres always in contact) is solved by exact discretisation with a
 first-order hold on the inputs and modal (diagonal) recursion via ``scipy.signal.lfilter``:
-no Python loop over samples. Tyre lift-off is handled by ``solve_ivp`` on the nonlinear model.
+no Python loop over samples. Tyre lift-off is handled by ``solve_ivp`` on the nonlinear model
+(only around the lift-off events; the linear solution is exact in between).
 """
 
 from __future__ import annotations
@@ -243,39 +244,62 @@ class TractorModel:
         gamma_ramp = e[:n, n + m :]
         return phi, gamma_hold - gamma_ramp, gamma_ramp
 
-    def simulate_linear(self, r: np.ndarray, r_dot: np.ndarray, fs_hz: float) -> VehicleResponse:
+    @staticmethod
+    def _propagate(
+        phi: np.ndarray, g0: np.ndarray, g1: np.ndarray, u: np.ndarray, x0: np.ndarray
+    ) -> np.ndarray:
+        """States (8, T) of x[k+1] = Φ x[k] + G0 u[k] + G1 u[k+1], x[0] = x0, in modal form."""
+        eigvals, vecs = np.linalg.eig(phi)
+        vecs_inv = np.linalg.inv(vecs)
+        # a real state is the sum over a conjugate pair: run one of each pair and double it
+        keep = [j for j, lam in enumerate(eigvals) if lam.imag > 0 or abs(lam.imag) < 1e-14]
+        weight = np.array([2.0 if eigvals[j].imag > 0 else 1.0 for j in keep])
+        forcing = vecs_inv[keep] @ (g0 @ u[:, :-1] + g1 @ u[:, 1:])  # modal forcing (m, T-1)
+        xi0 = vecs_inv[keep] @ x0
+        modal = np.empty((len(keep), u.shape[1]), dtype=complex)
+        for i, j in enumerate(keep):
+            lam = eigvals[j]
+            # ξ[k+1] = λ ξ[k] + f[k], ξ[0] = ξ0
+            modal[i, 0] = xi0[i]
+            modal[i, 1:], _ = signal.lfilter([1.0], [1.0, -lam], forcing[i], zi=[lam * xi0[i]])
+        return np.real((vecs[:, keep] * weight) @ modal)
+
+    def simulate_linear(
+        self, r: np.ndarray, r_dot: np.ndarray, fs_hz: float, *, x0: np.ndarray | None = None
+    ) -> VehicleResponse:
         """Response to tyre inputs r (4, T) [m] and ṙ (4, T) [m/s] sampled at ``fs_hz``.
 
-        Starts at the static equilibrium for the first input sample. Exact for inputs linear
+        Starts at state ``x0`` = [q, q̇] (default: the static equilibrium for the first input
+        sample). Exact for inputs linear
         between samples; each mode is a first-order complex recursion run by ``lfilter``.
         """
         r, r_dot = self._check_inputs(r, r_dot)
-        dt = 1.0 / float(fs_hz)
-        phi, g0, g1 = self._discretise(dt)
-        u = np.vstack([r, r_dot])  # (8, T)
-        eigvals, vecs = np.linalg.eig(phi)
-        vecs_inv = np.linalg.inv(vecs)
-        forcing = vecs_inv @ (g0 @ u[:, :-1] + g1 @ u[:, 1:])  # (8, T-1) modal forcing
-        x0 = np.concatenate([self.static_equilibrium(r[:, 0]), np.zeros(4)])
-        xi0 = vecs_inv @ x0
-        n_samples = r.shape[1]
-        modal = np.empty((eigvals.size, n_samples), dtype=complex)
-        for j, lam in enumerate(eigvals):
-            # ξ[k+1] = λ ξ[k] + f[k], ξ[0] = ξ0
-            zi = np.array([lam * xi0[j]])
-            modal[j, 0] = xi0[j]
-            modal[j, 1:], _ = signal.lfilter([1.0], [1.0, -lam], forcing[j], zi=zi)
-        states = np.real(vecs @ modal)
+        phi, g0, g1 = self._discretise(1.0 / float(fs_hz))
+        if x0 is None:
+            x0 = np.concatenate([self.static_equilibrium(r[:, 0]), np.zeros(4)])
+        states = self._propagate(phi, g0, g1, np.vstack([r, r_dot]), x0)
         return self._response(states[:4], states[4:], r, r_dot, method="linear")
 
     # ------------------------------------------------------------------ nonlinear solution
     def simulate_contact_loss(
-        self, r: np.ndarray, r_dot: np.ndarray, fs_hz: float, *, rtol: float = 1e-6
+        self,
+        r: np.ndarray,
+        r_dot: np.ndarray,
+        fs_hz: float,
+        *,
+        rtol: float = 1e-6,
+        hybrid: bool = True,
+        chunk_s: float = 0.5,
+        settle_s: float = 0.05,
     ) -> VehicleResponse:
         """Like :meth:`simulate_linear` but tyres cannot pull: force = max(0, static + k δ + c δ̇).
 
-        Uses ``solve_ivp`` (RK45) with inputs interpolated linearly between samples; slow (tens
-        of seconds for minutes of record) — used only when the linear model predicts lift-off.
+        The nonlinear model is integrated by ``solve_ivp`` (RK45, inputs linear between
+        samples). With ``hybrid`` (default) only the stretches around lift-off are integrated
+        that way: the exact linear solution runs until a tyre force would turn negative, the
+        nonlinear integration takes over from the sample before, in chunks of ``chunk_s``,
+        until all tyres have been in contact for ``settle_s``; then the linear solution
+        continues from that state. Where all tyres touch, both models are the same equations.
         """
         r, r_dot = self._check_inputs(r, r_dot)
         dt = 1.0 / float(fs_hz)
@@ -284,28 +308,67 @@ class TractorModel:
         static = self.params.static_wheel_loads_n
         jt = self.J.T
 
-        def tyre_force(x: np.ndarray, k_index: float) -> np.ndarray:
-            i = min(int(k_index), n_samples - 2)
-            frac = k_index - i
+        def rhs(time: float, x: np.ndarray) -> np.ndarray:
+            pos = min(max(time / dt, 0.0), n_samples - 1.0)
+            i = min(int(pos), n_samples - 2)
+            frac = pos - i
             ri = r[:, i] + frac * (r[:, i + 1] - r[:, i])
             rdi = r_dot[:, i] + frac * (r_dot[:, i + 1] - r_dot[:, i])
-            w = self.J @ x[:4]
-            w_dot = self.J @ x[4:]
-            return np.maximum(static + self.k * (ri - w) + self.c * (rdi - w_dot), 0.0)
-
-        def rhs(time: float, x: np.ndarray) -> np.ndarray:
-            force = tyre_force(x, time / dt)
+            spring = self.k * (ri - self.J @ x[:4]) + self.c * (rdi - self.J @ x[4:])
+            force = np.maximum(static + spring, 0.0)
             # gravity balances the static loads at the flat-ground equilibrium
-            acc = self.M_inv @ (jt @ (force - static))
-            return np.concatenate([x[4:], acc])
+            return np.concatenate([x[4:], self.M_inv @ (jt @ (force - static))])
+
+        def integrate_span(a: int, b: int, x_start: np.ndarray) -> np.ndarray:
+            sol = integrate.solve_ivp(
+                rhs,
+                (t[a], t[b]),
+                x_start,
+                t_eval=t[a : b + 1],
+                rtol=rtol,
+                atol=1e-9,
+                max_step=10 * dt,
+            )
+            if not sol.success:
+                raise RuntimeError(f"contact-loss integration failed: {sol.message}")
+            return sol.y
+
+        def forces(states: np.ndarray, a: int, b: int) -> np.ndarray:
+            q, qd = states[:4], states[4:]
+            return (
+                static[:, None]
+                + self.k[:, None] * (r[:, a:b] - self.J @ q)
+                + self.c[:, None] * (r_dot[:, a:b] - self.J @ qd)
+            )
 
         x0 = np.concatenate([self.static_equilibrium(r[:, 0]), np.zeros(4)])
-        sol = integrate.solve_ivp(
-            rhs, (0.0, t[-1]), x0, t_eval=t, rtol=rtol, atol=1e-9, max_step=10 * dt
-        )
-        if not sol.success:
-            raise RuntimeError(f"contact-loss integration failed: {sol.message}")
-        return self._response(sol.y[:4], sol.y[4:], r, r_dot, method="contact-loss")
+        if not hybrid:
+            states = integrate_span(0, n_samples - 1, x0)
+            return self._response(states[:4], states[4:], r, r_dot, method="contact-loss")
+
+        phi, g0, g1 = self._discretise(dt)
+        u = np.vstack([r, r_dot])
+        states = np.empty((8, n_samples))
+        chunk = max(2, int(round(chunk_s * fs_hz)))
+        settle = max(1, int(round(settle_s * fs_hz)))
+        k, x = 0, x0
+        while k < n_samples - 1:
+            states[:, k:] = self._propagate(phi, g0, g1, u[:, k:], x)
+            negative = np.flatnonzero(np.any(forces(states[:, k:], k, n_samples) < 0, axis=0))
+            if negative.size == 0:
+                break
+            s = k + max(int(negative[0]) - 1, 0)
+            x = states[:, s]
+            while True:
+                e = min(s + chunk, n_samples - 1)
+                states[:, s : e + 1] = integrate_span(s, e, x)
+                x = states[:, e]
+                tail = forces(states[:, max(s, e - settle) : e + 1], max(s, e - settle), e + 1)
+                if e == n_samples - 1 or np.all(tail > 0):
+                    k = e
+                    break
+                s = e
+        return self._response(states[:4], states[4:], r, r_dot, method="contact-loss")
 
     # ------------------------------------------------------------------ helpers
     @staticmethod

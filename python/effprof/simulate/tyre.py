@@ -191,7 +191,8 @@ class _ContactModel:
         k_s = soil.stiffness_n_per_m3
         self.k_eff = self.k_bed if math.isinf(k_s) else 1.0 / (1.0 / self.k_bed + 1.0 / k_s)
         self.p_yield = soil.yield_pressure_pa
-        # flat-ground sinkage with generous window, then a window twice the flat patch length
+        # flat-ground sinkage with a generous window, then a window 1.6 times the flat patch
+        # (the circle rises ~9 cm at that reach for R = 0.6 m, beyond any field's short bumps)
         self.half = max(1, int(math.floor(0.95 * r / dx_m)))
         self._set_window(self.half)
         flat_height = self.solve(np.zeros((1, 1)), np.zeros((1, 1, 2 * self.half + 1)))
@@ -200,7 +201,7 @@ class _ContactModel:
         contact = (self.flat_sinkage_m - self.drop) > 0
         patch_half = float(np.max(np.abs(xi_full[contact]))) if contact.any() else dx_m
         self.flat_patch_length_m = 2 * patch_half
-        self.half = max(2, min(self.half, int(math.ceil((2.0 * patch_half + 0.05) / dx_m))))
+        self.half = max(2, min(self.half, int(math.ceil((1.6 * patch_half + 0.03) / dx_m))))
         self._set_window(self.half)
 
     def _set_window(self, half: int) -> None:
@@ -208,11 +209,15 @@ class _ContactModel:
         xi = self.dx * np.arange(-half, half + 1)
         self.drop = r - np.sqrt(np.maximum(r**2 - xi**2, 0.0))
 
-    def force_and_slope(self, height: np.ndarray, window: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Carried load (N) and its derivative with respect to the tyre height (N/m)."""
-        penetration = window - self.drop - height[..., None]
-        pressure = self.k_eff * np.maximum(penetration, 0.0)
+    def force_and_slope(self, height: np.ndarray, reach: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Carried load (N) and its derivative with respect to the tyre height (N/m).
+
+        ``reach`` is the terrain height minus the circle's rise at each window offset.
+        """
+        penetration = reach - height[..., None]
         elastic = penetration > 0
+        pressure = np.maximum(penetration, 0.0, out=penetration)
+        pressure *= self.k_eff
         if math.isfinite(self.p_yield):
             elastic &= pressure < self.p_yield
             np.minimum(pressure, self.p_yield, out=pressure)
@@ -229,8 +234,8 @@ class _ContactModel:
         """
         load = self.tyre.static_load_n
         shape = height_guess.shape
-        win = window.reshape(-1, window.shape[-1])
-        top = np.max(win - self.drop, axis=-1)  # at or above this height nothing touches
+        reach = window.reshape(-1, window.shape[-1]) - self.drop
+        top = np.max(reach, axis=-1)  # at or above this height nothing touches
         h = np.minimum(height_guess.reshape(-1).astype(float), top)
         lo = np.full_like(h, -np.inf)
         hi = top.copy()
@@ -241,7 +246,8 @@ class _ContactModel:
             if active.size == 0:
                 break
             ha = h[active]
-            force, slope = self.force_and_slope(ha, win[active])
+            part = reach if active.size == h.size else reach[active]
+            force, slope = self.force_and_slope(ha, part)
             residual = force - load
             done = (np.abs(residual) < tolerance_n) | (hi[active] - lo[active] < 1e-10)
             too_low = residual > 0
