@@ -653,3 +653,28 @@ def test_large_csv_progress_bar(tmp_path: Path, capsys, monkeypatch):
     assert "reading run.csv" in capsys.readouterr().err
     read_table(path, progress=False)
     assert capsys.readouterr().err == ""
+
+
+def test_fast_and_careful_csv_parsers_agree(tmp_path: Path):
+    import effprof.io as io_module
+
+    data = signals()
+    path = write_csv(tmp_path / "run.csv", data, {"t": "s", "acc_left": "g"})
+    fast = io_module._read_csv(path, False)
+    careful = io_module._read_csv_slowly(path, False)
+    assert fast.units == careful.units == {"t": "s", "acc_left": "g"}
+    assert fast.first_data_line == careful.first_data_line == 3
+    for name in data:
+        np.testing.assert_array_equal(fast.columns[name], careful.columns[name])
+
+
+def test_quoted_cells_and_blank_lines(tmp_path: Path):
+    path = tmp_path / "quoted.csv"
+    path.write_text('"t","acc"\n"0","1.5"\n\n"0.1","2.5"\n\n')
+    columns, _ = read_table(path)
+    np.testing.assert_array_equal(columns["acc"], [1.5, 2.5])
+    # a blank line inside the data: rows are still named, by data row (no misleading line)
+    path = tmp_path / "gap.csv"
+    path.write_text("acc_left,acc_right\n1,2\n\n3,\n")
+    message = expect_error("gap", read_run, path, **BARE)
+    assert "data row 2" in message or "sample 2" in message

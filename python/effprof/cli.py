@@ -656,6 +656,10 @@ def _cmd_check(args: argparse.Namespace) -> int:
     _say(args, _run_line(run))
     _say(args, "assumption checks on the band-limited channel displacements")
     _say(args, checks.table())
+    block = _warnings_block(run.meta.get("warnings", []))
+    if block:
+        _say(args)
+        _say(args, block)
     return 0
 
 

@@ -376,6 +376,76 @@ def _clean_unit(text: str) -> str:
 
 
 def _read_csv(path: Path, show_progress: bool) -> _Table:
+    """Fast path through numpy.loadtxt; any irregularity goes to the cell-by-cell parser,
+    which finds and names the offending row and column."""
+    head = _csv_head(path)
+    if head is None:
+        return _read_csv_slowly(path, show_progress)
+    delimiter, names, units, skip = head
+    state = {"lines": skip, "blank": False, "gap": False}
+
+    def counted(lines: Iterable[str]) -> Iterator[str]:
+        for line in lines:
+            state["lines"] += 1
+            if line.strip():
+                state["gap"] = state["gap"] or state["blank"]
+            else:
+                state["blank"] = True
+            yield line
+
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as handle:
+            for _ in range(skip):
+                handle.readline()
+            lines = _progress_lines(handle, path.stat().st_size, path.name, show_progress)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
+                data = np.loadtxt(
+                    counted(lines), delimiter=delimiter, ndmin=2, dtype=np.float64, comments=None
+                )
+    except (ValueError, UnicodeDecodeError):
+        return _read_csv_slowly(path, False)
+    if data.shape[0] == 0 or data.shape[1] != len(names):
+        return _read_csv_slowly(path, False)
+    columns = {name: np.ascontiguousarray(data[:, j]) for j, name in enumerate(names)}
+    first_line = None if state["gap"] else skip + 1
+    return _Table(path, "csv", columns, units, first_data_line=first_line)
+
+
+def _csv_head(path: Path) -> tuple[str, list[str], dict[str, str], int] | None:
+    """Delimiter, column names, units and header line count; None when anything is unusual."""
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as handle:
+            first = handle.readline()
+            second = handle.readline()
+    except (OSError, UnicodeDecodeError):
+        return None
+    if not first.strip():
+        return None
+    delimiter = ","
+    if "," not in first:
+        for candidate in ("\t", ";"):
+            if candidate in first:
+                delimiter = candidate
+                break
+    rows = list(csv.reader([first, second], delimiter=delimiter))
+    names = [cell.strip() for cell in rows[0]]
+    if any(not n or _is_number(n) for n in names) or len(set(names)) != len(names):
+        return None
+    units: dict[str, str] = {}
+    skip = 1
+    if len(rows) > 1:
+        cells = [c.strip() for c in rows[1]]
+        filled = [c for c in cells if c]
+        if filled and not any(_is_number(c) for c in filled):
+            if len(cells) != len(names):
+                return None
+            units = {n: _clean_unit(c) for n, c in zip(names, cells, strict=True) if c}
+            skip = 2
+    return delimiter, names, units, skip
+
+
+def _read_csv_slowly(path: Path, show_progress: bool) -> _Table:
     size = path.stat().st_size
     try:
         handle = open(path, newline="", encoding="utf-8-sig")  # noqa: SIM115 (closed below)
@@ -483,8 +553,13 @@ def _parse_cells_slowly(
             values[i] = float(text)
         except ValueError:
             hint = ""
-            if "," in text or text.count(",") == 1:
+            if "," in text:
                 hint = " (decimal commas are not supported; use a point)"
+            elif i == 0:
+                hint = (
+                    " (if the second row holds units, every cell of it must be a unit or empty, "
+                    "not a number)"
+                )
             raise RunError(
                 f"{path.name}: column {name!r} holds the non-numeric value {text!r} at data "
                 f"row {i + 1} (line {body[i][0]} of the file){hint}."
