@@ -128,7 +128,12 @@ def test_estimate_end_to_end(run, method):
         sep = est.separation
         assert len(sep["roles"]) == len(sep["reasons"]) == sep["sources"].shape[0]
         assert np.asarray(sep["mixing"]).shape == (3, sep["sources"].shape[0])
-        assert "noise" in sep["roles"]
+        if method == "sources":
+            assert sorted(sep["roles"]) == ["left", "noise", "right"]
+        else:
+            assert set(sep["roles"]) <= {"terrain", "noise"} and "terrain" in sep["roles"]
+            assert all("kinematic residual" in why for why in sep["reasons"])
+            assert len(sep["kinematic_residuals"]) == 3
     rep = est.report
     for key in (
         "effprof_version",

@@ -146,11 +146,13 @@ def classify_noise(
     """Roles "terrain"/"noise" of each source for the subspace method, with reasons.
 
     With a midpoint ("noise") channel the sources are ranked by their relative kinematic residual
-    (:func:`kinematic_residuals`). A rigid axle leaves only a 2-D subspace of kinematically
-    consistent mixing columns, so of k >= 3 sources the k − 2 with the largest residuals are
-    noise; any further source whose residual exceeds ``kinematic_threshold`` (default 0.45; a
-    source seen by one wheel sensor only scores 0.5) is noise too, while at least one terrain
-    source is kept. Without a midpoint channel: the energy assignment of
+    (:func:`kinematic_residuals`); a source whose residual exceeds ``kinematic_threshold``
+    (default 0.45; a source seen by one wheel sensor only scores 0.5, by the midpoint only 1) is
+    noise, while at least one terrain source is kept. When none exceeds it, every source is
+    terrain and the method reduces to plain integration. (Always discarding the worst-ranked
+    source, on the grounds that a rigid axle leaves only two consistent directions, was measured
+    on simulated runs to discard terrain and double the error, so it is not done.)
+    Without a midpoint channel: the energy assignment of
     :func:`assign_sources` decides (sources not assigned to a track are noise).
     """
     H = np.asarray(mixing, dtype=float)
@@ -159,36 +161,27 @@ def classify_noise(
     if "noise" in names:
         res = kinematic_residuals(H, names)
         order = np.argsort(-res)
-        forced = max(0, k - 2)  # a rigid axle's terrain motion spans only 2 mixing directions
         roles = ["terrain"] * k
         reasons = [""] * k
         n_noise = 0
         for rank, idx in enumerate(order):
             above = res[idx] > kinematic_threshold
-            if rank < forced:
+            head = f"kinematic residual {res[idx]:.3f} (rank {rank + 1} of {k}) "
+            if above and n_noise < k - 1:
                 roles[idx] = "noise"
-                reasons[idx] = (
-                    f"largest kinematic residual {res[idx]:.3f} (rank {rank + 1}): a rigid axle "
-                    f"leaves only 2 kinematically consistent directions among {k} sources"
+                reasons[idx] = head + (
+                    f"> threshold {kinematic_threshold:g}: violates H_mid = (H_left + H_right)/2"
                 )
                 n_noise += 1
-            elif above and n_noise < k - 1:
-                roles[idx] = "noise"
-                reasons[idx] = (
-                    f"kinematic residual {res[idx]:.3f} > threshold {kinematic_threshold:g}: "
-                    "violates H_mid = (H_left + H_right)/2"
+            elif above:
+                reasons[idx] = head + (
+                    f"> threshold {kinematic_threshold:g}, kept as terrain: at least one terrain "
+                    "source is needed"
                 )
-                n_noise += 1
             else:
-                reasons[idx] = (
-                    f"kinematic residual {res[idx]:.3f} "
-                    + (">" if above else "<=")
-                    + f" threshold {kinematic_threshold:g}: "
-                    + (
-                        "kept as terrain (at least one terrain source is needed)"
-                        if above
-                        else "consistent with rigid-axle terrain motion"
-                    )
+                reasons[idx] = head + (
+                    f"<= threshold {kinematic_threshold:g}: consistent with rigid-axle terrain "
+                    "motion"
                 )
         return {"roles": roles, "reasons": reasons, "kinematic_residuals": res.tolist()}
     assigned = assign_sources(H, sources, names)
