@@ -681,6 +681,12 @@ def _cmd_psd(args: argparse.Namespace) -> int:
     _say(args, _run_line(run))
     _say(args, f"method {estimate.method}; {_band_text(estimate)}")
     _say(args, _roughness_table(estimate))
+    changes = _original_to_effective(estimate)
+    if changes:
+        _say(args)
+        _say(args, "original (profiler) -> effective (estimated)")
+        for line in changes:
+            _say(args, "  " + line)
     if not estimate.reference:
         _say(
             args,
@@ -692,6 +698,24 @@ def _cmd_psd(args: argparse.Namespace) -> int:
         _say(args)
         _say(args, block)
     return 0
+
+
+def _original_to_effective(estimate: Any) -> list[str]:
+    """Per track: how RMS, C and W change from the measured to the effective profile."""
+    lines = []
+    for track in ("left", "right"):
+        original = estimate.roughness.get(f"reference_{track}")
+        effective = estimate.roughness.get(track)
+        if original is None or effective is None:
+            continue
+        rms_change = 100.0 * (effective.rms_m / original.rms_m - 1.0)
+        lines.append(
+            f"{track}: RMS {original.rms_m * 1e3:.1f} -> {effective.rms_m * 1e3:.1f} mm "
+            f"({rms_change:+.0f} %), C {original.C_m3 * 1e8:.0f} -> {effective.C_m3 * 1e8:.0f} "
+            f"x1e-8 m3 (x{effective.C_m3 / original.C_m3:.2f}), W {original.W:.2f} -> "
+            f"{effective.W:.2f}"
+        )
+    return lines
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
