@@ -162,3 +162,26 @@ def test_bad_synthesis_arguments_raise():
         roughness_summary(np.full(1000, np.nan), DX)
     with pytest.raises(ValueError, match="1-D"):
         roughness_summary(np.zeros((2, 1000)), DX)
+
+
+def test_band_limited_component_is_sub_gaussian_when_asked():
+    band = (0.05, 2.0)
+    spec = TerrainSpec(C_m3=1e-5, W=1.9, excess_kurtosis=-0.8, kurtosis_band_cpm=band)
+    plain = TerrainSpec(C_m3=1e-5, W=1.9, excess_kurtosis=-0.8)
+    sos = signal.butter(4, band, btype="band", fs=1 / DX, output="sos")
+    for seed in (0, 1):
+        banded = synthesize_terrain(spec, 300.0, dx_m=DX, seed=seed)
+        for z in banded.tracks:
+            assert stats.kurtosis(signal.sosfiltfilt(sos, z)) < -0.4
+            assert stats.kurtosis(z) < 0
+            c_got, w_got = _fit_psd(z, DX)
+            assert abs(c_got / 1e-5 - 1) < 0.1 and abs(w_got / 1.9 - 1) < 0.1
+    # without the band option the in-band part is left close to Gaussian
+    broad = synthesize_terrain(plain, 300.0, dx_m=DX, seed=0)
+    k_broad = stats.kurtosis(signal.sosfiltfilt(sos, broad.left_m))
+    k_band = stats.kurtosis(
+        signal.sosfiltfilt(sos, synthesize_terrain(spec, 300.0, dx_m=DX, seed=0).left_m)
+    )
+    assert k_band < k_broad
+    with pytest.raises(ValueError, match="kurtosis_band_cpm"):
+        TerrainSpec(kurtosis_band_cpm=(2.0, 0.05))

@@ -58,7 +58,9 @@ class TerrainSpec:
     ``C_m3``, ``W`` and ``n_low_cpm`` may be one value for both tracks or a (left, right) pair.
     Below ``n_low_cpm`` the spectrum rolls off as ``(n / n_low)^4`` so that the record's RMS stays
     finite; above it ``G(n) = C n^-W`` exactly. ``excess_kurtosis`` < 0 asks for a sub-Gaussian
-    amplitude distribution (0 = Gaussian; reachable range about -1.5..0). Coherence models (the
+    amplitude distribution (0 = Gaussian; reachable range about -1.5..0) of the whole profile and,
+    if ``kurtosis_band_cpm`` is given, also of its component inside that band (the long waves
+    otherwise dominate the broadband distribution). Coherence models (the
     magnitude-squared coherence between tracks, what ``scipy.signal.coherence`` estimates):
     ``"isotropic"`` (a statistically isotropic surface with the same slope, tracks
     ``track_width_m`` apart), ``"exponential"`` (``exp(-2 n / coherence_cutoff_cpm)``),
@@ -69,6 +71,7 @@ class TerrainSpec:
     W: float | tuple[float, float] = 2.0
     n_low_cpm: float | tuple[float, float] = 0.01
     excess_kurtosis: float = 0.0
+    kurtosis_band_cpm: tuple[float, float] | None = None
     coherence: str = "isotropic"
     coherence_cutoff_cpm: float = 0.1
     track_width_m: float = 1.8
@@ -91,6 +94,13 @@ class TerrainSpec:
                 "excess_kurtosis must lie in -1.6..0 (0 = Gaussian, negative = sub-Gaussian), "
                 f"got {self.excess_kurtosis}"
             )
+        if self.kurtosis_band_cpm is not None:
+            lo, hi = (float(b) for b in self.kurtosis_band_cpm)
+            if not (math.isfinite(hi) and 0 < lo < hi):
+                raise ValueError(
+                    f"kurtosis_band_cpm must be (low, high) cycles/m, 0 < low < high; got "
+                    f"{self.kurtosis_band_cpm}"
+                )
         if self.coherence not in _COHERENCE_MODELS:
             raise ValueError(
                 f"unknown coherence model {self.coherence!r}; use one of {_COHERENCE_MODELS}"
@@ -161,6 +171,9 @@ class TerrainSpec:
             "n_low_left_cpm": _pair(self.n_low_cpm, "n_low_cpm")[0],
             "n_low_right_cpm": _pair(self.n_low_cpm, "n_low_cpm")[1],
             "excess_kurtosis": self.excess_kurtosis,
+            "kurtosis_band_cpm": (
+                list(self.kurtosis_band_cpm) if self.kurtosis_band_cpm is not None else None
+            ),
             "coherence": self.coherence,
             "coherence_cutoff_cpm": self.coherence_cutoff_cpm,
             "track_width_m": self.track_width_m,
@@ -325,13 +338,24 @@ def synthesize_terrain(
 
     strength = _tanh_strength_for(spec.excess_kurtosis)
     if strength > 0:
+        band = spec.kurtosis_band_cpm
+        in_band = (n_cpm >= band[0]) & (n_cpm <= band[1]) if band is not None else np.zeros(0, bool)
         adjusted = []
         for track_index, track in enumerate(tracks):
             target = np.sort(np.tanh(strength * rng.standard_normal(n_points)))
             target = (target - target.mean()) / target.std()
-            adjusted.append(
-                _adjust_amplitudes(track, amplitude[track_index], target, iaaft_iterations)
-            )
+            track = _adjust_amplitudes(track, amplitude[track_index], target, iaaft_iterations)
+            if band is not None:
+                # the analysis band's own component gets the same marginal, so that band-limited
+                # profiles (what a pipeline separates) are sub-Gaussian too
+                spectrum = sp_fft.rfft(track)
+                part = sp_fft.irfft(np.where(in_band, spectrum, 0), n=n_points)
+                rest = track - part
+                part = _adjust_amplitudes(
+                    part, np.where(in_band, amplitude[track_index], 0.0), target, iaaft_iterations
+                )
+                track = rest + part
+            adjusted.append(track)
         tracks = adjusted
 
     x = float(x_start_m) + dx_m * np.arange(n_points)
