@@ -12,6 +12,7 @@ grassed fields while the final spectral step restores the requested PSD exactly.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -219,10 +220,16 @@ def coherence_function(
     raise ValueError(f"unknown coherence model {model!r}; use one of {_COHERENCE_MODELS}")
 
 
+@functools.lru_cache(maxsize=1)
+def _gauss_hermite_nodes() -> tuple[np.ndarray, np.ndarray]:
+    """Probabilists' Gauss–Hermite rule (120 nodes), weights normalised to 1."""
+    nodes, weights = np.polynomial.hermite_e.hermegauss(120)
+    return nodes, weights / weights.sum()
+
+
 def tanh_excess_kurtosis(strength: float) -> float:
     """Excess kurtosis of ``tanh(s g)`` for standard normal ``g`` (Gauss–Hermite quadrature)."""
-    nodes, weights = np.polynomial.hermite_e.hermegauss(120)
-    weights = weights / weights.sum()
+    nodes, weights = _gauss_hermite_nodes()
     y = np.tanh(strength * nodes) if strength > 0 else nodes
     m2 = np.sum(weights * y**2)
     m4 = np.sum(weights * y**4)

@@ -254,15 +254,23 @@ class TractorModel:
         # a real state is the sum over a conjugate pair: run one of each pair and double it
         keep = [j for j, lam in enumerate(eigvals) if lam.imag > 0 or abs(lam.imag) < 1e-14]
         weight = np.array([2.0 if eigvals[j].imag > 0 else 1.0 for j in keep])
-        forcing = vecs_inv[keep] @ (g0 @ u[:, :-1] + g1 @ u[:, 1:])  # modal forcing (m, T-1)
+        # modal forcing (m, T-1) with real BLAS products: stack real and imaginary parts
+        m0 = vecs_inv[keep] @ g0
+        m1 = vecs_inv[keep] @ g1
+        n_keep = len(keep)
+        stacked = (
+            np.vstack([m0.real, m0.imag]) @ u[:, :-1] + np.vstack([m1.real, m1.imag]) @ u[:, 1:]
+        )
+        forcing = stacked[:n_keep] + 1j * stacked[n_keep:]
         xi0 = vecs_inv[keep] @ x0
-        modal = np.empty((len(keep), u.shape[1]), dtype=complex)
+        modal = np.empty((n_keep, u.shape[1]), dtype=complex)
         for i, j in enumerate(keep):
             lam = eigvals[j]
             # ξ[k+1] = λ ξ[k] + f[k], ξ[0] = ξ0
             modal[i, 0] = xi0[i]
             modal[i, 1:], _ = signal.lfilter([1.0], [1.0, -lam], forcing[i], zi=[lam * xi0[i]])
-        return np.real((vecs[:, keep] * weight) @ modal)
+        shapes = vecs[:, keep] * weight
+        return shapes.real @ modal.real - shapes.imag @ modal.imag
 
     def simulate_linear(
         self, r: np.ndarray, r_dot: np.ndarray, fs_hz: float, *, x0: np.ndarray | None = None
