@@ -425,8 +425,8 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
         if d:
             for r, y in d.items():
                 rough[f"{prefix}_{r}"] = _roughness(y, cfg)
-    for key, r in rough.items():
-        warnings.extend(f"roughness {key}: {w}" for w in r.warnings)
+    for r in rough.values():
+        warnings.extend(f"roughness: {w}" for w in r.warnings)  # same text per profile: once
 
     est = Estimate(
         run_name=str(getattr(run, "name", "run")),
