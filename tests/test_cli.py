@@ -567,3 +567,22 @@ def test_unknown_toml_key_exits_1(capsys, tmp_path):
     toml.write_text('[run]\nfile = "run.csv"\nsample_rate = 100\n')
     code, _, err = run_cli(capsys, "check", str(toml))
     assert code == 1 and "unknown key 'sample_rate'" in err and "sample_rate_hz" in err
+
+
+@needs_pipeline
+def test_estimate_output_in_the_way_exits_1(capsys, toml_run, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    for out in (blocker, blocker / "sub"):
+        code, _, err = run_cli(
+            capsys,
+            "estimate",
+            str(toml_run),
+            "-o",
+            str(out),
+            "--method",
+            "integrate",
+            "--no-figures",
+        )
+        assert code == 1 and "Traceback" not in err and str(blocker) in err
+    assert blocker.read_text() == "not a directory"

@@ -265,6 +265,10 @@ class _PipelineMissing(Exception):
     pass
 
 
+class _OutputError(Exception):
+    """Writing the results failed (disk full, permissions, a file in the way...)."""
+
+
 # ------------------------------------------------------------------------------- the parser
 
 
@@ -604,9 +608,12 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     config = _make_config(args)
     run = _read(args, args.run)
     estimate = _estimate(args, run, config)
-    report = report_mod.write_outputs(
-        estimate, args.out, figures=not args.no_figures, formats=tuple(args.formats)
-    )
+    try:
+        report = report_mod.write_outputs(
+            estimate, args.out, figures=not args.no_figures, formats=tuple(args.formats)
+        )
+    except OSError as exc:
+        raise _OutputError(f"cannot write the output directory {args.out}: {exc}") from exc
     if args.json:
         _emit_json({"out": str(args.out), "report": report})
         return 0
@@ -936,7 +943,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
-    except (RunError, ValueError) as exc:
+    except (RunError, ValueError, _OutputError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 1
     except ImportError as exc:  # e.g. PlotsUnavailable from --figure, a missing format extra
