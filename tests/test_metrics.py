@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from effprof import metrics
 
@@ -124,3 +127,21 @@ def test_table1_rows_and_format():
     assert "RMSE mm" in text and "4.20" in text and "slow" in text
     with pytest.raises(ValueError, match="validation"):
         metrics.table1_rows([{"run": "x", "speed_kmh": 1.0, "validation": None}])
+
+
+finite = st.floats(-1.0, 1.0, allow_nan=False, allow_infinity=False)
+
+
+@given(
+    arrays(np.float64, 64, elements=finite),
+    arrays(np.float64, 64, elements=finite),
+    st.floats(1e-3, 1e3),
+)
+def test_scale_free_measures_property(y, s, scale):
+    if np.sqrt(np.mean(s**2)) < 1e-3:
+        return
+    assert metrics.rmse(scale * y, scale * s) == pytest.approx(scale * metrics.rmse(y, s))
+    assert metrics.nrmse(scale * y, scale * s) == pytest.approx(metrics.nrmse(y, s))
+    assert metrics.energy_ratio(y, s) == pytest.approx(metrics.nrmse(y, s))
+    assert metrics.rmse(y, s) == pytest.approx(metrics.rmse(s, y))
+    assert metrics.ef_percent(s, s, 0.0)[0] == 0.0 or np.any(s == 0)

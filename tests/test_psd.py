@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from effprof import psd
 
@@ -128,3 +130,9 @@ def test_bad_input(profile, dx, band, match):
 def test_fit_needs_points_in_band():
     with pytest.raises(ValueError, match="band"):
         psd.fit_power_law(np.array([5.0, 6.0]), np.array([1.0, 1.0]), (0.05, 2.0))
+
+
+@given(st.floats(1e-9, 1.0), st.floats(1.0001, 100.0))
+def test_iso_class_monotone_property(gd, factor):
+    classes = "ABCDEFGH"
+    assert classes.index(psd.iso8608_class(gd)) <= classes.index(psd.iso8608_class(gd * factor))
