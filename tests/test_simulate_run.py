@@ -272,3 +272,22 @@ def test_toml_writer_special_floats_and_bad_values():
     assert back["t"]["a"] == math.inf and back["t"]["b"] == -math.inf and math.isnan(back["t"]["c"])
     with pytest.raises(TypeError, match="cannot write"):
         toml_dumps({"t": {"a": object()}})
+
+
+def test_rough_terrain_switches_to_lift_off_solver():
+    rough = simulate.TerrainSpec.from_iso8608("F")
+    auto = simulate_run("hard_field_road", terrain=rough, speed_kmh=10.0, length_m=15.0, seed=0)
+    assert auto.contact_lost and auto.solver == "contact-loss"
+    with pytest.warns(RuntimeWarning, match="lift off"):
+        linear = simulate_run(
+            "hard_field_road",
+            terrain=rough,
+            speed_kmh=10.0,
+            length_m=15.0,
+            seed=0,
+            contact="linear",
+        )
+    assert linear.solver == "linear"
+    # same terrain and noise; the responses differ only around the lift-off events
+    assert not np.allclose(auto.acc_left, linear.acc_left)
+    np.testing.assert_array_equal(auto.eff_left, linear.eff_left)
