@@ -1,0 +1,212 @@
+"""``effprof demo``: the paper's experiment on built-in simulated data, end to end.
+
+Simulates a mid-size tractor on a hard field road at 2.56, 3.58 and 5.41 km/h and on a grass
+field (the speeds and terrains of Wang et al. 2021), writes each run as a TOML description plus
+data file, reads them back through :mod:`effprof.io` like any recorded run, estimates and
+validates them with :mod:`effprof.pipeline`, and writes per-run reports and figures plus the
+Table-1 analogue (RMSE, E_f per speed and track) and the original-vs-effective roughness table.
+The whole output folder is built under a temporary name and renamed into place at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = ["DEMO_RUNS", "DemoRun", "run_demo"]
+
+
+@dataclass(frozen=True)
+class DemoRun:
+    """One simulated run of the demo."""
+
+    preset: str
+    speed_kmh: float
+    seed: int
+
+    @property
+    def name(self) -> str:
+        return f"{self.preset.replace('_', '-')}-{self.speed_kmh:.2f}kmh"
+
+
+#: the paper's hard-field-road speeds plus one grass-field run
+DEMO_RUNS = (
+    DemoRun("hard_field_road", 2.56, 1),
+    DemoRun("hard_field_road", 3.58, 2),
+    DemoRun("hard_field_road", 5.41, 3),
+    DemoRun("grass_field", 3.58, 4),
+)
+
+
+def _progress(total: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="demo", unit="step", file=sys.stderr, disable=not enabled)
+
+
+def run_demo(
+    out_dir: str | os.PathLike[str] = "effprof-demo",
+    *,
+    quick: bool = False,
+    progress: bool = True,
+    length_m: float | None = None,
+    runs: tuple[DemoRun, ...] = DEMO_RUNS,
+) -> dict[str, Any]:
+    """Simulate, estimate and validate the demo runs; write everything under ``out_dir``.
+
+    ``quick`` shortens the runs (60 m instead of 200 m) for a fast check; ``length_m`` sets the
+    record length explicitly. Returns a JSON-serialisable summary with ``summary`` (the printed
+    text), ``table1`` rows, ``roughness`` rows and the paths written.
+    """
+    from effprof import batch, report, simulate
+    from effprof.pipeline import EstimateConfig
+
+    length = float(length_m) if length_m is not None else (60.0 if quick else 200.0)
+    if not (math.isfinite(length) and length > 0):
+        raise ValueError(f"length_m must be a positive number of metres, got {length_m!r}")
+    target = Path(out_dir).resolve()
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    started = time.perf_counter()
+    try:
+        bar = _progress(3 * len(runs) + 1, progress)
+        run_dir = staging / "runs"
+        descriptions = []
+        for demo_run in runs:
+            bar.set_postfix_str(f"simulating {demo_run.name}")
+            sim = simulate.simulate_run(
+                demo_run.preset,
+                speed_kmh=demo_run.speed_kmh,
+                length_m=length,
+                seed=demo_run.seed,
+                name=demo_run.name,
+            )
+            descriptions.append(simulate.write_run(sim, run_dir, fmt="npz"))
+            bar.update()
+
+        config = EstimateConfig()
+        results = []
+        for path in descriptions:
+            bar.set_postfix_str(f"estimating {path.stem}")
+            (result,) = batch.run_batch([path], config, progress=False)
+            if not result.ok:
+                raise ValueError(f"demo run {path.stem} failed: {result.error}")
+            results.append(result)
+            bar.update()
+            bar.set_postfix_str(f"writing {path.stem}")
+            report.write_outputs(result.estimate, staging / path.stem)
+            bar.update()
+
+        rows = batch.table1_rows(results)
+        rough_rows = roughness_rows(results)
+        text = summary_text(results, rows, rough_rows, config.method, length)
+        batch.write_rows_csv(rows, staging / "table1.csv")
+        batch.write_rows_csv(rough_rows, staging / "roughness.csv")
+        (staging / "summary.txt").write_text(text + "\n")
+        payload = {
+            "method": config.method,
+            "length_m": length,
+            "runs": [r.name for r in results],
+            "table1": rows,
+            "roughness": rough_rows,
+            "elapsed_s": time.perf_counter() - started,
+        }
+        (staging / "summary.json").write_text(json.dumps(report.to_jsonable(payload), indent=2))
+        bar.update()
+        bar.close()
+        _replace_dir(staging, target)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    payload["out_dir"] = str(target)
+    payload["summary"] = text
+    return report.to_jsonable(payload)
+
+
+def _replace_dir(new: Path, target: Path) -> None:
+    """Move the finished ``new`` folder to ``target``, replacing an older demo folder."""
+    if target.exists():
+        old = target.with_name(f".{target.name}.old-{os.getpid()}")
+        target.rename(old)
+        new.rename(target)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        new.rename(target)
+
+
+def roughness_rows(results: list[Any]) -> list[dict[str, Any]]:
+    """Original (profiler) vs effective (estimated, and true when known) roughness per track."""
+    rows = []
+    for result in results:
+        rough = result.estimate.roughness
+        for track in ("left", "right"):
+            for kind, key in (
+                ("original (profiler)", f"reference_{track}"),
+                ("effective (estimated)", track),
+                ("effective (true)", f"truth_{track}"),
+            ):
+                stats = rough.get(key)
+                if stats is None:
+                    continue
+                rows.append(
+                    {
+                        "run": result.name,
+                        "track": track,
+                        "profile": kind,
+                        "rms_mm": stats.rms_m * 1e3,
+                        "C_1e-8_m3": stats.C_m3 * 1e8,
+                        "W": stats.W,
+                        "r2": stats.r2,
+                        "iso_class": stats.iso_class,
+                    }
+                )
+    return rows
+
+
+def summary_text(
+    results: list[Any], rows: list[dict], rough_rows: list[dict], method: str, length: float
+) -> str:
+    """The printed demo summary: Table-1 analogue and roughness comparison."""
+    from effprof import batch
+
+    band = results[0].estimate.config.band_cpm
+    lines = [
+        f"effprof demo: simulated tractor runs of {length:g} m, method '{method}', "
+        f"analysis band {band[0]:g}-{band[1]:g} cycles/m",
+        "",
+        "Validation (Table-1 analogue): estimate vs profiler ('reference') and vs the true",
+        "effective profile ('truth'). Paper, hard field road: RMSE 3.7-5.4 mm, E_f 5.6-8.9 %.",
+        batch.format_table1(rows),
+        "",
+        "Roughness, original vs effective (paper's grass field: C 1182/1254 -> 438/452 e-8 m3,",
+        "W 1.78/1.95 -> 1.91/2.01, RMS 24.7/26 -> 19.8/20.7 mm):",
+        batch.format_table(
+            ["run", "track", "profile", "RMS mm", "C e-8 m3", "W", "R2", "ISO"],
+            [
+                [
+                    r["run"],
+                    r["track"],
+                    r["profile"],
+                    f"{r['rms_mm']:.1f}",
+                    f"{r['C_1e-8_m3']:.0f}",
+                    f"{r['W']:.2f}",
+                    f"{r['r2']:.2f}",
+                    r["iso_class"],
+                ]
+                for r in rough_rows
+            ],
+            align="lllrrrrl",
+        ),
+    ]
+    warnings = sorted({w for r in results for w in r.estimate.report.get("warnings", [])})
+    if warnings:
+        lines += ["", "Warnings:"] + [f"  - {w}" for w in warnings]
+    return "\n".join(lines)
