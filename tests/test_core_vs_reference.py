@@ -31,6 +31,7 @@ from hypothesis.control import currently_in_test_context
 from strategies import LAYOUTS, make_mixture, mixtures, robustica_options, with_layout
 
 from effprof import ica, reference
+from effprof._validation import check_options
 
 PERTURBATION = 1e-13
 ILL_CONDITIONED = 1e-10
@@ -94,6 +95,25 @@ def fixed_by_deflation(result: ica.RobustICAResult, options: dict) -> np.ndarray
     return remaining == 1
 
 
+def rounding_level_gradients(x: np.ndarray, options: dict) -> np.ndarray:
+    """Sources whose projected gradient reached rounding level (1e-10 of its largest value).
+
+    From then on the reference steps along noise, and whether a gradient or step happens to be
+    exactly negligible (a zero step stops the loop and counts as converged) is a coin flip, so
+    the iteration counts and flags of these sources are not comparable in fixed-trajectory runs.
+    """
+    values = x.astype(np.complex128 if np.iscomplexobj(x) else np.float64)
+    defaults = {"n_sources": None, "kurtsign": None, "tol": 1e-3, "max_iter": 1000,
+                "prewhiten": True, "deflation": "orthogonalization", "dimred": False,
+                "w_init": None, "stop_on_small_gradient": False}  # fmt: skip
+    checked = check_options(values, **{**defaults, **options})
+    trace: list[tuple[int, float, float]] = []
+    run_quietly(lambda v, **o: reference._robustica(v, checked, trace), values)
+    k = checked["n_sources"]
+    norms = [[g for source, g, _ in trace if source == j] for j in range(k)]
+    return np.array([min(g) <= 1e-10 * max(g) or max(g) < 1e-12 for g in norms])
+
+
 def compare(x: np.ndarray, options: dict, tolerance: float, iteration_slack: int) -> int:
     """Assert that the core agrees with the reference; return the number of sources compared."""
     try:
@@ -125,6 +145,8 @@ def compare(x: np.ndarray, options: dict, tolerance: float, iteration_slack: int
     )
     assert np.all(errors[:compared] < tolerance)
     counted = ~fixed_by_deflation(expected, options)[:compared]
+    if iteration_slack == 0:
+        counted &= ~rounding_level_gradients(x, options)[:compared]
     difference = np.abs(actual.n_iter[:compared] - expected.n_iter[:compared])[counted]
     assert np.all(difference <= iteration_slack)
     if iteration_slack == 0:

@@ -222,6 +222,14 @@ def robustica(
         stop_on_small_gradient=stop_on_small_gradient,
     )
     check_channels(x)
+    return _robustica(x, options)
+
+
+def _robustica(
+    x: np.ndarray, options: dict[str, Any], trace: list[tuple[int, float, float]] | None = None
+) -> RobustICAResult:
+    """RobustICA on validated data and options; appends ``(source, norm_g, step)`` of every
+    iteration to ``trace`` when given (a diagnostic for the tests)."""
     n_out = options["n_sources"]
     signs = options["kurtsign"]
     tol = options["tol"]
@@ -269,12 +277,16 @@ def robustica(
             gradient, norm_g = _gradient(w, z, projector)
             if stop_early and norm_g < tol_s:
                 converged[k] = True
+                if trace is not None:
+                    trace.append((k, norm_g, 0.0))
                 break
             if norm_g < EPS:
                 step = 0.0
             else:
                 gradient = gradient / norm_g
                 step = _optimal_step(w, gradient, z, signs[k])
+            if trace is not None:
+                trace.append((k, norm_g, step))
             w_new = projector @ (w + step * gradient)
             norm_new = np.linalg.norm(w_new)
             if not norm_new > 0:
