@@ -13,13 +13,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from effprof._atomic import atomic_directory
 
 __all__ = ["DEMO_RUNS", "DemoRun", "run_demo"]
 
@@ -72,11 +72,8 @@ def run_demo(
     length = float(length_m) if length_m is not None else (60.0 if quick else 200.0)
     if not (math.isfinite(length) and length > 0):
         raise ValueError(f"length_m must be a positive number of metres, got {length_m!r}")
-    target = Path(out_dir).resolve()
-    target.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
     started = time.perf_counter()
-    try:
+    with atomic_directory(Path(out_dir).resolve()) as staging:
         bar = _progress(3 * len(runs) + 1, progress)
         run_dir = staging / "runs"
         descriptions = []
@@ -122,24 +119,9 @@ def run_demo(
         (staging / "summary.json").write_text(json.dumps(report.to_jsonable(payload), indent=2))
         bar.update()
         bar.close()
-        _replace_dir(staging, target)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    payload["out_dir"] = str(target)
+    payload["out_dir"] = str(Path(out_dir).resolve())
     payload["summary"] = text
     return report.to_jsonable(payload)
-
-
-def _replace_dir(new: Path, target: Path) -> None:
-    """Move the finished ``new`` folder to ``target``, replacing an older demo folder."""
-    if target.exists():
-        old = target.with_name(f".{target.name}.old-{os.getpid()}")
-        target.rename(old)
-        new.rename(target)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        new.rename(target)
 
 
 def roughness_rows(results: list[Any]) -> list[dict[str, Any]]:

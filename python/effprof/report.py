@@ -11,11 +11,12 @@ import json
 import math
 import os
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from effprof._atomic import atomic_directory
 
 
 def to_jsonable(value: Any) -> Any:
@@ -84,13 +85,7 @@ def write_outputs(
     paths relative to OUT, or ``{"skipped": reason}``). Raises ValueError when ``out_dir`` exists
     and is not a directory.
     """
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"output path {out} exists and is not a directory; choose another -o")
-    parent = out.parent if str(out.parent) else Path(".")
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
-    try:
+    with atomic_directory(out_dir) as tmp:
         _write_profiles_csv(tmp / "profiles.csv", estimate)
         _write_profiles_npz(tmp / "profiles.npz", estimate)
         report = dict(estimate.report)
@@ -101,10 +96,6 @@ def write_outputs(
         with open(tmp / "report.json", "w", encoding="utf-8") as fh:
             json.dump(to_jsonable(report), fh, indent=2, allow_nan=False)
             fh.write("\n")
-        _replace_dir(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     estimate.report["figures"] = report["figures"]
     return report
 
@@ -121,22 +112,6 @@ def _write_figures(estimate: Any, fig_dir: Path, formats: tuple[str, ...], root:
         shutil.rmtree(fig_dir, ignore_errors=True)
         return {"skipped": str(exc)}
     return [str(Path(p).resolve().relative_to(root.resolve())) for p in paths]
-
-
-def _replace_dir(new: Path, target: Path) -> None:
-    """Move the finished directory ``new`` to ``target``, replacing an old one last."""
-    if not target.exists():
-        os.replace(new, target)
-        return
-    backup = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
-    backup.rmdir()
-    os.replace(target, backup)
-    try:
-        os.replace(new, target)
-    except BaseException:
-        os.replace(backup, target)  # put the old output back
-        raise
-    shutil.rmtree(backup, ignore_errors=True)
 
 
 def format_summary(estimate: Any) -> str:

@@ -10,12 +10,12 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from effprof._atomic import atomic_file
 from effprof.simulate.scenario import SimulatedRun
 
 __all__ = ["write_run", "toml_dumps"]
@@ -98,14 +98,8 @@ def toml_dumps(document: dict[str, Any]) -> str:
 
 def _atomic_write(path: Path, write: Any, binary: bool) -> None:
     """Write through a temporary sibling file, then rename, so readers never see half a file."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"newline": ""})) as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(path, binary=binary) as f:
+        write(f)
 
 
 def _description(run: SimulatedRun, data_name: str) -> dict[str, Any]:
