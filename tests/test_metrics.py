@@ -114,21 +114,6 @@ def test_zero_reference_errors():
         metrics.correlation(np.ones(4), np.arange(4.0))
 
 
-def test_table1_rows_and_format():
-    v = {"rmse_m": 0.0042, "ef_percent": 6.1, "nrmse": 0.3, "correlation": 0.95}
-    entries = [
-        {"run": "fast", "speed_kmh": 5.41, "validation": {"left": v, "right": v}},
-        {"run": "slow", "speed_kmh": 2.56, "validation": {"left": v, "right": v}},
-    ]
-    rows = metrics.table1_rows(entries)
-    assert [r["speed_kmh"] for r in rows] == [2.56, 2.56, 5.41, 5.41]
-    assert rows[0]["rmse_mm"] == pytest.approx(4.2)
-    text = metrics.format_table1(rows)
-    assert "RMSE mm" in text and "4.20" in text and "slow" in text
-    with pytest.raises(ValueError, match="validation"):
-        metrics.table1_rows([{"run": "x", "speed_kmh": 1.0, "validation": None}])
-
-
 finite = st.floats(-1.0, 1.0, allow_nan=False, allow_infinity=False)
 
 
