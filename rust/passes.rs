@@ -1,0 +1,508 @@
+//! The passes over the samples: data view with arbitrary strides, chunked deterministic
+//! reductions (rayon-parallel for long records), and the fused kernels of the algorithm.
+//!
+//! Every reduction splits the samples into fixed chunks of [`CHUNK`] columns, reduces each chunk
+//! serially, and combines the chunk results in chunk order, so results do not depend on the
+//! number of threads. Kernels are instantiated for each channel count `n <= MAX_FIXED` with
+//! stack arrays (the loops over channels unroll and the accumulators stay in registers), and for
+//! unit column stride (contiguous rows) separately from the general strided case.
+// Channel loops index several per-channel arrays at once with a compile-time `n`; iterator
+// chains would obscure that without changing the generated code.
+#![allow(clippy::needless_range_loop)]
+
+use crate::scalar::Scalar;
+use faer::MatRef;
+use rayon::prelude::*;
+use std::marker::PhantomData;
+
+/// Samples per chunk of every reduction.
+pub const CHUNK: usize = 4096;
+/// Use rayon from this many chunks on (below it the thread hand-off costs more than it saves).
+const PAR_MIN_CHUNKS: usize = 8;
+/// Largest channel count with a fixed-size (stack array) kernel instantiation.
+pub const MAX_FIXED: usize = 8;
+
+/// Read-only `n × len` view of the data with arbitrary (possibly negative) element strides.
+#[derive(Clone, Copy, Debug)]
+pub struct Samples<'a, T> {
+    ptr: *const T,
+    n: usize,
+    len: usize,
+    row_stride: isize,
+    col_stride: isize,
+    _borrow: PhantomData<&'a T>,
+}
+
+// SAFETY: the view only reads through `ptr`, exactly like a shared borrow of the data.
+unsafe impl<T: Sync> Send for Samples<'_, T> {}
+unsafe impl<T: Sync> Sync for Samples<'_, T> {}
+
+impl<'a, T: Scalar> Samples<'a, T> {
+    /// View of a faer matrix (rows = channels, columns = samples).
+    pub fn new(x: MatRef<'a, T>) -> Self {
+        Self {
+            ptr: x.as_ptr(),
+            n: x.nrows(),
+            len: x.ncols(),
+            row_stride: x.row_stride(),
+            col_stride: x.col_stride(),
+            _borrow: PhantomData,
+        }
+    }
+
+    pub fn channels(&self) -> usize {
+        self.n
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Element `(channel, sample)`; bounds-checked (for diagnostics, not hot loops).
+    pub fn get(&self, channel: usize, sample: usize) -> T {
+        assert!(channel < self.n && sample < self.len);
+        // SAFETY: in bounds of the view, which borrows valid data.
+        unsafe {
+            *self
+                .ptr
+                .offset(channel as isize * self.row_stride + sample as isize * self.col_stride)
+        }
+    }
+}
+
+/// How a kernel reads element `(i, t)`.
+pub trait Loader<T>: Copy + Send + Sync {
+    /// # Safety
+    /// `i < n`, `t < len` of the view it was made from.
+    unsafe fn load(&self, i: usize, t: usize) -> T;
+}
+
+/// Rows contiguous in memory (column stride 1), the common C-order case.
+#[derive(Clone, Copy)]
+struct UnitColStride<T> {
+    ptr: *const T,
+    row_stride: isize,
+}
+
+#[derive(Clone, Copy)]
+struct Strided<T> {
+    ptr: *const T,
+    row_stride: isize,
+    col_stride: isize,
+}
+
+// SAFETY: read-only access to data borrowed by a `Samples` view for the whole reduction.
+unsafe impl<T: Sync> Send for UnitColStride<T> {}
+unsafe impl<T: Sync> Sync for UnitColStride<T> {}
+unsafe impl<T: Sync> Send for Strided<T> {}
+unsafe impl<T: Sync> Sync for Strided<T> {}
+
+impl<T: Copy + Sync> Loader<T> for UnitColStride<T> {
+    #[inline(always)]
+    unsafe fn load(&self, i: usize, t: usize) -> T {
+        *self.ptr.offset(i as isize * self.row_stride + t as isize)
+    }
+}
+
+impl<T: Copy + Sync> Loader<T> for Strided<T> {
+    #[inline(always)]
+    unsafe fn load(&self, i: usize, t: usize) -> T {
+        *self
+            .ptr
+            .offset(i as isize * self.row_stride + t as isize * self.col_stride)
+    }
+}
+
+/// Per-channel accumulator storage: `[T; N]` for fixed `N`, `Vec<T>` otherwise.
+pub trait Buf<T: Scalar>: Send {
+    /// Matching `n × n` storage.
+    type Square: SquareBuf<T>;
+    fn zeroed(n: usize) -> Self;
+    fn from_slice(v: &[T]) -> Self;
+    fn s(&self) -> &[T];
+    fn m(&mut self) -> &mut [T];
+}
+
+/// `n × n` accumulator storage.
+pub trait SquareBuf<T: Scalar>: Send {
+    fn zeroed(n: usize) -> Self;
+    fn at(&mut self, i: usize, j: usize) -> &mut T;
+    fn get(&self, i: usize, j: usize) -> T;
+}
+
+impl<T: Scalar, const N: usize> Buf<T> for [T; N] {
+    type Square = [[T; N]; N];
+    #[inline(always)]
+    fn zeroed(_n: usize) -> Self {
+        [T::zero(); N]
+    }
+    #[inline(always)]
+    fn from_slice(v: &[T]) -> Self {
+        let mut out = [T::zero(); N];
+        out.copy_from_slice(v);
+        out
+    }
+    #[inline(always)]
+    fn s(&self) -> &[T] {
+        self
+    }
+    #[inline(always)]
+    fn m(&mut self) -> &mut [T] {
+        self
+    }
+}
+
+impl<T: Scalar, const N: usize> SquareBuf<T> for [[T; N]; N] {
+    #[inline(always)]
+    fn zeroed(_n: usize) -> Self {
+        [[T::zero(); N]; N]
+    }
+    #[inline(always)]
+    fn at(&mut self, i: usize, j: usize) -> &mut T {
+        &mut self[i][j]
+    }
+    #[inline(always)]
+    fn get(&self, i: usize, j: usize) -> T {
+        self[i][j]
+    }
+}
+
+impl<T: Scalar> Buf<T> for Vec<T> {
+    type Square = FlatSquare<T>;
+    fn zeroed(n: usize) -> Self {
+        vec![T::zero(); n]
+    }
+    fn from_slice(v: &[T]) -> Self {
+        v.to_vec()
+    }
+    fn s(&self) -> &[T] {
+        self
+    }
+    fn m(&mut self) -> &mut [T] {
+        self
+    }
+}
+
+/// Heap `n × n` storage for channel counts above [`MAX_FIXED`].
+pub struct FlatSquare<T> {
+    n: usize,
+    data: Vec<T>,
+}
+
+impl<T: Scalar> SquareBuf<T> for FlatSquare<T> {
+    fn zeroed(n: usize) -> Self {
+        Self {
+            n,
+            data: vec![T::zero(); n * n],
+        }
+    }
+    fn at(&mut self, i: usize, j: usize) -> &mut T {
+        &mut self.data[i * self.n + j]
+    }
+    fn get(&self, i: usize, j: usize) -> T {
+        self.data[i * self.n + j]
+    }
+}
+
+/// A reduction over one chunk of samples `t0..t1`.
+pub trait ChunkKernel<T: Scalar>: Sync {
+    type Out: Send;
+    fn chunk<B: Buf<T>, L: Loader<T>>(&self, n: usize, data: L, t0: usize, t1: usize) -> Self::Out;
+}
+
+/// Runs `kernel` over all chunks (in parallel for long records) and returns the chunk results
+/// in chunk order.
+pub fn map_chunks<T: Scalar, K: ChunkKernel<T>>(x: &Samples<'_, T>, kernel: &K) -> Vec<K::Out> {
+    macro_rules! fixed {
+        ($($n:literal)*) => {
+            match x.n {
+                $($n => with_buf::<T, K, [T; $n]>(x, kernel),)*
+                _ => with_buf::<T, K, Vec<T>>(x, kernel),
+            }
+        };
+    }
+    fixed!(1 2 3 4 5 6 7 8)
+}
+
+fn with_buf<T: Scalar, K: ChunkKernel<T>, B: Buf<T>>(
+    x: &Samples<'_, T>,
+    kernel: &K,
+) -> Vec<K::Out> {
+    if x.col_stride == 1 {
+        let data = UnitColStride {
+            ptr: x.ptr,
+            row_stride: x.row_stride,
+        };
+        run_chunks::<T, K, B, _>(x, kernel, data)
+    } else {
+        let data = Strided {
+            ptr: x.ptr,
+            row_stride: x.row_stride,
+            col_stride: x.col_stride,
+        };
+        run_chunks::<T, K, B, _>(x, kernel, data)
+    }
+}
+
+fn run_chunks<T: Scalar, K: ChunkKernel<T>, B: Buf<T>, L: Loader<T>>(
+    x: &Samples<'_, T>,
+    kernel: &K,
+    data: L,
+) -> Vec<K::Out> {
+    let n = x.n;
+    let len = x.len;
+    let n_chunks = len.div_ceil(CHUNK);
+    let one = |c: usize| {
+        let t0 = c * CHUNK;
+        let t1 = (t0 + CHUNK).min(len);
+        kernel.chunk::<B, L>(n, data, t0, t1)
+    };
+    if n_chunks >= PAR_MIN_CHUNKS {
+        (0..n_chunks).into_par_iter().map(one).collect()
+    } else {
+        (0..n_chunks).map(one).collect()
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Mean and covariance (with the finite check folded in).
+
+/// Chunk result of the mean/covariance pass: count, mean, and sums of centred products about the
+/// chunk mean (upper triangle), or the position of the first non-finite value.
+pub struct CovChunk<T> {
+    pub count: usize,
+    pub mean: Vec<T>,
+    /// `Σ d_i conj(d_j)`, row-major `n × n`, upper triangle.
+    pub m2: Vec<T>,
+    /// `Σ d_i d_j` (complex data only; empty for real data).
+    pub pm2: Vec<T>,
+    /// First non-finite `(channel, sample)` of the chunk, or `Some((usize::MAX, _))` when the
+    /// values are finite but their sum overflows.
+    pub bad: Option<(usize, usize)>,
+}
+
+pub struct CovKernel;
+
+impl<T: Scalar> ChunkKernel<T> for CovKernel {
+    type Out = CovChunk<T>;
+
+    #[inline(always)]
+    fn chunk<B: Buf<T>, L: Loader<T>>(&self, n: usize, data: L, t0: usize, t1: usize) -> Self::Out {
+        let count = t1 - t0;
+        let mut sum = B::zeroed(n);
+        for t in t0..t1 {
+            let s = sum.m();
+            for (i, si) in s.iter_mut().enumerate().take(n) {
+                // SAFETY: i < n, t < len.
+                *si += unsafe { data.load(i, t) };
+            }
+        }
+        if !sum.s().iter().all(|v| v.finite()) {
+            // Locate the culprit (only on the error path: the chunk is still in cache).
+            let mut bad = (usize::MAX, t0);
+            'scan: for t in t0..t1 {
+                for i in 0..n {
+                    // SAFETY: i < n, t < len.
+                    if !unsafe { data.load(i, t) }.finite() {
+                        bad = (i, t);
+                        break 'scan;
+                    }
+                }
+            }
+            return CovChunk {
+                count,
+                mean: Vec::new(),
+                m2: Vec::new(),
+                pm2: Vec::new(),
+                bad: Some(bad),
+            };
+        }
+        let inv = 1.0 / count as f64;
+        let mut mean = B::zeroed(n);
+        for (m, &s) in mean.m().iter_mut().zip(sum.s()) {
+            *m = s.scale(inv);
+        }
+        let mut m2 = B::Square::zeroed(n);
+        let mut pm2 = B::Square::zeroed(n);
+        let mut d = B::zeroed(n);
+        for t in t0..t1 {
+            let dm = d.m();
+            for i in 0..n {
+                // SAFETY: i < n, t < len.
+                dm[i] = unsafe { data.load(i, t) } - mean.s()[i];
+            }
+            let d = d.s();
+            for i in 0..n {
+                for j in i..n {
+                    *m2.at(i, j) += d[i] * d[j].conj();
+                    if T::COMPLEX {
+                        *pm2.at(i, j) += d[i] * d[j];
+                    }
+                }
+            }
+        }
+        let flat = |sq: &B::Square| {
+            let mut out = vec![T::zero(); n * n];
+            for i in 0..n {
+                for j in i..n {
+                    out[i * n + j] = sq.get(i, j);
+                }
+            }
+            out
+        };
+        CovChunk {
+            count,
+            mean: mean.s().to_vec(),
+            m2: flat(&m2),
+            pm2: if T::COMPLEX { flat(&pm2) } else { Vec::new() },
+            bad: None,
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The two passes of one RobustICA iteration.
+
+/// Pass 1: `y = v^H xc`; sums of `|y|⁴` and of `|y|² y* xc` (the other moments of step 1–3 are
+/// second order and come from the covariance).
+pub struct Pass1Kernel<'a, T> {
+    pub mean: &'a [T],
+    /// `conj(v)`, so that `y = Σ_i vc_i xc_i`.
+    pub vc: &'a [T],
+}
+
+pub struct Pass1Chunk<T> {
+    pub sum_ya4: f64,
+    pub sum_ya2_ycx: Vec<T>,
+}
+
+impl<T: Scalar> ChunkKernel<T> for Pass1Kernel<'_, T> {
+    type Out = Pass1Chunk<T>;
+
+    #[inline(always)]
+    fn chunk<B: Buf<T>, L: Loader<T>>(&self, n: usize, data: L, t0: usize, t1: usize) -> Self::Out {
+        let mean = B::from_slice(self.mean);
+        let vc = B::from_slice(self.vc);
+        let mut acc = B::zeroed(n);
+        let mut xc = B::zeroed(n);
+        let mut sum_ya4 = 0.0;
+        for t in t0..t1 {
+            let mut y = T::zero();
+            {
+                let xm = xc.m();
+                for i in 0..n {
+                    // SAFETY: i < n, t < len.
+                    xm[i] = unsafe { data.load(i, t) } - mean.s()[i];
+                    y += vc.s()[i] * xm[i];
+                }
+            }
+            let ya2 = y.abs2();
+            sum_ya4 += ya2 * ya2;
+            let coef = y.conj().scale(ya2);
+            let a = acc.m();
+            for i in 0..n {
+                a[i] += coef * xc.s()[i];
+            }
+        }
+        Pass1Chunk {
+            sum_ya4,
+            sum_ya2_ycx: acc.s().to_vec(),
+        }
+    }
+}
+
+/// Pass 2: `y = v^H xc`, `γ = u^H xc`, `r = Re(y γ*)`; sums of the fourth-order terms of the
+/// step polynomial: `|γ|⁴`, `|γ|² r`, `r²`, `|y|² |γ|²`.
+pub struct Pass2Kernel<'a, T> {
+    pub mean: &'a [T],
+    pub vc: &'a [T],
+    pub uc: &'a [T],
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Pass2Sums {
+    pub ga4: f64,
+    pub ga2_r: f64,
+    pub r2: f64,
+    pub ya2_ga2: f64,
+}
+
+impl<T: Scalar> ChunkKernel<T> for Pass2Kernel<'_, T> {
+    type Out = Pass2Sums;
+
+    #[inline(always)]
+    fn chunk<B: Buf<T>, L: Loader<T>>(&self, n: usize, data: L, t0: usize, t1: usize) -> Self::Out {
+        let mean = B::from_slice(self.mean);
+        let vc = B::from_slice(self.vc);
+        let uc = B::from_slice(self.uc);
+        let mut s = Pass2Sums::default();
+        for t in t0..t1 {
+            let mut y = T::zero();
+            let mut g = T::zero();
+            for i in 0..n {
+                // SAFETY: i < n, t < len.
+                let xc = unsafe { data.load(i, t) } - mean.s()[i];
+                y += vc.s()[i] * xc;
+                g += uc.s()[i] * xc;
+            }
+            let ya2 = y.abs2();
+            let ga2 = g.abs2();
+            let r = y.re() * g.re() + y.im() * g.im();
+            s.ga4 += ga2 * ga2;
+            s.ga2_r += ga2 * r;
+            s.r2 += r * r;
+            s.ya2_ga2 += ya2 * ga2;
+        }
+        s
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Output of the sources.
+
+/// Writes `s_r(t) = Σ_i vc[r][i] xc_i(t)` into a row-major `k × len` buffer.
+pub struct SourcesKernel<'a, T> {
+    pub mean: &'a [T],
+    /// `k × n` row-major, conjugated extracting vectors in x-space.
+    pub vc: &'a [T],
+    pub k: usize,
+    pub len: usize,
+    pub out: OutPtr<T>,
+}
+
+/// Output pointer shared by chunks that write disjoint column ranges.
+#[derive(Clone, Copy)]
+pub struct OutPtr<T>(pub *mut T);
+// SAFETY: each chunk writes only its own columns `t0..t1` of the output.
+unsafe impl<T: Send> Send for OutPtr<T> {}
+unsafe impl<T: Send> Sync for OutPtr<T> {}
+
+impl<T: Scalar> ChunkKernel<T> for SourcesKernel<'_, T> {
+    type Out = ();
+
+    fn chunk<B: Buf<T>, L: Loader<T>>(&self, n: usize, data: L, t0: usize, t1: usize) {
+        let mean = B::from_slice(self.mean);
+        let mut xc = B::zeroed(n);
+        for t in t0..t1 {
+            let xm = xc.m();
+            for i in 0..n {
+                // SAFETY: i < n, t < len.
+                xm[i] = unsafe { data.load(i, t) } - mean.s()[i];
+            }
+            for r in 0..self.k {
+                let row = &self.vc[r * n..(r + 1) * n];
+                let mut s = T::zero();
+                for i in 0..n {
+                    s += row[i] * xc.s()[i];
+                }
+                // SAFETY: r < k, t < len: inside the k × len buffer; columns t0..t1 belong to
+                // this chunk only.
+                unsafe { *self.out.0.add(r * self.len + t) = s };
+            }
+        }
+    }
+}

@@ -1,0 +1,434 @@
+//! RobustICA (Zarzoso & Comon 2010) by deflation, exactly as robustica.md, with the data-pass
+//! kernels of §5: the whitened/deflated data `Z = L Xc` are never formed; every pass reads the
+//! raw samples and uses `v = L^H w`.
+use crate::contrast::{gradient, optimal_step, step_polynomials, LineMoments};
+use crate::error::{CoreError, Result};
+use crate::householder::complement_basis;
+use crate::passes::{
+    map_chunks, OutPtr, Pass1Kernel, Pass2Kernel, Pass2Sums, Samples, SourcesKernel,
+};
+use crate::scalar::{dot, norm, Dense, Scalar};
+use crate::whiten::{moments, whiten_moments, Moments, Whitening};
+use faer::{MatRef, Side};
+
+/// How the contribution of extracted sources is removed before the next one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Deflation {
+    /// `P = I − W W^H` (default).
+    Orthogonalization,
+    /// `Z ← Z − h s_k` (or, with dimension reduction, projection onto the complement of `h`).
+    Regression,
+}
+
+impl std::str::FromStr for Deflation {
+    type Err = CoreError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "orthogonalization" => Ok(Deflation::Orthogonalization),
+            "regression" => Ok(Deflation::Regression),
+            other => Err(CoreError::invalid(format!(
+                "deflation must be 'orthogonalization' or 'regression', got {other:?}"
+            ))),
+        }
+    }
+}
+
+/// Options of [`robustica`]; `Default` gives the reference defaults.
+#[derive(Clone, Debug)]
+pub struct Options<T> {
+    /// Number of sources `k` (default: number of channels).
+    pub n_sources: Option<usize>,
+    /// Kurtosis sign per source in {−1, 0, +1} (default: all 0 = maximise |kurtosis|).
+    pub kurtsign: Option<Vec<f64>>,
+    pub tol: f64,
+    pub max_iter: usize,
+    pub prewhiten: bool,
+    pub deflation: Deflation,
+    /// Dimension reduction (regression deflation only).
+    pub dimred: bool,
+    /// `dim × k` initial extracting vectors (default: identity columns).
+    pub w_init: Option<Dense<T>>,
+    /// Stop before stepping when `‖g‖ < tol_s` (spec §7); default off = reference behaviour.
+    pub stop_on_small_gradient: bool,
+    /// Relative eigenvalue threshold of the whitening.
+    pub rcond: f64,
+}
+
+impl<T> Default for Options<T> {
+    fn default() -> Self {
+        Self {
+            n_sources: None,
+            kurtsign: None,
+            tol: 1e-3,
+            max_iter: 1000,
+            prewhiten: true,
+            deflation: Deflation::Orthogonalization,
+            dimred: false,
+            w_init: None,
+            stop_on_small_gradient: false,
+            rcond: 1e-10,
+        }
+    }
+}
+
+/// Result of [`robustica`].
+#[derive(Clone, Debug)]
+pub struct Output<T> {
+    /// `k × T` sources, row-major.
+    pub sources: Vec<T>,
+    pub n_sources: usize,
+    pub samples: usize,
+    /// `n × k` least-squares mixing `H = Xc S^H (S S^H)^+`.
+    pub mixing: Dense<T>,
+    pub n_iter: Vec<usize>,
+    /// `dim × k` extracting vectors acting on `Z`.
+    pub extracting: Dense<T>,
+    pub converged: Vec<bool>,
+    pub mean: Vec<T>,
+    pub whitening: Option<Whitening<T>>,
+}
+
+/// Outcome of one source's iterations.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Stop {
+    Converged,
+    MaxIter,
+}
+
+/// Everything fixed during the extraction: data view, moments, thresholds.
+struct Problem<'a, T> {
+    x: Samples<'a, T>,
+    mom: Moments<T>,
+    tol_s: f64,
+    tol2: f64,
+    max_iter: usize,
+    stop_on_small_gradient: bool,
+}
+
+impl<T: Scalar> Problem<'_, T> {
+    /// `E{(v^H xc)²}` and `E|v^H xc|²` from the covariance.
+    fn second_order(&self, v: &[T]) -> (f64, T) {
+        let vc: Vec<T> = v.iter().map(|x| x.conj()).collect();
+        let ya2 = dot(v, &self.mom.cov.mul_vec(v)).re();
+        let y2 = dot(v, &self.mom.pcov.mul_vec(&vc));
+        (ya2, y2)
+    }
+
+    /// Iterates one extracting vector `w` (in the space of `Z = L Xc`) to convergence.
+    fn extract(
+        &self,
+        l: &Dense<T>,
+        projector: Option<&Dense<T>>,
+        mut w: Vec<T>,
+        kurtsign: f64,
+    ) -> Result<(Vec<T>, usize, Stop)> {
+        let eps = f64::EPSILON;
+        let len = self.x.len() as f64;
+        let project = |v: Vec<T>| match projector {
+            Some(p) => p.mul_vec(&v),
+            None => v,
+        };
+        let mean = &self.mom.mean;
+        let mut iterations = 0;
+        loop {
+            iterations += 1;
+            // Step 1: y = w^H Z = v^H Xc.
+            let v = l.adjoint_mul_vec(&w);
+            let vc: Vec<T> = v.iter().map(|x| x.conj()).collect();
+            let (ya2, y2) = self.second_order(&v);
+            let kernel = Pass1Kernel { mean, vc: &vc };
+            let mut sum_ya4 = 0.0;
+            let mut sum_ax = vec![T::zero(); v.len()];
+            for c in map_chunks(&self.x, &kernel) {
+                sum_ya4 += c.sum_ya4;
+                for (s, a) in sum_ax.iter_mut().zip(&c.sum_ya2_ycx) {
+                    *s += *a;
+                }
+            }
+            let ya4 = sum_ya4 / len;
+            let mut norm_g = 0.0;
+            let mut mu = 0.0;
+            let mut g = vec![T::zero(); w.len()];
+            if ya2 >= eps {
+                // Step 3: gradient, from x-space sums mapped by L.
+                let ax: Vec<T> = sum_ax.iter().map(|s| s.scale(1.0 / len)).collect();
+                let a = l.mul_vec(&ax);
+                let b = l.mul_vec(&self.mom.pcov.mul_vec(&vc));
+                let c = l.mul_vec(&self.mom.cov.mul_vec(&v));
+                g = project(gradient(ya2, y2, ya4, &a, &b, &c));
+                norm_g = norm(&g);
+                if self.stop_on_small_gradient && norm_g < self.tol_s {
+                    return Ok((w, iterations, Stop::Converged));
+                }
+                if norm_g >= eps {
+                    for gi in g.iter_mut() {
+                        *gi = gi.scale(1.0 / norm_g);
+                    }
+                    // Step 4: second pass for the fourth-order moments of the line.
+                    let u = l.adjoint_mul_vec(&g);
+                    let uc: Vec<T> = u.iter().map(|x| x.conj()).collect();
+                    let kernel = Pass2Kernel {
+                        mean,
+                        vc: &vc,
+                        uc: &uc,
+                    };
+                    let mut s = Pass2Sums::default();
+                    for c in map_chunks(&self.x, &kernel) {
+                        s.ga4 += c.ga4;
+                        s.ga2_r += c.ga2_r;
+                        s.r2 += c.r2;
+                        s.ya2_ga2 += c.ya2_ga2;
+                    }
+                    let cu = self.mom.cov.mul_vec(&u);
+                    let pcu = self.mom.pcov.mul_vec(&uc);
+                    let line = LineMoments {
+                        ya2,
+                        y2,
+                        ya4,
+                        ga2: dot(&u, &cu).re(),
+                        g2: dot(&u, &pcu),
+                        ga4: s.ga4 / len,
+                        yg: dot(&v, &pcu),
+                        r: dot(&v, &cu).re(),
+                        ga2_r: s.ga2_r / len,
+                        r2: s.r2 / len,
+                        ya2_ga2: s.ya2_ga2 / len,
+                        // E{|y|² Re(y γ*)} = Re(a^H g): already known from pass 1.
+                        ya2_r: dot(&a, &g).re(),
+                    };
+                    mu = optimal_step(&step_polynomials(&line), kurtsign);
+                }
+            }
+            // Step 5: update.
+            let stepped: Vec<T> = w
+                .iter()
+                .zip(&g)
+                .map(|(&wi, &gi)| wi + gi.scale(mu))
+                .collect();
+            let mut w_new = project(stepped);
+            let nw = norm(&w_new);
+            if !(nw > 0.0 && nw.is_finite()) {
+                return Err(CoreError::invalid(
+                    "the extracting vector vanished (it lies in the span of the sources already \
+                     extracted); use another w_init",
+                ));
+            }
+            for x in w_new.iter_mut() {
+                *x = x.scale(1.0 / nw);
+            }
+            let th = (1.0 - dot(&w_new, &w).modulus()).abs();
+            w = w_new;
+            // Step 6.
+            let converged = th < self.tol2 || norm_g < self.tol_s || mu == 0.0;
+            if converged {
+                return Ok((w, iterations, Stop::Converged));
+            }
+            if iterations >= self.max_iter {
+                return Ok((w, iterations, Stop::MaxIter));
+            }
+        }
+    }
+}
+
+fn validate_kurtsign(kurtsign: Option<&[f64]>, k: usize) -> Result<Vec<f64>> {
+    match kurtsign {
+        None => Ok(vec![0.0; k]),
+        Some(s) => {
+            if s.len() != k {
+                return Err(CoreError::invalid(format!(
+                    "kurtsign must have one entry per source ({k}), got {}",
+                    s.len()
+                )));
+            }
+            if let Some(bad) = s.iter().find(|v| ![-1.0, 0.0, 1.0].contains(*v)) {
+                return Err(CoreError::invalid(format!(
+                    "kurtsign values must be -1, 0 or +1, got {bad}"
+                )));
+            }
+            Ok(s.to_vec())
+        }
+    }
+}
+
+/// `H = C V (V^H C V)^+` (equal to `Xc S^H (S S^H)^+` with `S = V^H Xc`), pseudo-inverse with the
+/// relative cutoff `max(k, k) · eps` like MATLAB's `pinv`.
+fn mixing<T: Scalar>(cov: &Dense<T>, v: &Dense<T>) -> Result<Dense<T>> {
+    let cv = cov.matmul(v);
+    let gram = v.adjoint().matmul(&cv);
+    let k = gram.rows;
+    let evd = gram
+        .to_faer()
+        .self_adjoint_eigen(Side::Lower)
+        .map_err(|e| CoreError::Eigen(format!("{e:?}")))?;
+    let s = evd.S().column_vector();
+    let u = Dense::from_faer(evd.U());
+    let largest = (0..k).map(|i| s[i].re().abs()).fold(0.0, f64::max);
+    let cutoff = k as f64 * f64::EPSILON * largest;
+    let mut pinv = Dense::zeros(k, k);
+    for m in 0..k {
+        let d = s[m].re();
+        if d.abs() > cutoff && d != 0.0 {
+            for i in 0..k {
+                for j in 0..k {
+                    pinv[(i, j)] += (u[(i, m)] * u[(j, m)].conj()).scale(1.0 / d);
+                }
+            }
+        }
+    }
+    Ok(cv.matmul(&pinv))
+}
+
+/// RobustICA of `x` (channels × samples, any strides).
+pub fn robustica<T: Scalar>(x: MatRef<'_, T>, opts: &Options<T>) -> Result<Output<T>> {
+    let samples = Samples::new(x);
+    let n = samples.channels();
+    let mom = moments(&samples)?;
+    let len = samples.len();
+    let k = opts.n_sources.unwrap_or(n);
+    if k == 0 || k > n {
+        return Err(CoreError::invalid(format!(
+            "n_sources must be between 1 and the number of channels ({n}), got {k}"
+        )));
+    }
+    if !opts.tol.is_finite() {
+        return Err(CoreError::invalid(format!(
+            "tol must be finite (negative disables the termination tests), got {}",
+            opts.tol
+        )));
+    }
+    if opts.max_iter == 0 {
+        return Err(CoreError::invalid("max_iter must be at least 1"));
+    }
+    if opts.dimred && opts.deflation != Deflation::Regression {
+        return Err(CoreError::invalid(
+            "dimred=True needs deflation='regression' (orthogonalization keeps the dimension)",
+        ));
+    }
+    let kurtsign = validate_kurtsign(opts.kurtsign.as_deref(), k)?;
+    let whitening = if opts.prewhiten {
+        Some(whiten_moments(&mom, Some(k), opts.rcond)?)
+    } else {
+        None
+    };
+    let mut l = match &whitening {
+        Some(w) => w.matrix.clone(),
+        None => Dense::identity(n),
+    };
+    let dim0 = l.rows;
+    if let Some(w0) = &opts.w_init {
+        if w0.rows != dim0 || w0.cols != k {
+            return Err(CoreError::invalid(format!(
+                "w_init must have shape ({dim0}, {k}) (dimension x sources), got ({}, {})",
+                w0.rows, w0.cols
+            )));
+        }
+        if !w0.data.iter().all(|v| v.finite()) {
+            return Err(CoreError::invalid("w_init contains NaN or inf"));
+        }
+    }
+    let tol_s = opts.tol / (len as f64).sqrt();
+    let problem = Problem {
+        x: samples,
+        tol_s,
+        tol2: tol_s.signum() * tol_s * tol_s / 2.0,
+        mom,
+        max_iter: opts.max_iter,
+        stop_on_small_gradient: opts.stop_on_small_gradient,
+    };
+    let mut extracting = Dense::zeros(dim0, k);
+    let mut xspace = Dense::zeros(n, k);
+    let mut n_iter = Vec::with_capacity(k);
+    let mut converged = Vec::with_capacity(k);
+    let mut projector: Option<Dense<T>> = None;
+    for src in 0..k {
+        let dim = l.rows;
+        let column: Vec<T> = match &opts.w_init {
+            Some(w0) => w0.col(src),
+            None => (0..dim0)
+                .map(|i| if i == src { T::one() } else { T::zero() })
+                .collect(),
+        };
+        let mut w = column[dim0 - dim..].to_vec();
+        let nw = norm(&w);
+        if nw == 0.0 {
+            return Err(CoreError::invalid(format!(
+                "w_init column {src} is zero{}; give a nonzero initial vector",
+                if dim < dim0 {
+                    format!(" in its last {dim} entries (used after dimension reduction)")
+                } else {
+                    String::new()
+                }
+            )));
+        }
+        for x in w.iter_mut() {
+            *x = x.scale(1.0 / nw);
+        }
+        if let Some(p) = &projector {
+            w = p.mul_vec(&w);
+        }
+        let (w, iters, stop) = problem.extract(&l, projector.as_ref(), w, kurtsign[src])?;
+        for (i, &wi) in w.iter().enumerate() {
+            extracting[(i, src)] = wi;
+        }
+        let v = l.adjoint_mul_vec(&w);
+        xspace.set_col(src, &v);
+        n_iter.push(iters);
+        converged.push(stop == Stop::Converged);
+        if src + 1 == k {
+            break;
+        }
+        match opts.deflation {
+            Deflation::Orthogonalization => {
+                let ww = extracting.matmul(&extracting.adjoint());
+                let mut p = Dense::identity(dim0);
+                for (pi, wi) in p.data.iter_mut().zip(&ww.data) {
+                    *pi -= *wi;
+                }
+                projector = Some(p);
+            }
+            Deflation::Regression => {
+                let (power, _) = problem.second_order(&v);
+                if power * len as f64 > f64::EPSILON {
+                    // h = Z s^H / (s s^H) = L C v / (v^H C v)
+                    let h: Vec<T> = l
+                        .mul_vec(&problem.mom.cov.mul_vec(&v))
+                        .into_iter()
+                        .map(|x| x.scale(1.0 / power))
+                        .collect();
+                    if opts.dimred {
+                        l = complement_basis(&h).adjoint().matmul(&l);
+                    } else {
+                        for i in 0..l.rows {
+                            for j in 0..n {
+                                let d = h[i] * v[j].conj();
+                                l[(i, j)] -= d;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let mixing = mixing(&problem.mom.cov, &xspace)?;
+    let vc_rows = xspace.adjoint();
+    let mut sources = vec![T::zero(); k * len];
+    let kernel = SourcesKernel {
+        mean: &problem.mom.mean,
+        vc: &vc_rows.data,
+        k,
+        len,
+        out: OutPtr(sources.as_mut_ptr()),
+    };
+    map_chunks(&problem.x, &kernel);
+    Ok(Output {
+        sources,
+        n_sources: k,
+        samples: len,
+        mixing,
+        n_iter,
+        extracting,
+        converged,
+        mean: problem.mom.mean.clone(),
+        whitening,
+    })
+}
