@@ -99,18 +99,22 @@ def _dtype_kind_name(kind: str) -> str:
     }.get(kind, "not numeric")
 
 
+_BLOCK = 16384  # samples per block when the sample axis is not contiguous
+
+
 def check_channels(x: np.ndarray, name: str = "X") -> None:
-    """Reject non-finite values and constant channels of the 2-D array ``x`` (no copy).
+    """Reject non-finite values and constant channels of the 2-D array ``x`` (no full copy).
 
     Per-channel minima and maxima are computed by reductions, which propagate NaN and reveal
     infinities; only when one is not finite is the offending channel scanned to name the sample.
+    When the samples of a channel are not contiguous (F order, transposed views, strides), the
+    reduction runs over blocks of samples copied to a small contiguous buffer, which is much
+    faster than a strided reduction.
     """
     parts = (x.real, x.imag) if np.iscomplexobj(x) else (x,)
     constant = np.ones(x.shape[0], dtype=bool)
     for part in parts:
-        with np.errstate(invalid="ignore"):
-            lowest = part.min(axis=1)
-            highest = part.max(axis=1)
+        lowest, highest = _channel_extremes(part)
         bad = ~(np.isfinite(lowest) & np.isfinite(highest))
         if bad.any():
             channel = int(np.flatnonzero(bad)[0])
@@ -128,6 +132,20 @@ def check_channels(x: np.ndarray, name: str = "X") -> None:
             f"{which} constant in {name} (zero variance): a constant channel carries no signal "
             "and makes the covariance singular; remove it (e.g. a disconnected sensor)"
         )
+
+
+def _channel_extremes(part: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    with np.errstate(invalid="ignore"):
+        if part.strides[1] == part.itemsize or part.shape[1] <= _BLOCK:
+            return part.min(axis=1), part.max(axis=1)
+        lowest = np.full(part.shape[0], np.inf)
+        highest = np.full(part.shape[0], -np.inf)
+        for start in range(0, part.shape[1], _BLOCK):
+            block = np.ascontiguousarray(part[:, start : start + _BLOCK])
+            # np.fmin/fmax would drop NaN: minimum/maximum propagate it
+            np.minimum(lowest, block.min(axis=1), out=lowest)
+            np.maximum(highest, block.max(axis=1), out=highest)
+        return lowest, highest
 
 
 def singular_covariance_message(
