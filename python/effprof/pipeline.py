@@ -19,7 +19,10 @@ from effprof import profile as profile_mod
 
 #: provisional default estimation method (see the accuracy benchmark; one place to change it)
 DEFAULT_METHOD = "subspace"
-INVERSE_FILTERS = ("none", "vehicle", "data")
+INVERSE_FILTERS = ("auto", "none", "vehicle", "data")
+#: "auto" inverts the tyre/axle dynamics when the band's top reaches this fraction of the bounce
+#: frequency (there the transmissibility already exceeds ~1.3)
+AUTO_INVERSE_FRACTION = 0.5
 DEFLATIONS = ("orthogonalization", "regression")
 #: covariance condition number above which the separation is reduced to the numerical rank
 SINGULAR_CONDITION = 1e10
@@ -252,6 +255,73 @@ def _roughness(y: np.ndarray, cfg: EstimateConfig) -> psd.Roughness:
     )
 
 
+def _inverse_modes(run: Any, kind: str, fs: float, warnings: list[str]) -> tuple[list, str]:
+    """Modes for the inverse filter: from [vehicle] parameters or identified in the data."""
+    if kind == "vehicle":
+        return profile_mod.vehicle_modes(dict(getattr(run, "vehicle", {}) or {})), "vehicle"
+    if kind == "auto":
+        try:
+            return profile_mod.vehicle_modes(dict(getattr(run, "vehicle", {}) or {})), "vehicle"
+        except ValueError:
+            pass  # parameters incomplete: identify in the data
+    modes, mode_warnings = profile_mod.identify_modes(
+        np.asarray(run.accel["left"], dtype=float), np.asarray(run.accel["right"], dtype=float), fs
+    )
+    warnings.extend(mode_warnings)
+    return modes, "data"
+
+
+def _apply_inverse_filter(
+    run: Any,
+    cfg: EstimateConfig,
+    left: np.ndarray,
+    right: np.ndarray,
+    speed: np.ndarray,
+    fs: float,
+    warnings: list[str],
+) -> tuple[dict, np.ndarray, np.ndarray]:
+    info: dict = {"kind": cfg.inverse_filter, "applied": False}
+    if cfg.inverse_filter == "none":
+        return info, left, right
+    v_mean = float(np.mean(speed))
+    modes, origin = _inverse_modes(run, cfg.inverse_filter, fs, warnings)
+    info["modes_from"] = origin
+    info["modes"] = [m.to_dict() for m in modes]
+    top_hz = cfg.band_cpm[1] * v_mean
+    if cfg.inverse_filter == "auto":
+        bounce = [m for m in modes if m.name == "bounce"]
+        if not bounce:
+            info["reason"] = "no bounce mode known or identified: not applied"
+            return info, left, right
+        ratio = top_hz / bounce[0].fn_hz
+        if ratio < AUTO_INVERSE_FRACTION:
+            info["reason"] = (
+                f"band top {top_hz:.3g} Hz is {ratio:.2f} of the bounce frequency "
+                f"{bounce[0].fn_hz:.3g} Hz (< {AUTO_INVERSE_FRACTION:g}): dynamics negligible, "
+                "not applied"
+            )
+            return info, left, right
+        info["reason"] = (
+            f"band top {top_hz:.3g} Hz reaches {ratio:.2f} of the bounce frequency "
+            f"{bounce[0].fn_hz:.3g} Hz (>= {AUTO_INVERSE_FRACTION:g}): applied"
+        )
+    left, right = profile_mod.inverse_filter(
+        left, right, cfg.dx_m, v_mean, modes, max_gain=cfg.inverse_max_gain
+    )
+    info.update(
+        {
+            "applied": True,
+            "speed_mps": v_mean,
+            "max_gain": cfg.inverse_max_gain,
+            "note": "1-DOF transmissibilities of bounce (L+R)/2 and roll (L-R)/2 inverted at "
+            "the mean speed with Tikhonov regularisation",
+        }
+    )
+    if np.ptp(speed) > 0.2 * v_mean:
+        warnings.append("speed varies by more than 20 %: the inverse filter used the mean speed")
+    return info, left, right
+
+
 def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = None) -> Estimate:
     """Estimate the left/right effective profiles of a run and their statistics.
 
@@ -318,7 +388,7 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
 
     step("separate")
     separation = None
-    if cfg.method != "integrate":
+    if cfg.method in ("sources", "subspace"):
         n_sources = cfg.n_sources
         if n_sources is not None and n_sources > len(names):
             raise ValueError(
@@ -373,6 +443,18 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
         left, right, info = profile_mod.profiles_from_sources(
             disp, names, separation["mixing"], separation["sources"]
         )
+    elif cfg.method == "kinematic":
+        v_top = float(np.max(speed)) * cfg.band_cpm[1]
+        min_hz = max(10.0, 4.0 * v_top)
+        levels, note = (None, "no midpoint channel")
+        if "noise" in names:
+            levels, note = profile_mod.sensor_noise_levels(accel, names, fs, min_hz=min_hz)
+        if "noise" in names and levels is None:
+            warnings.append(
+                f"kinematic: sensor noise levels not estimated ({note}); equal noise assumed"
+            )
+        left, right, info = profile_mod.kinematic_projection(disp, names, levels)
+        info["noise_levels_note"] = note
     else:
         left, right, info = profile_mod.profiles_from_subspace(
             disp,
@@ -381,40 +463,16 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
             separation["sources"],
             kinematic_threshold=cfg.kinematic_threshold,
         )
+    projection = None
+    if cfg.method == "kinematic":
+        projection = {k: v for k, v in info.items() if k not in ("roles", "reasons")}
     if separation is not None:
         separation["roles"] = info["roles"]
         separation["reasons"] = info["reasons"]
         for key in ("kinematic_residuals", "energy_share", "assignment"):
             if key in info:
                 separation[key] = info[key]
-    inverse_info: dict = {"kind": cfg.inverse_filter}
-    if cfg.inverse_filter != "none":
-        if cfg.inverse_filter == "vehicle":
-            modes = profile_mod.vehicle_modes(dict(getattr(run, "vehicle", {}) or {}))
-        else:
-            modes, mode_warnings = profile_mod.identify_modes(
-                np.asarray(run.accel["left"], dtype=float),
-                np.asarray(run.accel["right"], dtype=float),
-                fs,
-            )
-            warnings.extend(mode_warnings)
-        v_mean = float(np.mean(speed))
-        left, right = profile_mod.inverse_filter(
-            left, right, cfg.dx_m, v_mean, modes, max_gain=cfg.inverse_max_gain
-        )
-        inverse_info.update(
-            {
-                "modes": [m.to_dict() for m in modes],
-                "speed_mps": v_mean,
-                "max_gain": cfg.inverse_max_gain,
-                "note": "1-DOF transmissibilities of bounce (L+R)/2 and roll (L-R)/2 inverted at "
-                "the mean speed with Tikhonov regularisation",
-            }
-        )
-        if np.ptp(speed) > 0.2 * v_mean:
-            warnings.append(
-                "speed varies by more than 20 %: the inverse filter used the mean speed"
-            )
+    inverse_info, left, right = _apply_inverse_filter(run, cfg, left, right, speed, fs, warnings)
 
     step("statistics")
     rough: dict[str, psd.Roughness] = {
@@ -457,6 +515,7 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
         "inverse_filter": inverse_info,
     }
     est.report = _build_report(est, run, preprocessing, warnings)
+    est.report["projection"] = projection
     if reference or truth:
         validate(est)
     return est

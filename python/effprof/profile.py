@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy import optimize, signal
 
-METHODS = ("sources", "subspace", "integrate")
+METHODS = ("sources", "subspace", "kinematic", "integrate")
 #: relative kinematic residual above which a source is called noise (see kinematic_residuals)
 DEFAULT_KINEMATIC_THRESHOLD = 0.45
 #: maximum gain of the regularised inverse filter
@@ -415,3 +415,131 @@ def inverse_filter(
         spec *= np.conj(T) / (np.abs(T) ** 2 + eps)
         out[name] = np.fft.irfft(spec, ext.size)[pad : pad + n]
     return out["bounce"] + out["roll"], out["bounce"] - out["roll"]
+
+
+# ---------------------------------------------------------------------------------------------
+# kinematic projection: noise-weighted (GLS) projection onto the rigid-axle terrain plane
+
+
+def rigid_axle_basis(names: list[str]) -> np.ndarray:
+    """Terrain directions of a rigid, centrally pivoted axle: (n, 2), columns left/right.
+
+    A unit movement of the left wheel moves the midpoint by 1/2 (and the right wheel not at
+    all); likewise for the right wheel.
+    """
+    names = list(names)
+    A = np.zeros((len(names), 2))
+    A[names.index("left"), 0] = 1.0
+    A[names.index("right"), 1] = 1.0
+    if "noise" in names:
+        A[names.index("noise")] = 0.5
+    return A
+
+
+def kinematic_annihilator(names: list[str]) -> np.ndarray:
+    """Weights w with ``wᵀ A = 0`` for the rigid-axle basis: ``mid − (left + right)/2``."""
+    names = list(names)
+    w = np.zeros(len(names))
+    w[names.index("noise")] = 1.0
+    w[names.index("left")] = w[names.index("right")] = -0.5
+    return w
+
+
+def sensor_noise_levels(
+    accel: np.ndarray,
+    names: list[str],
+    fs_hz: float,
+    *,
+    min_hz: float,
+) -> tuple[np.ndarray | None, str]:
+    """White-noise PSD of each accelerometer ((m/s²)²/Hz), from the kinematic residual.
+
+    ``r = a_mid − (a_left + a_right)/2`` contains no rigid-axle motion, only the sensors' own
+    noise (and engine/structural lines); for independent sensor noises ``E[r a_i*] = w_i σ_i²``.
+    The cross-spectra are averaged (Welch) and the median over ``min_hz`` … 0.45 fs is taken,
+    where terrain-driven motion is small and the median ignores narrow engine lines. Assumes a
+    white noise floor (the usual accelerometer noise above its 1/f corner). Returns ``(levels,
+    note)``; ``levels`` is None with the reason in ``note`` when no usable estimate exists.
+    """
+    a = np.asarray(accel, dtype=float)
+    names = list(names)
+    w = kinematic_annihilator(names)
+    r = w @ a
+    nperseg = int(min(a.shape[1] // 8, 2 ** round(math.log2(max(fs_hz, 64.0)))))
+    if nperseg < 64:
+        return None, "record too short to estimate sensor noise levels"
+    hi = 0.45 * fs_hz
+    if min_hz >= 0.8 * hi:
+        return None, f"no frequency range above {min_hz:.3g} Hz below 0.45 fs to estimate noise"
+    levels = np.empty(len(names))
+    for i in range(len(names)):
+        f, p = signal.csd(r, a[i], fs=fs_hz, nperseg=nperseg)
+        sel = (f >= min_hz) & (f <= hi)
+        if np.count_nonzero(sel) < 16:
+            return None, "too few frequency bins to estimate sensor noise levels"
+        levels[i] = float(np.median(np.real(p[sel]))) / w[i]
+    f, p_rr = signal.welch(r, fs=fs_hz, nperseg=nperseg)
+    total = float(np.median(p_rr[(f >= min_hz) & (f <= hi)]))
+    if not np.all(np.isfinite(levels)) or total <= 0:
+        return None, "sensor noise levels not finite"
+    # a level at or below zero: that sensor's noise is not resolved; floor it at 5 % of the
+    # residual's level rather than trusting it as noiseless
+    floor = 0.05 * total / float(w @ w)
+    return np.maximum(levels, floor), (
+        f"median cross-spectrum of the kinematic residual with each channel over "
+        f"{min_hz:.3g}-{hi:.3g} Hz"
+    )
+
+
+def kinematic_projection(
+    displacements: np.ndarray,
+    names: list[str],
+    noise_levels: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Method ``kinematic``: left/right terrain by a noise-weighted projection onto the plane
+    of rigid-axle motion.
+
+    A rigid, centrally pivoted axle moved by the terrain keeps ``X_mid = (X_left + X_right)/2``;
+    the three channels are ``X = A t + e`` with ``A`` (:func:`rigid_axle_basis`) and ``e`` the
+    sensors' independent noise of variances ``noise_levels`` (equal when None). The generalised
+    least-squares estimate ``t = (Aᵀ D⁻¹ A)⁻¹ Aᵀ D⁻¹ X`` is the best linear unbiased one: the
+    midpoint becomes a third, redundant look at the terrain, weighted by how noisy it is. Its
+    noise variance never exceeds that of plain integration (which is another unbiased linear
+    estimate), if the noise levels are right.
+    """
+    X = np.asarray(displacements, dtype=float)
+    names = list(names)
+    if "noise" not in names:
+        raise ValueError(
+            "method 'kinematic' needs the axle-midpoint ('noise') channel; map it in "
+            "[channels] noise = ... or use method 'integrate'"
+        )
+    if X.ndim != 2 or X.shape[0] != len(names):
+        raise ValueError(f"displacements must be (channels x samples) for {names}, got {X.shape}")
+    A = rigid_axle_basis(names)
+    if noise_levels is None:
+        D = np.ones(len(names))
+        source = "equal (not estimated)"
+    else:
+        D = np.asarray(noise_levels, dtype=float)
+        if D.shape != (len(names),) or not np.all(np.isfinite(D)) or np.any(D <= 0):
+            raise ValueError(f"noise_levels must be {len(names)} positive numbers, got {D!r}")
+        source = "estimated"
+    Dinv = 1.0 / D
+    M = A.T @ (Dinv[:, None] * A)
+    Minv = np.linalg.inv(M)
+    G = Minv @ (A.T * Dinv)  # (2, n): rows give left, right
+    T = G @ X
+    i, j = names.index("left"), names.index("right")
+    info = {
+        "roles": [],
+        "reasons": [],
+        "weights": {"left": G[0].tolist(), "right": G[1].tolist(), "channels": names},
+        "noise_levels": (D / D.max()).tolist(),
+        "noise_levels_source": source,
+        "noise_variance_vs_integration": [
+            float(Minv[0, 0] / D[i]),
+            float(Minv[1, 1] / D[j]),
+        ],
+    }
+    return T[0] - T[0].mean(), T[1] - T[1].mean(), info
