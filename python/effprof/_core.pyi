@@ -1,0 +1,61 @@
+"""Type stubs of the Rust extension ``effprof._core`` (see rust/python.rs).
+
+Arrays are ``channels x samples``, float64 or complex128, any strides (read in place, no copy).
+Errors: ``ValueError`` for bad values (non-finite data, singular covariance, bad options),
+``TypeError`` for unsupported dtypes.
+"""
+
+from typing import Literal, TypedDict, TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+__version__: str
+
+_Scalar = TypeVar("_Scalar", np.float64, np.complex128)
+
+WhiteningTuple = tuple[
+    NDArray[_Scalar],  # mean (n,)
+    NDArray[_Scalar],  # matrix M = Λ^{-1/2} U^H, (m, n)
+    NDArray[_Scalar],  # dewhitening B = U Λ^{1/2}, (n, m)
+    NDArray[np.float64],  # eigenvalues (n,), descending
+]
+
+class RobustICADict(TypedDict):
+    sources: NDArray[np.float64] | NDArray[np.complex128]  # (k, T)
+    mixing: NDArray[np.float64] | NDArray[np.complex128]  # (n, k)
+    n_iter: NDArray[np.int64]  # (k,)
+    extracting: NDArray[np.float64] | NDArray[np.complex128]  # (dim, k)
+    converged: NDArray[np.bool_]  # (k,)
+    mean: NDArray[np.float64] | NDArray[np.complex128]  # (n,)
+    whitening: (
+        tuple[
+            NDArray[np.float64] | NDArray[np.complex128],
+            NDArray[np.float64] | NDArray[np.complex128],
+            NDArray[np.float64] | NDArray[np.complex128],
+            NDArray[np.float64],
+        ]
+        | None
+    )
+
+def whiten(
+    x: NDArray[_Scalar],
+    n_components: int | None = None,
+    rcond: float = 1e-10,
+) -> tuple[NDArray[_Scalar], NDArray[_Scalar], NDArray[_Scalar], NDArray[np.float64]]:
+    """Centre, covariance, PCA whitening: ``(mean, matrix, dewhitening, eigenvalues)``."""
+
+def robustica(
+    x: NDArray[np.float64] | NDArray[np.complex128],
+    n_sources: int | None = None,
+    kurtsign: NDArray[np.float64] | list[float] | None = None,
+    tol: float = 1e-3,
+    max_iter: int = 1000,
+    prewhiten: bool = True,
+    deflation: Literal["orthogonalization", "regression"] = "orthogonalization",
+    dimred: bool = False,
+    w_init: NDArray[np.float64] | NDArray[np.complex128] | None = None,
+    stop_on_small_gradient: bool = False,
+    rcond: float = 1e-10,
+) -> RobustICADict:
+    """RobustICA (Zarzoso & Comon 2010) by deflation; see robustica.md for the algorithm."""
