@@ -17,12 +17,16 @@ from effprof import checks as checks_mod
 from effprof import metrics, preprocess, psd
 from effprof import profile as profile_mod
 
-#: provisional default estimation method (see the accuracy benchmark; one place to change it)
-DEFAULT_METHOD = "subspace"
+#: default estimation method and inverse-filter policy, decided by benches/accuracy.py
+DEFAULT_METHOD = "kinematic"
+DEFAULT_INVERSE_FILTER = "auto"
 INVERSE_FILTERS = ("auto", "none", "vehicle", "data")
 #: "auto" inverts the tyre/axle dynamics when the band's top reaches this fraction of the bounce
 #: frequency (there the transmissibility already exceeds ~1.3)
 AUTO_INVERSE_FRACTION = 0.5
+#: "auto" takes a resonance found in the data when it lies within this relative distance of the
+#: vehicle parameters' prediction (or when there are no parameters)
+AUTO_MODE_TOLERANCE = 0.3
 DEFLATIONS = ("orthogonalization", "regression")
 #: covariance condition number above which the separation is reduced to the numerical rank
 SINGULAR_CONDITION = 1e10
@@ -46,7 +50,7 @@ class EstimateConfig:
     """
 
     method: str = DEFAULT_METHOD
-    inverse_filter: str = "none"
+    inverse_filter: str = DEFAULT_INVERSE_FILTER
     band_cpm: tuple[float, float] = (0.05, 2.0)
     dx_m: float = 0.02
     # integration / filtering
@@ -259,16 +263,40 @@ def _inverse_modes(run: Any, kind: str, fs: float, warnings: list[str]) -> tuple
     """Modes for the inverse filter: from [vehicle] parameters or identified in the data."""
     if kind == "vehicle":
         return profile_mod.vehicle_modes(dict(getattr(run, "vehicle", {}) or {})), "vehicle"
-    if kind == "auto":
-        try:
-            return profile_mod.vehicle_modes(dict(getattr(run, "vehicle", {}) or {})), "vehicle"
-        except ValueError:
-            pass  # parameters incomplete: identify in the data
-    modes, mode_warnings = profile_mod.identify_modes(
-        np.asarray(run.accel["left"], dtype=float), np.asarray(run.accel["right"], dtype=float), fs
-    )
-    warnings.extend(mode_warnings)
-    return modes, "data"
+    try:
+        found, mode_warnings = profile_mod.identify_modes(
+            np.asarray(run.accel["left"], dtype=float),
+            np.asarray(run.accel["right"], dtype=float),
+            fs,
+        )
+    except ValueError:
+        if kind == "data":
+            raise
+        found, mode_warnings = [], []  # auto: too short to identify; vehicle values or nothing
+    if kind == "data":
+        warnings.extend(mode_warnings)
+        return found, "data"
+    # auto: the resonances as found in the data (tyre pressure, load and soil shift them from
+    # nominal values), each checked against the vehicle's prediction when parameters exist
+    try:
+        nominal = {m.name: m for m in profile_mod.vehicle_modes(dict(run.vehicle or {}))}
+    except (ValueError, TypeError, AttributeError):
+        nominal = {}
+    by_name = {m.name: m for m in found}
+    modes, origin = [], []
+    for name in ("bounce", "roll"):
+        seen, expected = by_name.get(name), nominal.get(name)
+        if seen is not None and (
+            expected is None or abs(seen.fn_hz / expected.fn_hz - 1) <= AUTO_MODE_TOLERANCE
+        ):
+            modes.append(seen)
+            origin.append(f"{name}: data")
+        elif expected is not None:
+            modes.append(expected)
+            origin.append(f"{name}: vehicle" + (" (data peak implausible)" if seen else ""))
+        else:
+            origin.append(f"{name}: none found")
+    return modes, ", ".join(origin)
 
 
 def _apply_inverse_filter(
