@@ -9,6 +9,10 @@ for n = 3 channels with T = 1e4, 1e5, 1e6 samples and n = 16 with T = 1e5. Each 
 median of several repetitions. Both implementations run in this process, one after the other,
 so the speed-up ratio (reference / core) is measured against a baseline on the same machine
 under the same load; a NumPy covariance pass (X X^T) is timed too, as a machine-speed yardstick.
+The reference runs with one BLAS thread (threadpoolctl, when installed) unless --blas-threads
+says otherwise: its small matrix-vector products are faster single-threaded (measured: n = 16,
+T = 1e5 fit 0.74 s with one thread, 2.65 s with two on a loaded 2-core machine), so this is the
+stronger baseline and the ratios are conservative.
 
 Usage: python benches/core_vs_reference.py [--repeat N] [--quick] [--out results.json]
 """
@@ -16,6 +20,7 @@ Usage: python benches/core_vs_reference.py [--repeat N] [--quick] [--out results
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import platform
 import statistics
@@ -54,7 +59,16 @@ def median_time(function, repeat: int) -> tuple[float, object]:
     return statistics.median(times), result
 
 
-def measure(n: int, n_samples: int, repeat: int) -> dict:
+def blas_limit(threads: int | None):
+    """Context manager limiting BLAS threads (a no-op without threadpoolctl or when None)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return contextlib.nullcontext()
+    return threadpool_limits(threads, user_api="blas") if threads else contextlib.nullcontext()
+
+
+def measure(n: int, n_samples: int, repeat: int, blas_threads: int | None = 1) -> dict:
     x = mixture(n, n_samples)
     # fewer repetitions of the slow reference on the largest inputs
     slow_repeat = max(1, repeat if n * n_samples <= 1_000_000 else repeat // 2)
@@ -63,13 +77,14 @@ def measure(n: int, n_samples: int, repeat: int) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ica.ConvergenceWarning)
         for name, module, reps in (("core", ica, repeat), ("reference", reference, slow_repeat)):
-            fit_time, result = median_time(lambda m=module: m.robustica(x), reps)
-            short, _ = median_time(
-                lambda m=module: m.robustica(x, tol=-1, max_iter=ITERATIONS), reps
-            )
-            long, _ = median_time(
-                lambda m=module: m.robustica(x, tol=-1, max_iter=2 * ITERATIONS), reps
-            )
+            with blas_limit(blas_threads if module is reference else None):
+                fit_time, result = median_time(lambda m=module: m.robustica(x), reps)
+                short, _ = median_time(
+                    lambda m=module: m.robustica(x, tol=-1, max_iter=ITERATIONS), reps
+                )
+                long, _ = median_time(
+                    lambda m=module: m.robustica(x, tol=-1, max_iter=2 * ITERATIONS), reps
+                )
             row[f"{name}_fit_s"] = fit_time
             row[f"{name}_iterations"] = int(np.sum(result.n_iter))
             row[f"{name}_per_iteration_s"] = max(long - short, 0.0) / (ITERATIONS * n)
@@ -105,6 +120,12 @@ def print_table(rows: list[dict]) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5, help="repetitions per timing (median)")
+    parser.add_argument(
+        "--blas-threads",
+        type=int,
+        default=1,
+        help="BLAS threads for the reference (0: library default); default 1, its fastest",
+    )
     parser.add_argument("--quick", action="store_true", help="small sizes only (smoke test)")
     parser.add_argument(
         "--out",
@@ -117,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--repeat must be at least 1")
     rows = []
     for n, n_samples in QUICK_CASES if args.quick else CASES:
-        rows.append(measure(n, n_samples, args.repeat))
+        rows.append(measure(n, n_samples, args.repeat, args.blas_threads or None))
         print(f"measured n={n}, T={n_samples}", flush=True)
     print_table(rows)
     report = {
@@ -126,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
         "python": platform.python_version(),
         "machine": platform.machine(),
         "repeat": args.repeat,
+        "reference_blas_threads": args.blas_threads or "default",
         "options": "defaults (prewhiten, orthogonalization, tol=1e-3, max_iter=1000)",
         "per_iteration": f"(t(max_iter={2 * ITERATIONS}) - t(max_iter={ITERATIONS})) / "
         f"({ITERATIONS} * n), tol=-1",

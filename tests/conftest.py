@@ -27,6 +27,15 @@ settings.register_profile(
 )
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci" if os.environ.get("CI") else "dev"))
 
+# The reference's many small matrix-vector products get slower, not faster, with several BLAS
+# threads on a loaded machine (complex gemv: 0.01 s -> 0.7 s per fit measured): use one.
+try:
+    from threadpoolctl import threadpool_limits
+except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn
+    pass
+else:
+    threadpool_limits(1, user_api="blas")
+
 
 def pytest_report_header(config):  # noqa: ARG001 - pytest hook signature
     import effprof
