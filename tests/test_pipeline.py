@@ -167,7 +167,9 @@ def test_estimate_end_to_end(run, method):
 
 def test_inverse_filter_vehicle_improves_at_high_speed():
     run_fast = make_run(speed_kmh=5.4, length_m=200.0, seed=1)
-    plain = pipeline.estimate(run_fast, pipeline.EstimateConfig(method="integrate"))
+    plain = pipeline.estimate(
+        run_fast, pipeline.EstimateConfig(method="integrate", inverse_filter="none")
+    )
     inv = pipeline.estimate(
         run_fast, pipeline.EstimateConfig(method="integrate", inverse_filter="vehicle")
     )
@@ -250,3 +252,90 @@ def test_bad_runs(run):
         pipeline.estimate({"left": 1})
     with pytest.raises(ValueError, match="exceeds"):
         pipeline.estimate(run, pipeline.EstimateConfig(n_sources=4))
+
+
+@pytest.fixture(scope="module")
+def sim_run(tmp_path_factory):
+    """60 m of the simulated hard field road at 5.41 km/h, through files like a user's run."""
+    from effprof import io, simulate
+
+    sim = simulate.simulate_run("hard_field_road", speed_kmh=5.41, length_m=60.0, seed=0, fs_hz=500)
+    return io.read_run(simulate.write_run(sim, tmp_path_factory.mktemp("sim")))
+
+
+def _mean_rmse(est):
+    return np.mean([est.validation["truth"][t]["rmse_m"] for t in ("left", "right")])
+
+
+def test_default_beats_integrate_on_simulated_hard_road(sim_run):
+    # seed fixed; over seeds 0-5 the default's RMSE was 0.56-0.81 of plain integration's
+    default = pipeline.estimate(sim_run)
+    plain = pipeline.estimate(
+        sim_run, pipeline.EstimateConfig(method="integrate", inverse_filter="none")
+    )
+    assert _mean_rmse(default) < 0.9 * _mean_rmse(plain)
+    assert default.method == pipeline.DEFAULT_METHOD
+    inv = default.report["preprocessing"]["inverse_filter"]
+    assert inv["kind"] == pipeline.DEFAULT_INVERSE_FILTER
+    if pipeline.DEFAULT_INVERSE_FILTER == "auto":
+        assert inv["applied"] and "bounce frequency" in inv["reason"]
+
+
+def test_kinematic_method_report(sim_run, run):
+    cfg = pipeline.EstimateConfig(method="kinematic", inverse_filter="none")
+    est = pipeline.estimate(sim_run, cfg)
+    assert est.separation is None  # no ICA in this method
+    proj = est.report["projection"]
+    assert proj["noise_levels_source"] == "estimated"
+    assert len(proj["weights"]["left"]) == 3
+    # the simulator's three sensors have equal noise: relative levels near 1, GLS variance < 1
+    assert np.allclose(proj["noise_levels"], 1.0, atol=0.35)
+    assert all(0.75 < r < 1.0 for r in proj["noise_variance_vs_integration"])
+    plain = pipeline.estimate(
+        sim_run, pipeline.EstimateConfig(method="integrate", inverse_filter="none")
+    )
+    assert _mean_rmse(est) < _mean_rmse(plain)
+    # no tyre filtering in the synthetic run: terrain motion swamps the noise above 10 Hz, the
+    # levels are not resolved and the method falls back to plain integration, saying so
+    est2 = pipeline.estimate(run, cfg)
+    plain2 = pipeline.estimate(
+        run, pipeline.EstimateConfig(method="integrate", inverse_filter="none")
+    )
+    assert est2.report["projection"]["fallback"] == "integrate"
+    assert np.array_equal(est2.left_m, plain2.left_m)
+    assert any("fell back to plain integration" in w for w in est2.report["warnings"])
+    two = make_run(with_noise_channel=False, seed=2)
+    with pytest.raises(ValueError, match="midpoint"):
+        pipeline.estimate(two, cfg)
+
+
+def test_auto_inverse_filter_skips_slow_runs(run):
+    slow = make_run(speed_kmh=1.0, length_m=100.0, seed=4)
+    est = pipeline.estimate(
+        slow, pipeline.EstimateConfig(method="integrate", inverse_filter="auto")
+    )
+    inv = est.report["preprocessing"]["inverse_filter"]
+    # band top 0.56 Hz is 0.2 of the 2.8 Hz bounce: negligible dynamics, not applied
+    assert not inv["applied"] and "not applied" in inv["reason"]
+    plain = pipeline.estimate(
+        slow, pipeline.EstimateConfig(method="integrate", inverse_filter="none")
+    )
+    assert np.array_equal(est.left_m, plain.left_m)
+
+
+def test_check_without_ica(run, monkeypatch):
+    import effprof.ica
+
+    def no_ica(*args, **kwargs):
+        raise AssertionError("check() must not run ICA")
+
+    monkeypatch.setattr(effprof.ica, "robustica", no_ica)
+    rep = pipeline.check(run)
+    est = pipeline.estimate(run, pipeline.EstimateConfig(method="integrate"))
+    assert rep.names == ["left", "right", "noise"]
+    assert np.allclose(rep.covariance, est.checks.covariance)
+    assert np.allclose(rep.kurtosis, est.checks.kurtosis)
+    with pytest.raises(TypeError, match="EstimateConfig"):
+        pipeline.check(run, {"method": "integrate"})
+    with pytest.raises(TypeError, match="Run"):
+        pipeline.check({"left": 1})

@@ -193,3 +193,66 @@ def test_identify_modes_from_accelerations():
     assert got["roll"].fn_hz == pytest.approx(6.2, rel=0.05)
     assert 0.02 <= got["bounce"].zeta <= 0.2
     assert warnings == []
+
+
+def _rigid_axle_channels(n, noise_sd, seed=0):
+    """Two coherent tracks seen by a rigid axle: wheels and midpoint = mean, plus sensor noise."""
+    rng = np.random.default_rng(seed)
+    common = rng.standard_normal(n)
+    left = 0.01 * (0.8 * common + 0.6 * rng.standard_normal(n))
+    right = 0.01 * (0.8 * common + 0.6 * rng.standard_normal(n))
+    noise = np.asarray(noise_sd)[:, None] * rng.standard_normal((3, n))
+    X = np.vstack([left, right, 0.5 * (left + right)]) + noise
+    return X, left, right
+
+
+def test_kinematic_projection_hand_weights_and_noise_reduction():
+    X, left, right = _rigid_axle_channels(50000, [0.002, 0.002, 0.002])
+    yl, yr, info = profile.kinematic_projection(X, NAMES)
+    # equal noise: t_left = (5 L - R + 2 M) / 6, the orthogonal projection onto the plane
+    assert np.allclose(info["weights"]["left"], [5 / 6, -1 / 6, 2 / 6])
+    assert info["noise_variance_vs_integration"] == pytest.approx([5 / 6, 5 / 6])
+    err_int = np.std(X[0] - left)
+    err_kin = np.std(yl - (left - left.mean()))
+    assert err_kin == pytest.approx(np.sqrt(5 / 6) * err_int, rel=0.03)
+    # a terrain-only record passes unchanged (the projection keeps the rigid-axle plane)
+    T = np.vstack([left, right, 0.5 * (left + right)])
+    yl0, yr0, _ = profile.kinematic_projection(T, NAMES)
+    assert np.allclose(yl0, left - left.mean()) and np.allclose(yr0, right - right.mean())
+
+
+def test_kinematic_projection_weights_a_noisy_midpoint_down():
+    X, left, _ = _rigid_axle_channels(50000, [0.002, 0.002, 0.008])
+    equal, _, _ = profile.kinematic_projection(X, NAMES)
+    weighted, _, info = profile.kinematic_projection(X, NAMES, np.array([1.0, 1.0, 16.0]))
+    truth = left - left.mean()
+    # equal weights let the noisy midpoint in: worse than the wheel alone; GLS is not
+    assert np.std(equal - truth) > np.std(X[0] - left)
+    assert np.std(weighted - truth) < np.std(X[0] - left)
+    assert info["noise_levels_source"] == "estimated"
+
+
+def test_sensor_noise_levels_recover_ratios():
+    rng = np.random.default_rng(3)
+    fs, n = 500.0, 100000
+    t = np.arange(n) / fs
+    motion = np.sin(2 * np.pi * 1.3 * t)  # slow rigid-axle motion, below min_hz
+    sd = np.array([0.02, 0.02, 0.05])
+    a = np.vstack([motion, 0.7 * motion, 0.85 * motion]) + sd[:, None] * rng.standard_normal((3, n))
+    a[2] += 0.3 * np.sin(2 * np.pi * 70 * t)  # an engine line, ignored by the median
+    levels, note = profile.sensor_noise_levels(a, NAMES, fs, min_hz=10.0)
+    expected = sd**2 / (fs / 2)  # one-sided white-noise PSD
+    assert levels == pytest.approx(expected, rel=0.15)
+    assert "median" in note
+
+
+def test_kinematic_bad_input():
+    X, _, _ = _rigid_axle_channels(100, [0.001] * 3)
+    with pytest.raises(ValueError, match="midpoint"):
+        profile.kinematic_projection(X[:2], ["left", "right"])
+    with pytest.raises(ValueError, match="positive"):
+        profile.kinematic_projection(X, NAMES, np.array([1.0, 0.0, 1.0]))
+    with pytest.raises(ValueError, match="channels x samples"):
+        profile.kinematic_projection(X[:, :, None], NAMES)
+    levels, note = profile.sensor_noise_levels(X, NAMES, 100.0, min_hz=10.0)
+    assert levels is None and "short" in note

@@ -350,22 +350,12 @@ def _apply_inverse_filter(
     return info, left, right
 
 
-def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = None) -> Estimate:
-    """Estimate the left/right effective profiles of a run and their statistics.
-
-    ``progress``: None (quiet), a callable receiving each stage name, or a tqdm-like object
-    (``set_description`` / ``update``). Validation against the run's reference/truth is done
-    automatically when present (see :func:`validate`).
-    """
-    cfg = EstimateConfig() if config is None else config
-    if not isinstance(cfg, EstimateConfig):
-        raise TypeError(f"config must be an EstimateConfig, got {type(cfg).__name__}")
-    step = _Progress(progress)
-    names = _check_run(run)
-    warnings: list[str] = list(getattr(run, "meta", {}).get("warnings", []) or [])
+def _displacements(
+    run: Any, names: list[str], cfg: EstimateConfig, step: Any, warnings: list[str]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Any]:
+    """Accelerations -> band-limited displacements on the distance grid (stages 1-3)."""
     fs = float(run.fs_hz)
     speed = np.asarray(run.speed_mps, dtype=float)
-
     step("integrate")
     accel = np.vstack([np.asarray(run.accel[r], dtype=float) for r in names])
     disp_t = preprocess.integrate_twice(accel, fs, cfg.detrend_order)
@@ -400,6 +390,44 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
             f"band ({longest:.0f} m): the lowest band is poorly resolved"
         )
     disp = preprocess.bandpass(disp, fs_space, cfg.band_cpm, cfg.filter_order, cfg.pad_periods)
+    return accel, x, grid, disp, rs_info
+
+
+def check(run: Any, config: EstimateConfig | None = None) -> checks_mod.CheckReport:
+    """The assumption checks of a run (``effprof check``) without running ICA.
+
+    Integrates, resamples and band-limits the channels exactly as :func:`estimate` does and
+    returns :func:`effprof.checks.check_assumptions` on the displacements; warnings from the
+    preprocessing (short record, dropped samples, the run's own) come first in its warnings.
+    """
+    cfg = EstimateConfig() if config is None else config
+    if not isinstance(cfg, EstimateConfig):
+        raise TypeError(f"config must be an EstimateConfig, got {type(cfg).__name__}")
+    names = _check_run(run)
+    warnings: list[str] = list(getattr(run, "meta", {}).get("warnings", []) or [])
+    _, _, _, disp, _ = _displacements(run, names, cfg, _Progress(None), warnings)
+    report = checks_mod.check_assumptions(disp, names, cfg.n_sources, gaussian_se=cfg.gaussian_se)
+    report.warnings[:0] = list(dict.fromkeys(warnings))
+    return report
+
+
+def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = None) -> Estimate:
+    """Estimate the left/right effective profiles of a run and their statistics.
+
+    ``progress``: None (quiet), a callable receiving each stage name, or a tqdm-like object
+    (``set_description`` / ``update``). Validation against the run's reference/truth is done
+    automatically when present (see :func:`validate`).
+    """
+    cfg = EstimateConfig() if config is None else config
+    if not isinstance(cfg, EstimateConfig):
+        raise TypeError(f"config must be an EstimateConfig, got {type(cfg).__name__}")
+    step = _Progress(progress)
+    names = _check_run(run)
+    warnings: list[str] = list(getattr(run, "meta", {}).get("warnings", []) or [])
+    fs = float(run.fs_hz)
+    speed = np.asarray(run.speed_mps, dtype=float)
+
+    accel, x, grid, disp, rs_info = _displacements(run, names, cfg, step, warnings)
     reference = _profiles_on_grid(getattr(run, "reference", None), x, cfg, "reference")
     truth = _profiles_on_grid(getattr(run, "truth", None), x, cfg, "truth")
     n_grid = grid.size
@@ -416,13 +444,13 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
 
     step("separate")
     separation = None
+    if cfg.n_sources is not None and cfg.n_sources > len(names):
+        raise ValueError(
+            f"n_sources = {cfg.n_sources} exceeds the {len(names)} channels: ICA needs at least "
+            "as many channels as sources"
+        )
     if cfg.method in ("sources", "subspace"):
         n_sources = cfg.n_sources
-        if n_sources is not None and n_sources > len(names):
-            raise ValueError(
-                f"n_sources = {n_sources} exceeds the {len(names)} channels: ICA needs at least "
-                "as many channels as sources"
-            )
         if report_checks.condition_number > SINGULAR_CONDITION and n_sources is None:
             n_sources = max(2, report_checks.numerical_rank)
             if n_sources < len(names):
@@ -472,16 +500,21 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
             disp, names, separation["mixing"], separation["sources"]
         )
     elif cfg.method == "kinematic":
-        v_top = float(np.max(speed)) * cfg.band_cpm[1]
-        min_hz = max(10.0, 4.0 * v_top)
-        levels, note = (None, "no midpoint channel")
-        if "noise" in names:
-            levels, note = profile_mod.sensor_noise_levels(accel, names, fs, min_hz=min_hz)
-        if "noise" in names and levels is None:
-            warnings.append(
-                f"kinematic: sensor noise levels not estimated ({note}); equal noise assumed"
+        if "noise" not in names:
+            raise ValueError(
+                "method 'kinematic' needs the axle-midpoint ('noise') channel; map it in "
+                "[channels] noise = ... or use method 'integrate'"
             )
-        left, right, info = profile_mod.kinematic_projection(disp, names, levels)
+        min_hz = max(10.0, 4.0 * float(np.max(speed)) * cfg.band_cpm[1])
+        levels, note = profile_mod.sensor_noise_levels(accel, names, fs, min_hz=min_hz)
+        if levels is None:
+            # unknown noise levels: weighting by a guess could let a noisy midpoint in, so
+            # the wheels are taken as they are (plain integration)
+            warnings.append(f"kinematic: {note}; fell back to plain integration")
+            left, right, info = profile_mod.profiles_from_integration(disp, names)
+            info["fallback"] = "integrate"
+        else:
+            left, right, info = profile_mod.kinematic_projection(disp, names, levels)
         info["noise_levels_note"] = note
     else:
         left, right, info = profile_mod.profiles_from_subspace(

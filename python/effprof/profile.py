@@ -459,7 +459,8 @@ def sensor_noise_levels(
     The cross-spectra are averaged (Welch) and the median over ``min_hz`` … 0.45 fs is taken,
     where terrain-driven motion is small and the median ignores narrow engine lines. Assumes a
     white noise floor (the usual accelerometer noise above its 1/f corner). Returns ``(levels,
-    note)``; ``levels`` is None with the reason in ``note`` when no usable estimate exists.
+    note)``; ``levels`` is None with the reason in ``note`` when a level is not significantly
+    above its standard error (then the caller should not weight by it).
     """
     a = np.asarray(accel, dtype=float)
     names = list(names)
@@ -477,15 +478,20 @@ def sensor_noise_levels(
         sel = (f >= min_hz) & (f <= hi)
         if np.count_nonzero(sel) < 16:
             return None, "too few frequency bins to estimate sensor noise levels"
-        levels[i] = float(np.median(np.real(p[sel]))) / w[i]
+        values = np.real(p[sel]) / w[i]
+        levels[i] = float(np.median(values))
+        # standard error of the median from the spread over bins (terrain cross terms)
+        spread = 1.4826 * float(np.median(np.abs(values - levels[i])))
+        if not levels[i] > 3.0 * 1.25 * spread / math.sqrt(values.size):
+            return None, (
+                f"the {names[i]} sensor's noise is not resolved above {min_hz:.3g} Hz "
+                "(terrain-driven motion dominates there)"
+            )
     f, p_rr = signal.welch(r, fs=fs_hz, nperseg=nperseg)
     total = float(np.median(p_rr[(f >= min_hz) & (f <= hi)]))
     if not np.all(np.isfinite(levels)) or total <= 0:
         return None, "sensor noise levels not finite"
-    # a level at or below zero: that sensor's noise is not resolved; floor it at 5 % of the
-    # residual's level rather than trusting it as noiseless
-    floor = 0.05 * total / float(w @ w)
-    return np.maximum(levels, floor), (
+    return levels, (
         f"median cross-spectrum of the kinematic residual with each channel over "
         f"{min_hz:.3g}-{hi:.3g} Hz"
     )
