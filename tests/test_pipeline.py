@@ -304,9 +304,11 @@ def test_kinematic_method_report(sim_run, run):
     assert est2.report["projection"]["fallback"] == "integrate"
     assert np.array_equal(est2.left_m, plain2.left_m)
     assert any("fell back to plain integration" in w for w in est2.report["warnings"])
+    # two channels only (the default method must still work): plain integration, said so
     two = make_run(with_noise_channel=False, seed=2)
-    with pytest.raises(ValueError, match="midpoint"):
-        pipeline.estimate(two, cfg)
+    est3 = pipeline.estimate(two, cfg)
+    assert est3.report["projection"]["fallback"] == "integrate"
+    assert any("no axle-midpoint" in w for w in est3.report["warnings"])
 
 
 def test_auto_inverse_filter_skips_slow_runs(run):

@@ -49,7 +49,10 @@ class EstimateConfig:
     Spatial frequencies are in cycles/m, distances in metres.
     """
 
-    method: str = DEFAULT_METHOD
+    method: str = DEFAULT_METHOD  # "sources" | "subspace" | "kinematic" | "integrate"
+    # "auto": invert the tyre/axle dynamics when the band's top reaches half the bounce
+    # frequency (resonances found in the data, checked against [vehicle] when given);
+    # "none" | "vehicle" ([vehicle] parameters) | "data" (resonances found in the data)
     inverse_filter: str = DEFAULT_INVERSE_FILTER
     band_cpm: tuple[float, float] = (0.05, 2.0)
     dx_m: float = 0.02
@@ -500,13 +503,11 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
             disp, names, separation["mixing"], separation["sources"]
         )
     elif cfg.method == "kinematic":
-        if "noise" not in names:
-            raise ValueError(
-                "method 'kinematic' needs the axle-midpoint ('noise') channel; map it in "
-                "[channels] noise = ... or use method 'integrate'"
-            )
         min_hz = max(10.0, 4.0 * float(np.max(speed)) * cfg.band_cpm[1])
-        levels, note = profile_mod.sensor_noise_levels(accel, names, fs, min_hz=min_hz)
+        if "noise" in names:
+            levels, note = profile_mod.sensor_noise_levels(accel, names, fs, min_hz=min_hz)
+        else:
+            levels, note = None, "no axle-midpoint ('noise') channel to check kinematics against"
         if levels is None:
             # unknown noise levels: weighting by a guess could let a noisy midpoint in, so
             # the wheels are taken as they are (plain integration)

@@ -12,6 +12,13 @@ the uniform distance grid, band-limited) and, for the separating ones, an ICA re
   a midpoint channel exists (terrain moves a rigid axle so that ``H_mid ≈ (H_left + H_right)/2``),
   else by back-projected energy, and rebuild each wheel's displacement from all the other
   (terrain) sources. This keeps what the two tracks share.
+- ``kinematic`` (no ICA): the rigid-axle kinematics themselves define the terrain plane
+  ``X_mid = (X_left + X_right)/2``; the three channels are projected onto it by generalised
+  least squares, weighted by each sensor's noise level measured from the kinematic residual
+  ``a_mid − (a_left + a_right)/2`` (:func:`sensor_noise_levels`, :func:`kinematic_projection`).
+  The midpoint becomes a redundant third look at the terrain; nothing is removed that moves the
+  axle rigidly, so the tracks' shared long waves are kept. ``benches/accuracy.py`` measured it
+  more accurate than the others on every preset and speed (the pipeline's default).
 - ``integrate``: each wheel's own displacement, no separation (the baseline).
 
 An optional inverse tyre/axle filter (``inverse_filter``) undoes the wheel-centre dynamics in the
