@@ -234,26 +234,30 @@ def test_bad_speed_exits_1(capsys, toml_run):
     assert code == 1 and "speed_kmh must be a positive" in err
 
 
-def test_demo_missing_module_is_clear(capsys, monkeypatch, tmp_path):
-    monkeypatch.setitem(sys.modules, "effprof.demo", None)
-    code, _, err = run_cli(capsys, "demo", "--out", str(tmp_path / "d"))
-    assert code == 1 and "effprof.demo" in err and "Traceback" not in err
-
-
-def test_demo_calls_run_demo(capsys, monkeypatch, tmp_path):
+def test_demo_passes_options_to_run_demo(capsys, monkeypatch, tmp_path):
     import types
 
     calls = {}
 
-    def run_demo(out_dir, quick=False, progress=True):
-        calls.update(out_dir=out_dir, quick=quick, progress=progress)
-        return {"ok": True}
+    def run_demo(out_dir, *, quick, length_m, figures, progress):
+        calls.update(
+            out_dir=out_dir, quick=quick, length=length_m, figures=figures, progress=progress
+        )
+        return {"summary": "TABLE", "out_dir": str(out_dir)}
 
     monkeypatch.setitem(sys.modules, "effprof.demo", types.SimpleNamespace(run_demo=run_demo))
     code, out, _ = run_cli(capsys, "demo", "--quick", "--out", str(tmp_path / "d"), "-q", "--json")
     assert code == 0
-    assert calls == {"out_dir": tmp_path / "d", "quick": True, "progress": False}
-    assert json.loads(out)["result"] == {"ok": True}
+    assert calls == {
+        "out_dir": tmp_path / "d",
+        "quick": True,
+        "length": None,
+        "figures": True,
+        "progress": False,
+    }
+    assert json.loads(out)["summary"] == "TABLE"
+    code, out, _ = run_cli(capsys, "demo", "--length", "30", "--no-figures", "--out", "x")
+    assert code == 0 and "TABLE" in out and calls["length"] == 30.0 and not calls["figures"]
 
 
 def test_python_dash_m_entry_point():

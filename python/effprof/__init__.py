@@ -18,7 +18,7 @@ _EXPORTS = {
     "RobustICAResult": "effprof.ica",
     "whiten": "effprof.ica",
     "Whitening": "effprof.ica",
-    "StreamSeparator": "effprof.ica",
+    "ConvergenceWarning": "effprof.ica",
     "Run": "effprof.io",
     "read_run": "effprof.io",
     "EstimateConfig": "effprof.pipeline",

@@ -422,7 +422,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_argument(
         "--out", default="effprof-demo", metavar="DIR", help="output directory (./effprof-demo)"
     )
-    sub.add_argument("--quick", action="store_true", help="short runs, a fast demo")
+    sub.add_argument("--quick", action="store_true", help="60 m runs instead of 200 m")
+    sub.add_argument(
+        "--length", type=float, default=None, metavar="METRES", help="record length of each run"
+    )
+    sub.add_argument("--no-figures", action="store_true", help="do not draw figures")
     sub.set_defaults(handler=_cmd_demo)
     return parser
 
@@ -890,24 +894,20 @@ def _summary_row(result: Any, directory: str) -> dict:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    try:
-        from effprof import demo
-    except ModuleNotFoundError as exc:
-        if exc.name not in ("effprof.demo", "effprof"):
-            raise
-        print(
-            f"{PROG}: error: the demo is not available in this installation (the module "
-            "effprof.demo is missing)",
-            file=sys.stderr,
-        )
-        return 1
-    result = demo.run_demo(Path(args.out), quick=args.quick, progress=not args.quiet)
+    from effprof import demo
+
+    result = demo.run_demo(
+        Path(args.out),
+        quick=args.quick,
+        length_m=args.length,
+        figures=not args.no_figures,
+        progress=not args.quiet,
+    )
     if args.json:
-        _emit_json({"out": args.out, "result": result})
-    elif isinstance(result, str):
-        _say(args, result)
+        _emit_json(result)
     else:
-        _say(args, f"demo written to {args.out}")
+        _say(args, result["summary"])
+        _say(args, f"\nreports, figures and tables written to {result['out_dir']}")
     return 0
 
 

@@ -56,15 +56,17 @@ def run_demo(
     out_dir: str | os.PathLike[str] = "effprof-demo",
     *,
     quick: bool = False,
-    progress: bool = True,
     length_m: float | None = None,
+    figures: bool = True,
+    progress: bool = True,
     runs: tuple[DemoRun, ...] = DEMO_RUNS,
 ) -> dict[str, Any]:
     """Simulate, estimate and validate the demo runs; write everything under ``out_dir``.
 
     ``quick`` shortens the runs (60 m instead of 200 m) for a fast check; ``length_m`` sets the
-    record length explicitly. Returns a JSON-serialisable summary with ``summary`` (the printed
-    text), ``table1`` rows, ``roughness`` rows and the paths written.
+    record length explicitly; ``figures=False`` skips the per-run figures. Returns a
+    JSON-serialisable summary with ``summary`` (the printed text), ``table1`` rows, ``roughness``
+    rows and ``out_dir``.
     """
     from effprof import batch, report, simulate
     from effprof.pipeline import EstimateConfig
@@ -99,7 +101,7 @@ def run_demo(
             results.append(result)
             bar.update()
             bar.set_postfix_str(f"writing {path.stem}")
-            report.write_outputs(result.estimate, staging / path.stem)
+            report.write_outputs(result.estimate, staging / path.stem, figures=figures)
             bar.update()
 
         rows = batch.table1_rows(results)
