@@ -388,14 +388,24 @@ def test_unreadable_binary_files(tmp_path: Path):
     expect_error("UTF-8", read_table, tmp_path / "binary.csv")
 
 
-@pytest.mark.skipif(
-    not hasattr(__import__("os"), "geteuid") or __import__("os").geteuid() == 0,
-    reason="root can read any file",
-)
-def test_permission_denied(csv_run: Path):
+def test_permission_denied(csv_run: Path, monkeypatch):
+    import builtins
+    import os
+
+    if hasattr(os, "geteuid") and os.geteuid() == 0:
+        # root reads any file whatever its mode: make opening this one fail the way it would
+        real_open = builtins.open
+
+        def denying_open(file, *args, **kwargs):
+            if Path(file) == csv_run:
+                raise PermissionError(13, "Permission denied", str(file))
+            return real_open(file, *args, **kwargs)
+
+        monkeypatch.setattr(builtins, "open", denying_open)
     csv_run.chmod(0)
     try:
-        expect_error("cannot", read_table, csv_run)
+        message = expect_error("cannot (read|open)", read_table, csv_run)
+        assert "permission denied" in message.lower() and "run.csv" in message
     finally:
         csv_run.chmod(0o644)
 
