@@ -341,3 +341,25 @@ def test_check_without_ica(run, monkeypatch):
         pipeline.check(run, {"method": "integrate"})
     with pytest.raises(TypeError, match="Run"):
         pipeline.check({"left": 1})
+
+
+def test_kinematic_falls_back_when_midpoint_is_not_kinematic(sim_run):
+    import copy
+
+    cfg = pipeline.EstimateConfig(method="kinematic", inverse_filter="none")
+    est = pipeline.estimate(sim_run, cfg)
+    assert est.report["projection"]["kinematic_consistency"] < 2.0
+    # a "midpoint" sensor on a lever: 0.7 x the wheels' mean, not their mean
+    bent = copy.copy(sim_run)
+    bent.accel = dict(sim_run.accel)
+    bent.accel["noise"] = sim_run.accel["noise"] - 0.3 * 0.5 * (
+        sim_run.accel["left"] + sim_run.accel["right"]
+    )
+    est2 = pipeline.estimate(bent, cfg)
+    plain = pipeline.estimate(
+        bent, pipeline.EstimateConfig(method="integrate", inverse_filter="none")
+    )
+    proj = est2.report["projection"]
+    assert proj["fallback"] == "integrate" and proj["kinematic_consistency"] > 4.0
+    assert np.array_equal(est2.left_m, plain.left_m)
+    assert any("rigid-axle kinematics" in w for w in est2.report["warnings"])

@@ -508,6 +508,21 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
             levels, note = profile_mod.sensor_noise_levels(accel, names, fs, min_hz=min_hz)
         else:
             levels, note = None, "no axle-midpoint ('noise') channel to check kinematics against"
+        consistency = None
+        if levels is not None:
+            v_mean = float(np.mean(speed))
+            band_hz = (cfg.band_cpm[0] * v_mean, cfg.band_cpm[1] * v_mean)
+            consistency = profile_mod.kinematic_consistency(disp, names, levels, band_hz)
+            if consistency > profile_mod.KINEMATIC_CONSISTENCY_LIMIT:
+                levels, note = (
+                    None,
+                    (
+                        f"the midpoint does not follow the rigid-axle kinematics in band (residual "
+                        f"variance {consistency:.3g} x what sensor noise explains, limit "
+                        f"{profile_mod.KINEMATIC_CONSISTENCY_LIMIT:g}); is 'noise' the axle "
+                        "midpoint?"
+                    ),
+                )
         if levels is None:
             # unknown noise levels: weighting by a guess could let a noisy midpoint in, so
             # the wheels are taken as they are (plain integration)
@@ -517,6 +532,7 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
         else:
             left, right, info = profile_mod.kinematic_projection(disp, names, levels)
         info["noise_levels_note"] = note
+        info["kinematic_consistency"] = consistency
     else:
         left, right, info = profile_mod.profiles_from_subspace(
             disp,

@@ -504,6 +504,33 @@ def sensor_noise_levels(
     )
 
 
+#: in-band kinematic residual variance / the variance its sensor noise explains, above which the
+#: midpoint is taken not to follow the rigid-axle kinematics (simulated rigid axles: 0.5-0.9)
+KINEMATIC_CONSISTENCY_LIMIT = 4.0
+
+
+def kinematic_consistency(
+    displacements: np.ndarray,
+    names: list[str],
+    noise_levels: np.ndarray,
+    band_hz: tuple[float, float],
+) -> float:
+    """How far the in-band displacements violate ``X_mid = (X_left + X_right)/2``.
+
+    Ratio of the variance of ``wᵀX`` (:func:`kinematic_annihilator`) to what the sensors'
+    white acceleration noise (``noise_levels``, one-sided PSD) explains after double integration
+    over ``band_hz``: ``Σ w_i² σ_i² ∫ (2π f)⁻⁴ df``. About 1 (below, after detrending and
+    filter skirts) when the midpoint moves with a rigid axle; much larger when it does not
+    (sensor not at the midpoint, flexible axle, wrong channel roles).
+    """
+    X = np.asarray(displacements, dtype=float)
+    w = kinematic_annihilator(list(names))
+    lo, hi = (float(b) for b in band_hz)
+    explained = float(np.sum(w**2 * np.asarray(noise_levels, dtype=float)))
+    explained *= (lo**-3 - hi**-3) / (3.0 * (2.0 * math.pi) ** 4)
+    return float(np.var(w @ X) / max(explained, 1e-300))
+
+
 def kinematic_projection(
     displacements: np.ndarray,
     names: list[str],
