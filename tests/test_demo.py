@@ -28,6 +28,7 @@ def test_demo_writes_every_run_and_table(demo_out):
     for name in names:
         report = json.loads((out / name / "report.json").read_text())
         assert report["method"] == result["method"]
+        assert report["run"]["file"] == str(out.resolve() / "runs" / f"{name}.npz")
         for track in ("left", "right"):
             assert report["roughness"][track]["iso_class"] in "ABCDEFGH"
             assert report["validation"][track]["rmse_m"] > 0

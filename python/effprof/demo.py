@@ -75,7 +75,8 @@ def run_demo(
     if not (math.isfinite(length) and length > 0):
         raise ValueError(f"length_m must be a positive number of metres, got {length_m!r}")
     started = time.perf_counter()
-    with atomic_directory(Path(out_dir).resolve()) as staging:
+    target = Path(out_dir).resolve()
+    with atomic_directory(target) as staging:
         bar = _progress(3 * len(runs) + 1, progress)
         run_dir = staging / "runs"
         descriptions = []
@@ -101,6 +102,10 @@ def run_demo(
             results.append(result)
             bar.update()
             bar.set_postfix_str(f"writing {path.stem}")
+            # the run files move with the folder: record where they will be, not the staging name
+            result.estimate.report["run"]["file"] = str(
+                target / Path(result.estimate.report["run"]["file"]).relative_to(staging)
+            )
             report.write_outputs(result.estimate, staging / path.stem, figures=figures)
             bar.update()
 
@@ -121,7 +126,7 @@ def run_demo(
         (staging / "summary.json").write_text(json.dumps(report.to_jsonable(payload), indent=2))
         bar.update()
         bar.close()
-    payload["out_dir"] = str(Path(out_dir).resolve())
+    payload["out_dir"] = str(target)
     payload["summary"] = text
     return report.to_jsonable(payload)
 
