@@ -33,14 +33,13 @@ import platform
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 import effprof
 from effprof import io, pipeline, simulate
-from effprof.profile import METHODS
 
 #: the paper's Table 1 (Wang et al. 2021), hard field road, left/right tracks
 PAPER_TABLE1 = {"rmse_mm": (3.7, 5.4), "ef_percent": (5.6, 8.9), "speeds_kmh": (2.56, 3.58, 5.41)}
@@ -49,6 +48,15 @@ TARGET_RMSE_MM = {2.56: 2.5, 3.58: 2.0, 5.41: 2.0}
 TARGET_CORR = {2.56: 0.93, 3.58: 0.97, 5.41: 0.97}
 TARGET_GRASS_RMSE_MM = 2.5
 INVERSE_FILTERS = ("none", "vehicle", "data", "auto")
+#: estimation variants: label -> EstimateConfig fields (every method of effprof.profile.METHODS,
+#: and the kinematic projection without its noise shrinkage)
+METHOD_VARIANTS = {
+    "sources": {"method": "sources"},
+    "subspace": {"method": "subspace"},
+    "kinematic": {"method": "kinematic", "noise_shrinkage": "wiener"},
+    "kinematic-unshrunk": {"method": "kinematic", "noise_shrinkage": "none"},
+    "integrate": {"method": "integrate"},
+}
 BASELINE = ("integrate", "none")
 
 
@@ -63,7 +71,7 @@ class Scenario:
     terrain: object = None  # simulate.TerrainSpec override
     soil: object = None
     sensor_noise_mps2: float = 0.02
-    methods: tuple = field(default_factory=lambda: METHODS)
+    methods: tuple = tuple(METHOD_VARIANTS)
     filters: tuple = INVERSE_FILTERS
 
 
@@ -177,7 +185,8 @@ def run_scenario(sc: Scenario, seed: int, length_m: float, fs_hz: float, tmp: Pa
     for method in sc.methods:
         for inv in sc.filters:
             t0 = time.perf_counter()
-            est = pipeline.estimate(run, pipeline.EstimateConfig(method=method, inverse_filter=inv))
+            cfg = pipeline.EstimateConfig(inverse_filter=inv, **METHOD_VARIANTS[method])
+            est = pipeline.estimate(run, cfg)
             rec = dict(base, method=method, inverse_filter=inv)
             rec["seconds"] = time.perf_counter() - t0
             rec["truth"] = _summary(est.validation["truth"])
@@ -287,6 +296,15 @@ def evaluate_targets(agg: dict, cand: tuple[str, str]) -> dict:
     }
 
 
+SHORT = {
+    "sources": "src",
+    "subspace": "sub",
+    "kinematic": "kin",
+    "kinematic-unshrunk": "kinU",
+    "integrate": "int",
+}
+
+
 def _fmt_row(cells: list, widths: list[int]) -> str:
     return "  ".join(
         str(c).rjust(w) if i else str(c).ljust(w)
@@ -311,8 +329,8 @@ def print_tables(agg: dict, ranking: list[dict], out=sys.stdout) -> None:
             for c in cands
             if any(k[:4] in rows and k[0] == section and (k[4], k[5]) == c for k in agg)
         ]
-        head = ["setting", "km/h"] + [f"{m[:5]}/{f[:4]}" for m, f in cols] + ["ceiling"]
-        widths = [24, 5] + [10] * len(cols) + [7]
+        head = ["setting", "km/h"] + [f"{SHORT[m]}/{f[:4]}" for m, f in cols] + ["ceiling"]
+        widths = [24, 5] + [9] * len(cols) + [7]
         print(_fmt_row(head, widths), file=out)
         for r in rows:
             if r[0] != section:
@@ -380,8 +398,12 @@ def print_tables(agg: dict, ranking: list[dict], out=sys.stdout) -> None:
     for c in best["checks"]:
         if not c["met"]:
             print(f"  missed: {c['target']}: {c['value']:.3f} vs limit {c['limit']:.3f}", file=out)
+    default_cfg = pipeline.EstimateConfig()
     default = (pipeline.DEFAULT_METHOD, pipeline.DEFAULT_INVERSE_FILTER)
-    same = default == (best["method"], best["inverse_filter"])
+    winner_cfg = pipeline.EstimateConfig(
+        inverse_filter=best["inverse_filter"], **METHOD_VARIANTS[best["method"]]
+    )
+    same = winner_cfg == default_cfg
     print(
         f"pipeline default: method={default[0]} inverse_filter={default[1]} "
         f"({'matches the winner' if same else 'DIFFERS from the winner'})",

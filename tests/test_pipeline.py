@@ -291,6 +291,13 @@ def test_kinematic_method_report(sim_run, run):
     # the simulator's three sensors have equal noise: relative levels near 1, GLS variance < 1
     assert np.allclose(proj["noise_levels"], 1.0, atol=0.35)
     assert all(0.75 < r < 1.0 for r in proj["noise_variance_vs_integration"])
+    assert proj["noise_shrinkage"] == "wiener" and set(proj["wiener"]) == {"left", "right"}
+    unshrunk = pipeline.estimate(
+        sim_run,
+        pipeline.EstimateConfig(method="kinematic", inverse_filter="none", noise_shrinkage="none"),
+    )
+    assert "wiener" not in unshrunk.report["projection"]
+    assert not np.allclose(unshrunk.left_m, est.left_m)
     plain = pipeline.estimate(
         sim_run, pipeline.EstimateConfig(method="integrate", inverse_filter="none")
     )

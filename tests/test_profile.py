@@ -256,3 +256,40 @@ def test_kinematic_bad_input():
         profile.kinematic_projection(X[:, :, None], NAMES)
     levels, note = profile.sensor_noise_levels(X, NAMES, 100.0, min_hz=10.0)
     assert levels is None and "short" in note
+
+
+def _double_integrated_noise(n_pts, dx, v, accel_psd, rng):
+    """White acceleration noise of one-sided PSD accel_psd sampled over distance, integrated
+    twice in the frequency domain (no DC), i.e. the noise model of wiener_shrink."""
+    n = np.fft.rfftfreq(n_pts, dx)
+    psd = np.zeros_like(n)
+    psd[1:] = accel_psd * v / (2 * np.pi * n[1:] * v) ** 4
+    amp = np.sqrt(psd * n_pts / (2 * dx))
+    spec = amp * (rng.standard_normal(n.size) + 1j * rng.standard_normal(n.size)) / np.sqrt(2)
+    return np.fft.irfft(spec, n_pts)
+
+
+def test_wiener_shrink_attenuates_only_where_noise_dominates():
+    from effprof import preprocess
+
+    rng = np.random.default_rng(5)
+    dx, v, band, n_pts = 0.02, 0.7, (0.05, 2.0), 20000
+    n = np.fft.rfftfreq(n_pts, dx)
+    spec = np.zeros(n.size, complex)
+    spec[1:] = n[1:] ** -1.0 * np.exp(2j * np.pi * rng.uniform(size=n.size - 1))
+    # amplitudes for a PSD of 2.56e-6 n^-2 m³ (ISO 8608 class C)
+    terrain = preprocess.bandpass(np.fft.irfft(spec, n_pts) * 1.13, 1 / dx, band)
+    noise = preprocess.bandpass(_double_integrated_noise(n_pts, dx, v, 1e-5, rng), 1 / dx, band)
+    y = terrain + noise
+    out, info = profile.wiener_shrink(y, dx, v, 1e-5, band)
+    assert np.sqrt(np.mean((out - terrain) ** 2)) < 0.8 * np.sqrt(np.mean((y - terrain) ** 2))
+    gains = [b["mean_gain"] for b in info["gain_by_octave"]]
+    assert gains[0] < 0.7 and gains[-1] > 0.98  # noise only matters at the long waves
+    # no noise: nothing changes (but the mean)
+    same, info0 = profile.wiener_shrink(terrain, dx, v, 0.0, band)
+    assert np.allclose(same, terrain - terrain.mean())
+    assert all(b["mean_gain"] == 1.0 for b in info0["gain_by_octave"])
+    with pytest.raises(ValueError, match="accel_noise_psd"):
+        profile.wiener_shrink(y, dx, v, -1.0, band)
+    with pytest.raises(ValueError, match="speed"):
+        profile.wiener_shrink(y, dx, 0.0, 1e-5, band)

@@ -28,6 +28,7 @@ AUTO_INVERSE_FRACTION = 0.5
 #: vehicle parameters' prediction (or when there are no parameters)
 AUTO_MODE_TOLERANCE = 0.3
 DEFLATIONS = ("orthogonalization", "regression")
+NOISE_SHRINKAGES = ("wiener", "none")
 #: covariance condition number above which the separation is reduced to the numerical rank
 SINGULAR_CONDITION = 1e10
 
@@ -69,6 +70,9 @@ class EstimateConfig:
     deflation: str = "orthogonalization"
     # profiles
     kinematic_threshold: float = profile_mod.DEFAULT_KINEMATIC_THRESHOLD
+    # kinematic method: "wiener" attenuates frequencies where the measured sensor noise,
+    # integrated twice, rivals the estimate; "none" keeps the unbiased projection
+    noise_shrinkage: str = "wiener"
     inverse_max_gain: float = profile_mod.DEFAULT_MAX_INVERSE_GAIN
     # statistics
     psd_band_cpm: tuple[float, float] = psd.DEFAULT_BAND_CPM
@@ -89,6 +93,10 @@ class EstimateConfig:
             raise ValueError(
                 f"inverse_filter must be one of {', '.join(INVERSE_FILTERS)}, "
                 f"got {self.inverse_filter!r}"
+            )
+        if self.noise_shrinkage not in NOISE_SHRINKAGES:
+            raise ValueError(
+                f"noise_shrinkage must be one of {NOISE_SHRINKAGES}, got {self.noise_shrinkage!r}"
             )
         if self.deflation not in DEFLATIONS:
             raise ValueError(f"deflation must be one of {DEFLATIONS}, got {self.deflation!r}")
@@ -531,6 +539,24 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
             info["fallback"] = "integrate"
         else:
             left, right, info = profile_mod.kinematic_projection(disp, names, levels)
+            info["accel_noise_psd"] = levels.tolist()
+            if cfg.noise_shrinkage == "wiener":
+                v_mean = float(np.mean(speed))
+                shrunk = {}
+                for track, y in (("left", left), ("right", right)):
+                    weights = np.asarray(info["weights"][track])
+                    y_noise_psd = float(np.sum(weights**2 * levels))
+                    shrunk[track] = profile_mod.wiener_shrink(
+                        y,
+                        cfg.dx_m,
+                        v_mean,
+                        y_noise_psd,
+                        cfg.band_cpm,
+                        filter_order=cfg.filter_order,
+                    )
+                (left, info_l), (right, info_r) = shrunk["left"], shrunk["right"]
+                info["wiener"] = {"left": info_l, "right": info_r}
+        info["noise_shrinkage"] = cfg.noise_shrinkage if levels is not None else "none"
         info["noise_levels_note"] = note
         info["kinematic_consistency"] = consistency
     else:

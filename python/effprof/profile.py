@@ -583,3 +583,69 @@ def kinematic_projection(
         ],
     }
     return T[0] - T[0].mean(), T[1] - T[1].mean(), info
+
+
+#: relative half-width of the running frequency average of the spectrum in :func:`wiener_shrink`
+DEFAULT_SHRINK_SMOOTHING = 0.3
+
+
+def _log_smooth(values: np.ndarray, n: np.ndarray, rel_width: float) -> np.ndarray:
+    """Running mean over ±rel_width·n (a constant relative bandwidth) along a frequency axis."""
+    csum = np.concatenate([[0.0], np.cumsum(values)])
+    lo = np.searchsorted(n, n * (1 - rel_width), side="left")
+    hi = np.maximum(np.searchsorted(n, n * (1 + rel_width), side="right"), lo + 1)
+    return (csum[hi] - csum[lo]) / (hi - lo)
+
+
+def wiener_shrink(
+    profile_m: np.ndarray,
+    dx_m: float,
+    speed_mps: float,
+    accel_noise_psd: float,
+    band_cpm: tuple[float, float],
+    *,
+    filter_order: int = 4,
+    smoothing: float = DEFAULT_SHRINK_SMOOTHING,
+) -> tuple[np.ndarray, dict]:
+    """Attenuate the spatial frequencies where double-integrated sensor noise rivals the profile.
+
+    The noise of the estimate is white acceleration noise of one-sided PSD ``accel_noise_psd``
+    ((m/s²)²/Hz) integrated twice and band-passed like the data: over distance its PSD is
+    ``S v / (2π n v)⁴ · |H(n)|²``. With ``S_y`` the estimate's periodogram averaged over
+    ±``smoothing``·n, the gain ``max(0, 1 − noise / S_y)`` (a Wiener gain with the profile's
+    spectrum estimated as ``S_y − noise``) is applied in the frequency domain. Where the noise
+    is negligible (most of the band at usual noise levels) the gain is 1; where it dominates
+    (lowest frequencies at low speed, noisy sensors) the estimate is pulled towards 0, which
+    minimises the mean-square error but lowers the PSD there. Returns ``(profile, info)``.
+    """
+    y = np.asarray(profile_m, dtype=float)
+    if not (math.isfinite(accel_noise_psd) and accel_noise_psd >= 0):
+        raise ValueError(f"accel_noise_psd must be >= 0, got {accel_noise_psd!r}")
+    if not (math.isfinite(speed_mps) and speed_mps > 0):
+        raise ValueError(f"speed must be positive for the noise model, got {speed_mps!r}")
+    if not 0 < smoothing < 1:
+        raise ValueError(f"smoothing must be in (0, 1), got {smoothing!r}")
+    N = y.size
+    n_fft = int(2 ** math.ceil(math.log2(2 * N)))  # zero padding: no circular wrap
+    Y = np.fft.rfft(y, n_fft)
+    n = np.fft.rfftfreq(n_fft, dx_m)
+    periodogram = 2.0 * np.abs(Y) ** 2 * dx_m / N
+    sos = signal.butter(filter_order, band_cpm, btype="bandpass", fs=1.0 / dx_m, output="sos")
+    _, h = signal.sosfreqz(sos, worN=n, fs=1.0 / dx_m)
+    n_safe = np.where(n > 0, n, 1.0)
+    noise = np.where(
+        n > 0, accel_noise_psd * speed_mps / (2 * math.pi * n_safe * speed_mps) ** 4, 0
+    )
+    noise *= np.abs(h) ** 4  # zero-phase: the filter's magnitude applied twice
+    smoothed = _log_smooth(periodogram, n, smoothing)
+    gain = np.clip(1.0 - noise / np.maximum(smoothed, 1e-300), 0.0, 1.0)
+    out = np.fft.irfft(Y * gain, n_fft)[:N]
+    bands = []
+    lo = band_cpm[0]
+    while lo < band_cpm[1] * 0.999:
+        hi = min(2 * lo, band_cpm[1])
+        sel = (n >= lo) & (n < hi)
+        if np.any(sel):
+            bands.append({"band_cpm": [float(lo), float(hi)], "mean_gain": float(gain[sel].mean())})
+        lo = hi
+    return out - out.mean(), {"gain_by_octave": bands, "smoothing": smoothing}
