@@ -270,6 +270,79 @@ def _roughness(y: np.ndarray, cfg: EstimateConfig) -> psd.Roughness:
     )
 
 
+def _kinematic_profiles(
+    disp: np.ndarray,
+    accel: np.ndarray,
+    names: list[str],
+    fs: float,
+    speed: np.ndarray,
+    cfg: EstimateConfig,
+    warnings: list[str],
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Method "kinematic": noise levels, consistency check, GLS projection, Wiener shrinkage;
+    plain integration (with a warning saying why) when the kinematics cannot be used."""
+    min_hz = max(10.0, 4.0 * float(np.max(speed)) * cfg.band_cpm[1])
+    if "noise" in names:
+        levels, note = profile_mod.sensor_noise_levels(accel, names, fs, min_hz=min_hz)
+    else:
+        levels, note = None, "no axle-midpoint ('noise') channel to check kinematics against"
+    consistency = None
+    if levels is not None:
+        v_mean = float(np.mean(speed))
+        band_hz = (cfg.band_cpm[0] * v_mean, cfg.band_cpm[1] * v_mean)
+        consistency = profile_mod.kinematic_consistency(disp, names, levels, band_hz)
+        if consistency > profile_mod.KINEMATIC_CONSISTENCY_LIMIT:
+            levels, note = (
+                None,
+                (
+                    f"the midpoint does not follow the rigid-axle kinematics in band (residual "
+                    f"variance {consistency:.3g} x what sensor noise explains, limit "
+                    f"{profile_mod.KINEMATIC_CONSISTENCY_LIMIT:g}); is 'noise' the axle "
+                    "midpoint?"
+                ),
+            )
+    if levels is None:
+        # unknown noise levels: weighting by a guess could let a noisy midpoint in, so
+        # the wheels are taken as they are (plain integration)
+        warnings.append(f"kinematic: {note}; fell back to plain integration")
+        left, right, info = profile_mod.profiles_from_integration(disp, names)
+        info["fallback"] = "integrate"
+    else:
+        left, right, info = profile_mod.kinematic_projection(disp, names, levels)
+        info["accel_noise_psd"] = levels.tolist()
+        if cfg.noise_shrinkage == "wiener":
+            v_mean = float(np.mean(speed))
+            shrunk = {}
+            for track, y in (("left", left), ("right", right)):
+                weights = np.asarray(info["weights"][track])
+                y_noise_psd = float(np.sum(weights**2 * levels))
+                shrunk[track] = profile_mod.wiener_shrink(
+                    y,
+                    cfg.dx_m,
+                    v_mean,
+                    y_noise_psd,
+                    cfg.band_cpm,
+                    filter_order=cfg.filter_order,
+                )
+            (left, info_l), (right, info_r) = shrunk["left"], shrunk["right"]
+            info["wiener"] = {"left": info_l, "right": info_r}
+    info["noise_shrinkage"] = cfg.noise_shrinkage if levels is not None else "none"
+    info["noise_levels_note"] = note
+    info["kinematic_consistency"] = consistency
+    info["description"] = (
+        "plain integration (the kinematic projection could not be used: see noise_levels_note)"
+        if levels is None
+        else "noise-weighted (GLS) projection of the three channels onto the rigid-axle plane "
+        "X_mid = (X_left + X_right)/2, sensor noise measured from the kinematic residual"
+        + (
+            ", then Wiener shrinkage against that noise"
+            if info["noise_shrinkage"] == "wiener"
+            else ""
+        )
+    )
+    return left, right, info
+
+
 def _inverse_modes(run: Any, kind: str, fs: float, warnings: list[str]) -> tuple[list, str]:
     """Modes for the inverse filter: from [vehicle] parameters or identified in the data."""
     if kind == "vehicle":
@@ -511,54 +584,7 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
             disp, names, separation["mixing"], separation["sources"]
         )
     elif cfg.method == "kinematic":
-        min_hz = max(10.0, 4.0 * float(np.max(speed)) * cfg.band_cpm[1])
-        if "noise" in names:
-            levels, note = profile_mod.sensor_noise_levels(accel, names, fs, min_hz=min_hz)
-        else:
-            levels, note = None, "no axle-midpoint ('noise') channel to check kinematics against"
-        consistency = None
-        if levels is not None:
-            v_mean = float(np.mean(speed))
-            band_hz = (cfg.band_cpm[0] * v_mean, cfg.band_cpm[1] * v_mean)
-            consistency = profile_mod.kinematic_consistency(disp, names, levels, band_hz)
-            if consistency > profile_mod.KINEMATIC_CONSISTENCY_LIMIT:
-                levels, note = (
-                    None,
-                    (
-                        f"the midpoint does not follow the rigid-axle kinematics in band (residual "
-                        f"variance {consistency:.3g} x what sensor noise explains, limit "
-                        f"{profile_mod.KINEMATIC_CONSISTENCY_LIMIT:g}); is 'noise' the axle "
-                        "midpoint?"
-                    ),
-                )
-        if levels is None:
-            # unknown noise levels: weighting by a guess could let a noisy midpoint in, so
-            # the wheels are taken as they are (plain integration)
-            warnings.append(f"kinematic: {note}; fell back to plain integration")
-            left, right, info = profile_mod.profiles_from_integration(disp, names)
-            info["fallback"] = "integrate"
-        else:
-            left, right, info = profile_mod.kinematic_projection(disp, names, levels)
-            info["accel_noise_psd"] = levels.tolist()
-            if cfg.noise_shrinkage == "wiener":
-                v_mean = float(np.mean(speed))
-                shrunk = {}
-                for track, y in (("left", left), ("right", right)):
-                    weights = np.asarray(info["weights"][track])
-                    y_noise_psd = float(np.sum(weights**2 * levels))
-                    shrunk[track] = profile_mod.wiener_shrink(
-                        y,
-                        cfg.dx_m,
-                        v_mean,
-                        y_noise_psd,
-                        cfg.band_cpm,
-                        filter_order=cfg.filter_order,
-                    )
-                (left, info_l), (right, info_r) = shrunk["left"], shrunk["right"]
-                info["wiener"] = {"left": info_l, "right": info_r}
-        info["noise_shrinkage"] = cfg.noise_shrinkage if levels is not None else "none"
-        info["noise_levels_note"] = note
-        info["kinematic_consistency"] = consistency
+        left, right, info = _kinematic_profiles(disp, accel, names, fs, speed, cfg, warnings)
     else:
         left, right, info = profile_mod.profiles_from_subspace(
             disp,
