@@ -21,6 +21,8 @@ pub const CHUNK: usize = 4096;
 const PAR_MIN_CHUNKS: usize = 8;
 /// Largest channel count with a fixed-size (stack array) kernel instantiation.
 pub const MAX_FIXED: usize = 8;
+/// Independent accumulators per chunk (see the pass kernels).
+const LANES: usize = 4;
 
 /// Read-only `n × len` view of the data with arbitrary (possibly negative) element strides.
 #[derive(Clone, Copy, Debug)]
@@ -326,6 +328,9 @@ impl<T: Scalar> ChunkKernel<T> for CovKernel {
         for (m, &s) in mean.m().iter_mut().zip(sum.s()) {
             *m = s.scale(inv);
         }
+        if n > MAX_FIXED {
+            return cov_chunk_matmul(n, data, t0, t1, mean.s());
+        }
         let mut m2 = B::Square::zeroed(n);
         let mut pm2 = B::Square::zeroed(n);
         let mut d = B::zeroed(n);
@@ -364,8 +369,66 @@ impl<T: Scalar> ChunkKernel<T> for CovKernel {
     }
 }
 
+/// Centred products of one chunk for many channels: `D D^H` as a matrix product (the per-sample
+/// triangle loop does not pay off beyond [`MAX_FIXED`] channels).
+fn cov_chunk_matmul<T: Scalar, L: Loader<T>>(
+    n: usize,
+    data: L,
+    t0: usize,
+    t1: usize,
+    mean: &[T],
+) -> CovChunk<T> {
+    use faer::linalg::matmul::matmul;
+    use faer::{Accum, Mat, Par};
+    // SAFETY: i < n, t0 + t < t1 <= len.
+    let d = Mat::<T>::from_fn(n, t1 - t0, |i, t| unsafe { data.load(i, t0 + t) } - mean[i]);
+    let mut m2 = Mat::<T>::zeros(n, n);
+    matmul(
+        m2.as_mut(),
+        Accum::Replace,
+        d.as_ref(),
+        d.adjoint(),
+        T::one(),
+        Par::Seq,
+    );
+    let flat = |m: &Mat<T>| {
+        let mut out = vec![T::zero(); n * n];
+        for i in 0..n {
+            for j in i..n {
+                out[i * n + j] = m[(i, j)];
+            }
+        }
+        out
+    };
+    let pm2 = if T::COMPLEX {
+        let mut p = Mat::<T>::zeros(n, n);
+        matmul(
+            p.as_mut(),
+            Accum::Replace,
+            d.as_ref(),
+            d.transpose(),
+            T::one(),
+            Par::Seq,
+        );
+        flat(&p)
+    } else {
+        Vec::new()
+    };
+    CovChunk {
+        count: t1 - t0,
+        mean: mean.to_vec(),
+        m2: flat(&m2),
+        pm2,
+        bad: None,
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // The two passes of one RobustICA iteration.
+//
+// Within a chunk, samples are dealt round-robin to LANES independent accumulators (combined in
+// lane order at the end): this breaks the add-latency chains and lets the compiler vectorise
+// across samples, while the summation order stays fixed.
 
 /// Pass 1: `y = v^H xc`; sums of `|y|⁴` and of `|y|² y* xc` (the other moments of step 1–3 are
 /// second order and come from the covariance).
@@ -387,10 +450,10 @@ impl<T: Scalar> ChunkKernel<T> for Pass1Kernel<'_, T> {
     fn chunk<B: Buf<T>, L: Loader<T>>(&self, n: usize, data: L, t0: usize, t1: usize) -> Self::Out {
         let mean = B::from_slice(self.mean);
         let vc = B::from_slice(self.vc);
-        let mut acc = B::zeroed(n);
+        let mut acc: [B; LANES] = std::array::from_fn(|_| B::zeroed(n));
+        let mut ya4 = [0.0; LANES];
         let mut xc = B::zeroed(n);
-        let mut sum_ya4 = 0.0;
-        for t in t0..t1 {
+        let sample = |t: usize, xc: &mut B, acc: &mut B, ya4: &mut f64| {
             let mut y = T::zero();
             {
                 let xm = xc.m();
@@ -401,16 +464,33 @@ impl<T: Scalar> ChunkKernel<T> for Pass1Kernel<'_, T> {
                 }
             }
             let ya2 = y.abs2();
-            sum_ya4 += ya2 * ya2;
+            *ya4 += ya2 * ya2;
             let coef = y.conj().scale(ya2);
             let a = acc.m();
             for i in 0..n {
                 a[i] += coef * xc.s()[i];
             }
+        };
+        let full = t0 + (t1 - t0) / LANES * LANES;
+        for t in (t0..full).step_by(LANES) {
+            for lane in 0..LANES {
+                sample(t + lane, &mut xc, &mut acc[lane], &mut ya4[lane]);
+            }
+        }
+        for t in full..t1 {
+            sample(t, &mut xc, &mut acc[0], &mut ya4[0]);
+        }
+        let mut sum_ya4 = 0.0;
+        let mut total = vec![T::zero(); n];
+        for lane in 0..LANES {
+            sum_ya4 += ya4[lane];
+            for (s, &a) in total.iter_mut().zip(acc[lane].s()) {
+                *s += a;
+            }
         }
         Pass1Chunk {
             sum_ya4,
-            sum_ya2_ycx: acc.s().to_vec(),
+            sum_ya2_ycx: total,
         }
     }
 }
@@ -439,8 +519,8 @@ impl<T: Scalar> ChunkKernel<T> for Pass2Kernel<'_, T> {
         let mean = B::from_slice(self.mean);
         let vc = B::from_slice(self.vc);
         let uc = B::from_slice(self.uc);
-        let mut s = Pass2Sums::default();
-        for t in t0..t1 {
+        let mut lanes = [Pass2Sums::default(); LANES];
+        let sample = |t: usize, s: &mut Pass2Sums| {
             let mut y = T::zero();
             let mut g = T::zero();
             for i in 0..n {
@@ -456,6 +536,22 @@ impl<T: Scalar> ChunkKernel<T> for Pass2Kernel<'_, T> {
             s.ga2_r += ga2 * r;
             s.r2 += r * r;
             s.ya2_ga2 += ya2 * ga2;
+        };
+        let full = t0 + (t1 - t0) / LANES * LANES;
+        for t in (t0..full).step_by(LANES) {
+            for lane in 0..LANES {
+                sample(t + lane, &mut lanes[lane]);
+            }
+        }
+        for t in full..t1 {
+            sample(t, &mut lanes[0]);
+        }
+        let mut s = Pass2Sums::default();
+        for lane in &lanes {
+            s.ga4 += lane.ga4;
+            s.ga2_r += lane.ga2_r;
+            s.r2 += lane.r2;
+            s.ya2_ga2 += lane.ya2_ga2;
         }
         s
     }
