@@ -235,8 +235,6 @@ def test_bad_speed_exits_1(capsys, toml_run):
 
 
 def test_demo_passes_options_to_run_demo(capsys, monkeypatch, tmp_path):
-    import types
-
     calls = {}
 
     def run_demo(out_dir, *, quick, length_m, figures, progress):
@@ -245,7 +243,7 @@ def test_demo_passes_options_to_run_demo(capsys, monkeypatch, tmp_path):
         )
         return {"summary": "TABLE", "out_dir": str(out_dir)}
 
-    monkeypatch.setitem(sys.modules, "effprof.demo", types.SimpleNamespace(run_demo=run_demo))
+    monkeypatch.setattr("effprof.demo.run_demo", run_demo)
     code, out, _ = run_cli(capsys, "demo", "--quick", "--out", str(tmp_path / "d"), "-q", "--json")
     assert code == 0
     assert calls == {
