@@ -96,21 +96,6 @@ units = "mm"
     return toml
 
 
-def pipeline_available() -> bool:
-    try:
-        import effprof.pipeline  # noqa: F401
-        import effprof.report  # noqa: F401
-        from effprof.ica import robustica
-
-        robustica(np.random.default_rng(0).uniform(-1, 1, (2, 200)))
-    except (ImportError, AttributeError):  # not built yet (e.g. the Rust core lacks robustica)
-        return False
-    return True
-
-
-needs_pipeline = pytest.mark.skipif(not pipeline_available(), reason="pipeline not installed")
-
-
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory) -> Path:
     directory = tmp_path_factory.mktemp("runs")
@@ -162,7 +147,6 @@ def test_run_options_cover_every_toml_field():
     assert {f"run__{key}" for key in OVERRIDE_KEYS} <= dests
 
 
-@needs_pipeline
 def test_estimation_options_follow_estimate_config():
     import dataclasses
 
@@ -195,7 +179,6 @@ def test_bad_usage_exits_2(capsys, argv):
     assert "usage:" in err or "usage:" in out
 
 
-@needs_pipeline
 def test_invalid_estimation_value_is_usage_error(capsys, toml_run):
     code, _, err = run_cli(capsys, "check", str(toml_run), "--band", "2", "0.1")
     assert code == 2 and "band_cpm" in err
@@ -272,7 +255,6 @@ def test_python_dash_m_entry_point():
 # ------------------------------------------------------------------------- end to end
 
 
-@needs_pipeline
 def test_check_prints_table_and_json(capsys, toml_run):
     code, out, err = run_cli(capsys, "check", str(toml_run))
     assert code == 0, err
@@ -285,7 +267,6 @@ def test_check_prints_table_and_json(capsys, toml_run):
     assert abs(data["checks"]["left_right_correlation"]) < 0.3
 
 
-@needs_pipeline
 def test_check_on_bare_csv_with_options(capsys, run_dir):
     code, out, err = run_cli(
         capsys,
@@ -307,7 +288,6 @@ def test_check_on_bare_csv_with_options(capsys, run_dir):
     assert out == ""
 
 
-@needs_pipeline
 def test_estimate_writes_outputs_and_summary(capsys, toml_run, tmp_path):
     out_dir = tmp_path / "out"
     code, out, err = run_cli(
@@ -330,7 +310,6 @@ def test_estimate_writes_outputs_and_summary(capsys, toml_run, tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp leftovers
 
 
-@needs_pipeline
 def test_estimate_json_and_options(capsys, toml_run, tmp_path):
     code, out, err = run_cli(
         capsys,
@@ -361,7 +340,6 @@ def test_estimate_json_and_options(capsys, toml_run, tmp_path):
         assert report["validation"][track]["correlation"] > 0.99
 
 
-@needs_pipeline
 def test_estimate_bad_data_leaves_no_output(capsys, tmp_path):
     toml = write_synthetic_run(tmp_path, seed=3, duration_s=20.0)
     csv_path = tmp_path / "synthetic-3.6.csv"
@@ -376,7 +354,6 @@ def test_estimate_bad_data_leaves_no_output(capsys, tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-@needs_pipeline
 def test_psd_table_compares_original_and_effective(capsys, toml_run):
     code, out, err = run_cli(capsys, "psd", str(toml_run))
     assert code == 0, err
@@ -389,7 +366,6 @@ def test_psd_table_compares_original_and_effective(capsys, toml_run):
     assert data["roughness"]["left"]["W"] > 0
 
 
-@needs_pipeline
 def test_validate_table1_over_speeds(capsys, run_dir, tmp_path):
     runs = [str(run_dir / "synthetic-3.6.toml"), str(run_dir / "synthetic-5.4.toml")]
     code, out, err = run_cli(
@@ -408,7 +384,6 @@ def test_validate_table1_over_speeds(capsys, run_dir, tmp_path):
         assert row["rmse_mm"] > 0 and row["correlation"] > 0.9
 
 
-@needs_pipeline
 def test_validate_without_reference_exits_1(capsys, run_dir):
     code, _, err = run_cli(
         capsys,
@@ -426,7 +401,6 @@ def test_validate_without_reference_exits_1(capsys, run_dir):
     assert code == 1 and "no reference" in err
 
 
-@needs_pipeline
 def test_batch_writes_run_directories_and_summary(capsys, run_dir, tmp_path):
     out_dir = tmp_path / "results"
     code, out, err = run_cli(
@@ -445,7 +419,6 @@ def test_batch_writes_run_directories_and_summary(capsys, run_dir, tmp_path):
     assert len(summary) == 3 and summary[0].startswith("run,directory,speed_kmh,method")
 
 
-@needs_pipeline
 def test_validate_figure_option(capsys, run_dir, tmp_path):
     pytest.importorskip("matplotlib")
     code, out, err = run_cli(
@@ -571,7 +544,6 @@ def test_unknown_toml_key_exits_1(capsys, tmp_path):
     assert code == 1 and "unknown key 'sample_rate'" in err and "sample_rate_hz" in err
 
 
-@needs_pipeline
 def test_estimate_output_in_the_way_exits_1(capsys, toml_run, tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
