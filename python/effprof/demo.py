@@ -115,12 +115,14 @@ def run_demo(
         batch.write_rows_csv(rows, staging / "table1.csv")
         batch.write_rows_csv(rough_rows, staging / "roughness.csv")
         (staging / "summary.txt").write_text(text + "\n")
+        table_figures = _table1_figure(rows, staging) if figures else []
         payload = {
             "method": config.method,
             "length_m": length,
             "runs": [r.name for r in results],
             "table1": rows,
             "roughness": rough_rows,
+            "figures": [str(p.relative_to(staging)) for p in table_figures],
             "elapsed_s": time.perf_counter() - started,
         }
         (staging / "summary.json").write_text(json.dumps(report.to_jsonable(payload), indent=2))
@@ -129,6 +131,19 @@ def run_demo(
     payload["out_dir"] = str(target)
     payload["summary"] = text
     return report.to_jsonable(payload)
+
+
+def _table1_figure(rows: list[dict], staging: Path) -> list[Path]:
+    """RMSE and E_f bars per speed and track (against the profiler, as in the paper)."""
+    try:
+        from effprof.plots import validation_figure
+    except ImportError:
+        return []
+    reference_rows = [r for r in rows if r["against"] == "reference"]
+    try:
+        return validation_figure(reference_rows, staging / "table1", formats=("png", "svg"))
+    except ImportError:  # matplotlib missing: the per-run reports already say so
+        return []
 
 
 def roughness_rows(results: list[Any]) -> list[dict[str, Any]]:
