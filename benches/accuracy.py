@@ -157,7 +157,17 @@ def ceiling(est: pipeline.Estimate, smooth_bins: int = 8) -> dict[str, float]:
 def _summary(validation: dict) -> dict[str, float]:
     """Mean over tracks of the error measures in one validation dict (left/right)."""
     keys = ("rmse_m", "nrmse", "correlation", "ef_percent")
-    return {k: float(np.mean([validation[t][k] for t in ("left", "right")])) for k in keys}
+    out = {k: float(np.mean([validation[t][k] for t in ("left", "right")])) for k in keys}
+    # amplitude fidelity (a shrinking estimator trades it for RMSE): RMS estimate / RMS target
+    out["rms_ratio"] = float(
+        np.mean(
+            [
+                validation[t]["rms_estimate_m"] / validation[t]["rms_measured_m"]
+                for t in ("left", "right")
+            ]
+        )
+    )
+    return out
 
 
 def run_scenario(sc: Scenario, seed: int, length_m: float, fs_hz: float, tmp: Path) -> list[dict]:
@@ -355,14 +365,20 @@ def print_tables(agg: dict, ranking: list[dict], out=sys.stdout) -> None:
         "nRMSE",
         "corr",
         "E_f %",
+        "RMS ratio",
         "prof RMSE",
         "prof E_f %",
         "paper RMSE",
         "paper E_f %",
     ]
-    widths = [22, 5, 6, 6, 6, 7, 9, 10, 10, 11]
+    widths = [28, 5, 6, 6, 6, 7, 9, 9, 10, 10, 11]
     print(_fmt_row(head, widths), file=out)
-    shown = [(best["method"], best["inverse_filter"]), ("sources", "none"), BASELINE]
+    shown = [
+        (best["method"], best["inverse_filter"]),
+        ("kinematic-unshrunk", best["inverse_filter"]),
+        ("sources", "none"),
+        BASELINE,
+    ]
     for m, f in dict.fromkeys(shown):
         for v in PAPER_TABLE1["speeds_kmh"]:
             a = agg.get(("presets", "hard_field_road", v, 0.02, m, f))
@@ -378,6 +394,7 @@ def print_tables(agg: dict, ranking: list[dict], out=sys.stdout) -> None:
                         f"{t['nrmse']:.3f}",
                         f"{t['correlation']:.3f}",
                         f"{t['ef_percent']:.1f}",
+                        f"{t['rms_ratio']:.3f}",
                         f"{p['rmse_m'] * 1e3:.2f}",
                         f"{p['ef_percent']:.1f}",
                         "3.7-5.4",
@@ -419,6 +436,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fs", type=float, default=500.0, help="DAQ rate in Hz (500)")
     parser.add_argument("--out", type=Path, default=Path(__file__).with_name("accuracy.json"))
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--records", action="store_true", help="keep every run's record in JSON")
     args = parser.parse_args(argv)
     n_seeds = args.seeds if args.seeds is not None else (1 if args.quick else 3)
     length = args.length if args.length is not None else (60.0 if args.quick else 200.0)
@@ -488,7 +506,7 @@ def main(argv: list[str] | None = None) -> int:
             )
             for k, v in agg.items()
         ],
-        "records": records,
+        "records": records if args.records else "not kept (use --records)",
     }
     args.out.write_text(json.dumps(result, indent=1, default=str))
     print(f"\n{len(jobs)} runs in {result['seconds']:.0f} s; results in {args.out}")
