@@ -4,6 +4,7 @@
 pub mod contrast;
 pub mod error;
 pub mod householder;
+pub mod moments;
 pub mod passes;
 pub mod quartic;
 pub mod robustica;
@@ -14,7 +15,7 @@ pub mod whiten;
 mod python;
 
 pub use error::{CoreError, ErrorKind, Result};
-pub use robustica::{robustica, Deflation, Options, Output};
+pub use robustica::{robustica, Deflation, Mode, Options, Output};
 pub use scalar::{Dense, Scalar, C64};
 pub use whiten::{moments, whiten, Moments, Whitening};
 #[cfg(test)]

@@ -1,7 +1,7 @@
 //! The only file that knows pyo3/numpy: converts arrays (any strides, no copy), releases the GIL
 //! around compute, and maps the core's error type to Python exceptions in one place.
 use crate::error::{CoreError, ErrorKind};
-use crate::robustica::{robustica as core_robustica, Deflation, Options, Output};
+use crate::robustica::{robustica as core_robustica, Deflation, Mode, Options, Output};
 use crate::scalar::{Dense, Scalar, C64};
 use crate::whiten::{whiten as core_whiten, Whitening};
 use faer::MatRef;
@@ -209,7 +209,7 @@ fn output_to_py<'py, T: Element + Scalar>(
 #[pyo3(signature = (
     x, n_sources=None, kurtsign=None, tol=1e-3, max_iter=1000, prewhiten=true,
     deflation="orthogonalization", dimred=false, w_init=None, stop_on_small_gradient=false,
-    rcond=1e-10
+    rcond=1e-10, mode="auto"
 ))]
 #[allow(clippy::too_many_arguments)]
 fn robustica<'py>(
@@ -225,7 +225,9 @@ fn robustica<'py>(
     w_init: Option<&Bound<'py, PyAny>>,
     stop_on_small_gradient: bool,
     rcond: f64,
+    mode: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let mode: Mode = mode.parse().map_err(to_py)?;
     let n_sources = optional_count(n_sources, "n_sources").map_err(to_py)?;
     if max_iter < 1 {
         return Err(to_py(CoreError::invalid(format!(
@@ -260,6 +262,7 @@ fn robustica<'py>(
                 },
                 stop_on_small_gradient,
                 rcond,
+                mode,
             }
         }};
     }

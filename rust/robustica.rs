@@ -4,6 +4,7 @@
 use crate::contrast::{gradient, optimal_step, step_polynomials, LineMoments};
 use crate::error::{CoreError, Result};
 use crate::householder::complement_basis;
+use crate::moments::LineEngine;
 use crate::passes::{
     map_chunks, OutPtr, Pass1Kernel, Pass2Kernel, Pass2Sums, Samples, SourcesKernel,
 };
@@ -52,6 +53,8 @@ pub struct Options<T> {
     pub stop_on_small_gradient: bool,
     /// Relative eigenvalue threshold of the whitening.
     pub rcond: f64,
+    /// Data passes or moment tensor (same iterates up to rounding).
+    pub mode: Mode,
 }
 
 impl<T> Default for Options<T> {
@@ -67,6 +70,7 @@ impl<T> Default for Options<T> {
             w_init: None,
             stop_on_small_gradient: false,
             rcond: 1e-10,
+            mode: Mode::Auto,
         }
     }
 }
@@ -95,9 +99,91 @@ enum Stop {
     MaxIter,
 }
 
-/// Everything fixed during the extraction: data view, moments, thresholds.
-struct Problem<'a, T> {
+/// Which formulation evaluates the fourth-order statistics of each iteration.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Mode {
+    /// The moment tensor where it is faster (real data, up to [`AUTO_TENSOR_MAX_CHANNELS`]
+    /// channels), the data passes otherwise.
+    #[default]
+    Auto,
+    /// Two fused passes over the samples per iteration (robustica.md §5).
+    DataPass,
+    /// One pass accumulating the moment tensor, then iterations independent of `T` (§6; real
+    /// data only).
+    Moments,
+}
+
+/// Largest channel count for which `Mode::Auto` uses the moment tensor (measured crossover:
+/// the per-sample accumulation grows like n⁴/24, the data passes like n per iteration).
+pub const AUTO_TENSOR_MAX_CHANNELS: usize = 8;
+
+impl std::str::FromStr for Mode {
+    type Err = CoreError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "auto" => Ok(Mode::Auto),
+            "datapass" => Ok(Mode::DataPass),
+            "moments" => Ok(Mode::Moments),
+            other => Err(CoreError::invalid(format!(
+                "mode must be 'auto', 'datapass' or 'moments', got {other:?}"
+            ))),
+        }
+    }
+}
+
+/// The data-pass engine: two fused passes per iteration over the raw samples.
+struct DataPass<'a, T> {
     x: Samples<'a, T>,
+    mean: Vec<T>,
+}
+
+impl<T: Scalar> LineEngine<T> for DataPass<'_, T> {
+    fn first(&self, v: &[T]) -> (f64, Vec<T>) {
+        let vc: Vec<T> = v.iter().map(|x| x.conj()).collect();
+        let kernel = Pass1Kernel {
+            mean: &self.mean,
+            vc: &vc,
+        };
+        let mut sum_ya4 = 0.0;
+        let mut sum_ax = vec![T::zero(); v.len()];
+        for c in map_chunks(&self.x, &kernel) {
+            sum_ya4 += c.sum_ya4;
+            for (s, a) in sum_ax.iter_mut().zip(&c.sum_ya2_ycx) {
+                *s += *a;
+            }
+        }
+        let inv = 1.0 / self.x.len() as f64;
+        (sum_ya4 * inv, sum_ax.iter().map(|s| s.scale(inv)).collect())
+    }
+
+    fn second(&self, v: &[T], u: &[T]) -> Pass2Sums {
+        let vc: Vec<T> = v.iter().map(|x| x.conj()).collect();
+        let uc: Vec<T> = u.iter().map(|x| x.conj()).collect();
+        let kernel = Pass2Kernel {
+            mean: &self.mean,
+            vc: &vc,
+            uc: &uc,
+        };
+        let mut s = Pass2Sums::default();
+        for c in map_chunks(&self.x, &kernel) {
+            s.ga4 += c.ga4;
+            s.ga2_r += c.ga2_r;
+            s.r2 += c.r2;
+            s.ya2_ga2 += c.ya2_ga2;
+        }
+        let inv = 1.0 / self.x.len() as f64;
+        Pass2Sums {
+            ga4: s.ga4 * inv,
+            ga2_r: s.ga2_r * inv,
+            r2: s.r2 * inv,
+            ya2_ga2: s.ya2_ga2 * inv,
+        }
+    }
+}
+
+/// Everything fixed during the extraction: engine, moments, thresholds.
+struct Problem<'a, T> {
+    engine: Box<dyn LineEngine<T> + 'a>,
     mom: Moments<T>,
     tol_s: f64,
     tol2: f64,
@@ -123,12 +209,10 @@ impl<T: Scalar> Problem<'_, T> {
         kurtsign: f64,
     ) -> Result<(Vec<T>, usize, Stop)> {
         let eps = f64::EPSILON;
-        let len = self.x.len() as f64;
         let project = |v: Vec<T>| match projector {
             Some(p) => p.mul_vec(&v),
             None => v,
         };
-        let mean = &self.mom.mean;
         let mut iterations = 0;
         loop {
             iterations += 1;
@@ -136,22 +220,12 @@ impl<T: Scalar> Problem<'_, T> {
             let v = l.adjoint_mul_vec(&w);
             let vc: Vec<T> = v.iter().map(|x| x.conj()).collect();
             let (ya2, y2) = self.second_order(&v);
-            let kernel = Pass1Kernel { mean, vc: &vc };
-            let mut sum_ya4 = 0.0;
-            let mut sum_ax = vec![T::zero(); v.len()];
-            for c in map_chunks(&self.x, &kernel) {
-                sum_ya4 += c.sum_ya4;
-                for (s, a) in sum_ax.iter_mut().zip(&c.sum_ya2_ycx) {
-                    *s += *a;
-                }
-            }
-            let ya4 = sum_ya4 / len;
+            let (ya4, ax) = self.engine.first(&v);
             let mut norm_g = 0.0;
             let mut mu = 0.0;
             let mut g = vec![T::zero(); w.len()];
             if ya2 >= eps {
                 // Step 3: gradient, from x-space sums mapped by L.
-                let ax: Vec<T> = sum_ax.iter().map(|s| s.scale(1.0 / len)).collect();
                 let a = l.mul_vec(&ax);
                 let b = l.mul_vec(&self.mom.pcov.mul_vec(&vc));
                 let c = l.mul_vec(&self.mom.cov.mul_vec(&v));
@@ -167,18 +241,7 @@ impl<T: Scalar> Problem<'_, T> {
                     // Step 4: second pass for the fourth-order moments of the line.
                     let u = l.adjoint_mul_vec(&g);
                     let uc: Vec<T> = u.iter().map(|x| x.conj()).collect();
-                    let kernel = Pass2Kernel {
-                        mean,
-                        vc: &vc,
-                        uc: &uc,
-                    };
-                    let mut s = Pass2Sums::default();
-                    for c in map_chunks(&self.x, &kernel) {
-                        s.ga4 += c.ga4;
-                        s.ga2_r += c.ga2_r;
-                        s.r2 += c.r2;
-                        s.ya2_ga2 += c.ya2_ga2;
-                    }
+                    let s = self.engine.second(&v, &u);
                     let cu = self.mom.cov.mul_vec(&u);
                     let pcu = self.mom.pcov.mul_vec(&uc);
                     let line = LineMoments {
@@ -187,12 +250,12 @@ impl<T: Scalar> Problem<'_, T> {
                         ya4,
                         ga2: dot(&u, &cu).re(),
                         g2: dot(&u, &pcu),
-                        ga4: s.ga4 / len,
+                        ga4: s.ga4,
                         yg: dot(&v, &pcu),
                         r: dot(&v, &cu).re(),
-                        ga2_r: s.ga2_r / len,
-                        r2: s.r2 / len,
-                        ya2_ga2: s.ya2_ga2 / len,
+                        ga2_r: s.ga2_r,
+                        r2: s.r2,
+                        ya2_ga2: s.ya2_ga2,
                         // E{|y|² Re(y γ*)} = Re(a^H g): already known from pass 1.
                         ya2_r: dot(&a, &g).re(),
                     };
@@ -282,7 +345,28 @@ fn mixing<T: Scalar>(cov: &Dense<T>, v: &Dense<T>) -> Result<Dense<T>> {
 pub fn robustica<T: Scalar>(x: MatRef<'_, T>, opts: &Options<T>) -> Result<Output<T>> {
     let samples = Samples::new(x);
     let n = samples.channels();
-    let mom = moments(&samples)?;
+    let tensor = match opts.mode {
+        Mode::DataPass => None,
+        Mode::Auto if n > AUTO_TENSOR_MAX_CHANNELS => None,
+        Mode::Auto => T::tensor_engine(&samples),
+        Mode::Moments => Some(T::tensor_engine(&samples).ok_or_else(|| {
+            CoreError::invalid(
+                "mode='moments' supports real data only; use mode='auto' or 'datapass' for \
+                 complex data",
+            )
+        })?),
+    };
+    let (mom, engine): (Moments<T>, Box<dyn LineEngine<T>>) = match tensor {
+        Some(result) => result?,
+        None => {
+            let mom = moments(&samples)?;
+            let engine = Box::new(DataPass {
+                x: samples,
+                mean: mom.mean.clone(),
+            });
+            (mom, engine)
+        }
+    };
     let len = samples.len();
     let k = opts.n_sources.unwrap_or(n);
     if k == 0 || k > n {
@@ -328,7 +412,7 @@ pub fn robustica<T: Scalar>(x: MatRef<'_, T>, opts: &Options<T>) -> Result<Outpu
     }
     let tol_s = opts.tol / (len as f64).sqrt();
     let problem = Problem {
-        x: samples,
+        engine,
         tol_s,
         tol2: tol_s.signum() * tol_s * tol_s / 2.0,
         mom,
@@ -419,7 +503,7 @@ pub fn robustica<T: Scalar>(x: MatRef<'_, T>, opts: &Options<T>) -> Result<Outpu
         len,
         out: OutPtr(sources.as_mut_ptr()),
     };
-    map_chunks(&problem.x, &kernel);
+    map_chunks(&samples, &kernel);
     Ok(Output {
         sources,
         n_sources: k,

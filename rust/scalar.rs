@@ -1,5 +1,9 @@
 //! The scalar abstraction shared by the real (`f64`) and complex (`c64`) code paths, and a tiny
 //! dense matrix type for the `O(n²)` bookkeeping (n is the number of channels, typically 3).
+use crate::error::Result;
+use crate::moments::LineEngine;
+use crate::passes::Samples;
+use crate::whiten::Moments;
 use faer::traits::ComplexField;
 use num_complex::Complex;
 use std::fmt::Debug;
@@ -7,6 +11,9 @@ use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub, SubAssign};
 
 /// Complex double, the same type as `faer::c64`.
 pub type C64 = Complex<f64>;
+
+/// Moments of the data and the engine that evaluates the fourth-order statistics from them.
+pub type TensorEngine<'a, T> = (Moments<T>, Box<dyn LineEngine<T> + 'a>);
 
 /// `f64` or `Complex<f64>`: everything the algorithm needs, with `conj` the identity for reals.
 pub trait Scalar:
@@ -38,6 +45,9 @@ pub trait Scalar:
     /// Multiplication by a real factor.
     fn scale(self, factor: f64) -> Self;
     fn finite(self) -> bool;
+    /// Mean/covariance and the moment-tensor engine (robustica.md §6) from one pass over `x`,
+    /// for the scalar types that have that formulation (real data); `None` otherwise.
+    fn tensor_engine<'a>(x: &Samples<'a, Self>) -> Option<Result<TensorEngine<'a, Self>>>;
     /// `|x|`
     #[inline(always)]
     fn modulus(self) -> f64 {
@@ -83,6 +93,12 @@ impl Scalar for f64 {
     fn finite(self) -> bool {
         self.is_finite()
     }
+    fn tensor_engine<'a>(x: &Samples<'a, Self>) -> Option<Result<TensorEngine<'a, Self>>> {
+        Some(crate::moments::tensor_moments(x).map(|(m, t)| {
+            let engine: Box<dyn LineEngine<f64> + 'a> = Box::new(t);
+            (m, engine)
+        }))
+    }
     #[inline(always)]
     fn modulus(self) -> f64 {
         self.abs()
@@ -126,6 +142,9 @@ impl Scalar for C64 {
     #[inline(always)]
     fn finite(self) -> bool {
         self.re.is_finite() && self.im.is_finite()
+    }
+    fn tensor_engine<'a>(_x: &Samples<'a, Self>) -> Option<Result<TensorEngine<'a, Self>>> {
+        None
     }
     #[inline(always)]
     fn modulus(self) -> f64 {

@@ -5,7 +5,7 @@ mod naive;
 
 use crate::error::CoreError;
 use crate::householder::complement_basis;
-use crate::robustica::{robustica, Deflation, Options, Output};
+use crate::robustica::{robustica, Deflation, Mode, Options, Output};
 use crate::scalar::{Dense, Scalar, C64};
 use crate::whiten::whiten;
 use faer::linalg::solvers::DenseSolveCore;
@@ -503,9 +503,13 @@ fn complex_kernels_match_the_naive_algorithm() {
 
 #[test]
 fn negative_tol_runs_exactly_max_iter() {
+    // Data passes: the last source's projected gradient is pure rounding noise (a 1-D
+    // subspace), whose norm lands above eps here; the tensor's rounding may put it below (then
+    // the step is zero and the source stops early, as the spec allows).
     let opts = Options {
         tol: -1.0,
         max_iter: 7,
+        mode: Mode::DataPass,
         ..Options::default()
     };
     let (out, _) = separate_real(&opts, 8);

@@ -1,0 +1,695 @@
+//! The moment-tensor formulation of the RobustICA iteration for real data (robustica.md §6).
+//!
+//! One pass over the samples accumulates the raw moments of orders 1–4 in a well-conditioned
+//! pilot basis `z = P (x − m0)` (pilot mean `m0` and pilot whitening `P` from the first chunk),
+//! storing only the distinct monomials: `n` first-order, `C(n+1, 2)` second-, `C(n+2, 3)` third-
+//! and `C(n+3, 4)` fourth-order ones. The tensor is then re-centred exactly on the sample mean
+//! (a translation, which needs the third-order moments), once. Every iteration afterwards
+//! contracts the central fourth-order tensor with the extracting vector `v` and the search
+//! direction `u`, mapped into the pilot basis (`v_z = Q^T v`, `Q = P^{-1}`): `O(n⁴)` work,
+//! independent of the number of samples. The whitening and deflation maps act on these vectors
+//! only; the tensor itself is never transformed through an ill-conditioned matrix.
+//!
+//! Chunk sums are accumulated in fixed-size sub-blocks, each monomial as a lane-split dot product
+//! over the block (vectorised across samples), and merged in chunk order: the result does not
+//! depend on the number of threads.
+// Monomial loops index several per-channel arrays with the same index.
+#![allow(clippy::needless_range_loop)]
+
+use crate::error::{CoreError, Result};
+use crate::passes::{map_chunks, Buf, ChunkKernel, Loader, Pass2Sums, Samples, CHUNK};
+use crate::scalar::{Dense, Scalar};
+use crate::whiten::{hermitian_eigen_desc, Moments};
+
+/// Samples per sub-block of the accumulation (the block's products stay in L1/L2 cache).
+pub const SUB: usize = 128;
+/// Independent accumulators of the per-block dot products (fixed order, vectorisable).
+const DOT_LANES: usize = 8;
+/// Pilot eigenvalues below this fraction of the largest are raised to it, so that `P` and
+/// `Q = P^{-1}` stay finite for a rank-deficient first chunk (they remain exact inverses).
+const PILOT_FLOOR: f64 = 1e-12;
+
+/// What the iteration needs from the fourth-order statistics of the data, whichever way they are
+/// computed (data passes or moment tensor). Vectors are in x-space: `y = v^H (x − mean)`,
+/// `γ = u^H (x − mean)`.
+pub trait LineEngine<T: Scalar>: Sync {
+    /// `E|y|⁴` and `E{|y|² y* (x − mean)}`.
+    fn first(&self, v: &[T]) -> (f64, Vec<T>);
+    /// Means of `|γ|⁴`, `|γ|² r`, `r²` and `|y|² |γ|²` with `r = Re(y γ*)`.
+    fn second(&self, v: &[T], u: &[T]) -> Pass2Sums;
+}
+
+/// Index tables of the distinct monomials of degree 2–4 in `n` variables (sorted indices).
+#[derive(Clone, Debug)]
+pub struct Monomials {
+    pub n: usize,
+    /// `(i, j)`, `i ≤ j`, lexicographic.
+    pub pairs: Vec<[usize; 2]>,
+    /// `n × n` table: position of the sorted pair in `pairs`.
+    pair_index: Vec<usize>,
+    /// `(pair(i, j), k)` for `i ≤ j ≤ k`.
+    pub triples: Vec<(usize, usize)>,
+    /// `n³` table: position of the sorted triple in `triples`.
+    triple_index: Vec<usize>,
+    /// `(i, j, k, l)`, `i ≤ j ≤ k ≤ l`.
+    pub quads: Vec<[usize; 4]>,
+    /// `(pair(i, j), pair(k, l))` of each quad.
+    pub quad_pairs: Vec<(usize, usize)>,
+}
+
+/// Number of distinct monomials of degree `d` in `n` variables, `C(n + d − 1, d)`.
+pub fn monomial_count(n: usize, d: usize) -> usize {
+    (0..d).fold(1usize, |acc, k| acc * (n + k) / (k + 1))
+}
+
+impl Monomials {
+    pub fn new(n: usize) -> Self {
+        let mut pairs = Vec::new();
+        let mut pair_index = vec![usize::MAX; n * n];
+        for i in 0..n {
+            for j in i..n {
+                pair_index[i * n + j] = pairs.len();
+                pair_index[j * n + i] = pairs.len();
+                pairs.push([i, j]);
+            }
+        }
+        let mut triples = Vec::new();
+        let mut triple_index = vec![usize::MAX; n * n * n];
+        for i in 0..n {
+            for j in i..n {
+                for k in j..n {
+                    triple_index[(i * n + j) * n + k] = triples.len();
+                    triples.push((pair_index[i * n + j], k));
+                }
+            }
+        }
+        let mut quads = Vec::new();
+        let mut quad_pairs = Vec::new();
+        for i in 0..n {
+            for j in i..n {
+                for k in j..n {
+                    for l in k..n {
+                        quads.push([i, j, k, l]);
+                        quad_pairs.push((pair_index[i * n + j], pair_index[k * n + l]));
+                    }
+                }
+            }
+        }
+        Self {
+            n,
+            pairs,
+            pair_index,
+            triples,
+            triple_index,
+            quads,
+            quad_pairs,
+        }
+    }
+
+    /// Position of the pair `(i, j)` (any order).
+    pub fn pair(&self, i: usize, j: usize) -> usize {
+        self.pair_index[i * self.n + j]
+    }
+
+    /// Position of the sorted triple `i ≤ j ≤ k`.
+    pub fn triple(&self, i: usize, j: usize, k: usize) -> usize {
+        self.triple_index[(i * self.n + j) * self.n + k]
+    }
+}
+
+/// Number of distinct orderings of the sorted index tuple `q` (`4! / ∏ multiplicity!`).
+fn multiplicity(q: &[usize; 4]) -> f64 {
+    let mut result = 24.0;
+    let mut run = 1.0;
+    for t in 1..4 {
+        if q[t] == q[t - 1] {
+            run += 1.0;
+            result /= run;
+        } else {
+            run = 1.0;
+        }
+    }
+    result
+}
+
+/// Raw sums of the monomials of `z = P (x − m0)` over a set of samples.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RawSums {
+    pub count: usize,
+    pub s1: Vec<f64>,
+    pub s2: Vec<f64>,
+    pub s3: Vec<f64>,
+    pub s4: Vec<f64>,
+    /// First non-finite `(channel, sample)`, or `(usize::MAX, _)` for an overflow of the sums.
+    pub bad: Option<(usize, usize)>,
+}
+
+impl RawSums {
+    pub fn zeros(index: &Monomials) -> Self {
+        Self {
+            count: 0,
+            s1: vec![0.0; index.n],
+            s2: vec![0.0; index.pairs.len()],
+            s3: vec![0.0; index.triples.len()],
+            s4: vec![0.0; index.quads.len()],
+            bad: None,
+        }
+    }
+
+    /// Adds the sums of another (disjoint) set of samples; exact merge, fixed order.
+    pub fn merge(&mut self, other: &RawSums) {
+        if self.bad.is_none() {
+            self.bad = other.bad;
+        }
+        self.count += other.count;
+        for (a, b) in [
+            (&mut self.s1, &other.s1),
+            (&mut self.s2, &other.s2),
+            (&mut self.s3, &other.s3),
+            (&mut self.s4, &other.s4),
+        ] {
+            for (x, y) in a.iter_mut().zip(b) {
+                *x += *y;
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn lane_dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; DOT_LANES];
+    for (ca, cb) in a.chunks_exact(DOT_LANES).zip(b.chunks_exact(DOT_LANES)) {
+        for j in 0..DOT_LANES {
+            acc[j] += ca[j] * cb[j];
+        }
+    }
+    acc.iter().sum()
+}
+
+#[inline(always)]
+fn lane_sum(a: &[f64]) -> f64 {
+    let mut acc = [0.0; DOT_LANES];
+    for ca in a.chunks_exact(DOT_LANES) {
+        for j in 0..DOT_LANES {
+            acc[j] += ca[j];
+        }
+    }
+    acc.iter().sum()
+}
+
+/// Accumulates [`RawSums`] over one chunk.
+pub struct TensorKernel<'a> {
+    pub index: &'a Monomials,
+    /// Pilot mean `m0`.
+    pub pilot_mean: &'a [f64],
+    /// Pilot whitening `P`, `n × n` row-major.
+    pub pilot: &'a [f64],
+}
+
+impl ChunkKernel<f64> for TensorKernel<'_> {
+    type Out = RawSums;
+
+    fn chunk<B: Buf<f64>, L: Loader<f64>>(
+        &self,
+        n: usize,
+        data: L,
+        t0: usize,
+        t1: usize,
+    ) -> RawSums {
+        let index = self.index;
+        let n_pairs = index.pairs.len();
+        let mut sums = RawSums::zeros(index);
+        sums.count = t1 - t0;
+        // Fixed-size scratch (one sub-block), never a length-T temporary.
+        let mut xb = vec![0.0; n * SUB];
+        let mut z = vec![0.0; n * SUB];
+        let mut p = vec![0.0; n_pairs * SUB];
+        let mut t = t0;
+        while t < t1 {
+            let len = (t1 - t).min(SUB);
+            for (i, row) in xb.chunks_exact_mut(SUB).enumerate() {
+                let m = self.pilot_mean[i];
+                for b in 0..len {
+                    // SAFETY: i < n, t + b < t1 <= len of the view.
+                    row[b] = unsafe { data.load(i, t + b) } - m;
+                }
+                // Zero padding contributes nothing to monomials of degree ≥ 1.
+                row[len..].fill(0.0);
+            }
+            for (i, zr) in z.chunks_exact_mut(SUB).enumerate() {
+                zr.fill(0.0);
+                for (j, xr) in xb.chunks_exact(SUB).enumerate() {
+                    let c = self.pilot[i * n + j];
+                    for b in 0..SUB {
+                        zr[b] += c * xr[b];
+                    }
+                }
+            }
+            for (q, pr) in p.chunks_exact_mut(SUB).enumerate() {
+                let [i, j] = index.pairs[q];
+                let (zi, zj) = (&z[i * SUB..(i + 1) * SUB], &z[j * SUB..(j + 1) * SUB]);
+                for b in 0..SUB {
+                    pr[b] = zi[b] * zj[b];
+                }
+            }
+            for i in 0..n {
+                sums.s1[i] += lane_sum(&z[i * SUB..(i + 1) * SUB]);
+            }
+            for q in 0..n_pairs {
+                sums.s2[q] += lane_sum(&p[q * SUB..(q + 1) * SUB]);
+            }
+            for (r, &(q, k)) in index.triples.iter().enumerate() {
+                sums.s3[r] += lane_dot(&p[q * SUB..(q + 1) * SUB], &z[k * SUB..(k + 1) * SUB]);
+            }
+            for (r, &(a, b)) in index.quad_pairs.iter().enumerate() {
+                sums.s4[r] += lane_dot(&p[a * SUB..(a + 1) * SUB], &p[b * SUB..(b + 1) * SUB]);
+            }
+            t += len;
+        }
+        let finite = sums.s1.iter().chain(&sums.s4).all(|v| v.is_finite());
+        if !finite {
+            // Locate the culprit (error path only).
+            let mut bad = (usize::MAX, t0);
+            'scan: for t in t0..t1 {
+                for i in 0..n {
+                    // SAFETY: i < n, t < len.
+                    if !unsafe { data.load(i, t) }.is_finite() {
+                        bad = (i, t);
+                        break 'scan;
+                    }
+                }
+            }
+            sums.bad = Some(bad);
+        }
+        sums
+    }
+}
+
+/// The pilot basis from the first chunk: mean `m0`, whitening `P` and its inverse `Q`.
+pub struct Pilot {
+    pub mean: Vec<f64>,
+    pub whitening: Dense<f64>,
+    pub inverse: Dense<f64>,
+}
+
+/// Pilot estimate from the first `min(CHUNK, T)` samples. Falls back to the identity basis when
+/// that chunk is not usable (non-finite or constant); the basis only has to be well-conditioned
+/// for typical data, the result is exact for any invertible `P`.
+pub fn pilot(x: &Samples<'_, f64>) -> Pilot {
+    let n = x.channels();
+    let len = x.len().min(CHUNK);
+    let identity = |mean: Vec<f64>| Pilot {
+        mean,
+        whitening: Dense::identity(n),
+        inverse: Dense::identity(n),
+    };
+    if len == 0 {
+        return identity(vec![0.0; n]);
+    }
+    let mut mean = vec![0.0; n];
+    for (i, m) in mean.iter_mut().enumerate() {
+        *m = (0..len).map(|t| x.get(i, t)).sum::<f64>() / len as f64;
+    }
+    if !mean.iter().all(|m| m.is_finite()) {
+        return identity(vec![0.0; n]);
+    }
+    let mut cov = Dense::<f64>::zeros(n, n);
+    let mut d = vec![0.0; n];
+    for t in 0..len {
+        for i in 0..n {
+            d[i] = x.get(i, t) - mean[i];
+        }
+        for i in 0..n {
+            for j in i..n {
+                cov[(i, j)] += d[i] * d[j];
+            }
+        }
+    }
+    for i in 0..n {
+        for j in i..n {
+            let c = cov[(i, j)] / len as f64;
+            cov[(i, j)] = c;
+            cov[(j, i)] = c;
+        }
+    }
+    if !cov.data.iter().all(|c| c.is_finite()) {
+        return identity(mean);
+    }
+    let Ok((values, vectors)) = hermitian_eigen_desc(&cov) else {
+        return identity(mean);
+    };
+    let largest = values[0];
+    if !(largest > 0.0 && largest.is_finite()) {
+        return identity(mean);
+    }
+    let scale: Vec<f64> = values
+        .iter()
+        .map(|&l| l.max(PILOT_FLOOR * largest).sqrt())
+        .collect();
+    // P = Λ^{-1/2} U^T, Q = U Λ^{1/2}.
+    let whitening = Dense::from_fn(n, n, |k, i| vectors[(i, k)] / scale[k]);
+    let inverse = Dense::from_fn(n, n, |i, k| vectors[(i, k)] * scale[k]);
+    Pilot {
+        mean,
+        whitening,
+        inverse,
+    }
+}
+
+/// The central fourth-order moment tensor of the data in the pilot basis, ready to contract.
+#[derive(Clone, Debug)]
+pub struct TensorMoments {
+    pub n: usize,
+    pub quads: Vec<[usize; 4]>,
+    /// Multiplicity × `E{zc_i zc_j zc_k zc_l}` per distinct monomial (`zc = z − E{z}`).
+    pub weighted: Vec<f64>,
+    /// `Q = P^{-1}`: `v_z = Q^T v` maps an x-space vector into the pilot basis.
+    pub inverse: Dense<f64>,
+}
+
+/// Exact raw sums of a whole record (one pass, chunk-parallel, fixed merge order).
+pub fn raw_sums(x: &Samples<'_, f64>, index: &Monomials, pilot: &Pilot) -> Result<RawSums> {
+    let kernel = TensorKernel {
+        index,
+        pilot_mean: &pilot.mean,
+        pilot: &pilot.whitening.data,
+    };
+    let mut total = RawSums::zeros(index);
+    for c in map_chunks(x, &kernel) {
+        total.merge(&c);
+    }
+    if let Some((channel, sample)) = total.bad {
+        return Err(if channel == usize::MAX {
+            CoreError::Overflow
+        } else {
+            CoreError::NonFinite { channel, sample }
+        });
+    }
+    Ok(total)
+}
+
+/// Mean, covariance (x-space) and central fourth-order tensor (pilot basis) in one pass.
+pub fn tensor_moments(x: &Samples<'_, f64>) -> Result<(Moments<f64>, TensorMoments)> {
+    let n = x.channels();
+    if n == 0 {
+        return Err(CoreError::NoChannels);
+    }
+    if x.len() < 2 {
+        return Err(CoreError::TooFewSamples {
+            samples: x.len(),
+            needed: 2,
+        });
+    }
+    let index = Monomials::new(n);
+    let pilot = pilot(x);
+    let sums = raw_sums(x, &index, &pilot)?;
+    from_raw_sums(&index, &pilot, &sums)
+}
+
+/// Re-centres raw pilot-basis sums on the sample mean and maps the first two moments to x-space.
+pub fn from_raw_sums(
+    index: &Monomials,
+    pilot: &Pilot,
+    sums: &RawSums,
+) -> Result<(Moments<f64>, TensorMoments)> {
+    let n = index.n;
+    let inv = 1.0 / sums.count as f64;
+    let mu: Vec<f64> = sums.s1.iter().map(|s| s * inv).collect();
+    let e2: Vec<f64> = sums.s2.iter().map(|s| s * inv).collect();
+    let e3: Vec<f64> = sums.s3.iter().map(|s| s * inv).collect();
+    let pair = |i: usize, j: usize| e2[index.pair(i, j)];
+    let triple = |i: usize, j: usize, k: usize| e3[index.triple(i, j, k)];
+    // E{∏(z_t − μ_t)} = E4 − Σ μ E3 + Σ μμ E2 − 3 μμμμ (with E{z} = μ).
+    let weighted: Vec<f64> = index
+        .quads
+        .iter()
+        .zip(&sums.s4)
+        .map(|(q, &s4)| {
+            let [i, j, k, l] = *q;
+            let (a, b, c, d) = (mu[i], mu[j], mu[k], mu[l]);
+            let central = s4 * inv
+                - (a * triple(j, k, l)
+                    + b * triple(i, k, l)
+                    + c * triple(i, j, l)
+                    + d * triple(i, j, k))
+                + (a * b * pair(k, l)
+                    + a * c * pair(j, l)
+                    + a * d * pair(j, k)
+                    + b * c * pair(i, l)
+                    + b * d * pair(i, k)
+                    + c * d * pair(i, j))
+                - 3.0 * a * b * c * d;
+            multiplicity(q) * central
+        })
+        .collect();
+    let q = &pilot.inverse;
+    let m2c = Dense::from_fn(n, n, |i, j| pair(i, j) - mu[i] * mu[j]);
+    let cov = q.matmul(&m2c).matmul(&q.adjoint());
+    let cov = Dense::from_fn(n, n, |i, j| 0.5 * (cov[(i, j)] + cov[(j, i)]));
+    let shift = q.mul_vec(&mu);
+    let mean: Vec<f64> = pilot.mean.iter().zip(&shift).map(|(m, s)| m + s).collect();
+    if !cov
+        .data
+        .iter()
+        .chain(&mean)
+        .chain(&weighted)
+        .all(|v| v.is_finite())
+    {
+        return Err(CoreError::Overflow);
+    }
+    Ok((
+        Moments {
+            samples: sums.count,
+            mean,
+            pcov: cov.clone(),
+            cov,
+        },
+        TensorMoments {
+            n,
+            quads: index.quads.clone(),
+            weighted,
+            inverse: q.clone(),
+        },
+    ))
+}
+
+impl TensorMoments {
+    /// `v_z = Q^T v`.
+    fn to_pilot(&self, v: &[f64]) -> Vec<f64> {
+        self.inverse.adjoint_mul_vec(v)
+    }
+}
+
+impl LineEngine<f64> for TensorMoments {
+    fn first(&self, v: &[f64]) -> (f64, Vec<f64>) {
+        let v = self.to_pilot(v);
+        let mut ya4 = 0.0;
+        let mut a = vec![0.0; self.n];
+        for (q, &w) in self.quads.iter().zip(&self.weighted) {
+            let [i, j, k, l] = *q;
+            let ij = v[i] * v[j];
+            let kl = v[k] * v[l];
+            ya4 += w * ij * kl;
+            // ∂(v_i v_j v_k v_l)/∂v_m, one term per position; E{y³ z} = ∂E{y⁴}/∂v / 4.
+            let wkl = 0.25 * w * kl;
+            let wij = 0.25 * w * ij;
+            a[i] += wkl * v[j];
+            a[j] += wkl * v[i];
+            a[k] += wij * v[l];
+            a[l] += wij * v[k];
+        }
+        // E{y³ x_c} = Q E{y³ z_c}.
+        (ya4, self.inverse.mul_vec(&a))
+    }
+
+    fn second(&self, v: &[f64], u: &[f64]) -> Pass2Sums {
+        let v = self.to_pilot(v);
+        let u = self.to_pilot(u);
+        // Coefficients c_p of E{(y + s γ)⁴} = Σ_p s^p C(4, p) E{y^(4−p) γ^p}.
+        let mut c = [0.0; 5];
+        for (q, &w) in self.quads.iter().zip(&self.weighted) {
+            let [i, j, k, l] = *q;
+            let lo = [v[i] * v[j], v[i] * u[j] + u[i] * v[j], u[i] * u[j]];
+            let hi = [v[k] * v[l], v[k] * u[l] + u[k] * v[l], u[k] * u[l]];
+            c[0] += w * lo[0] * hi[0];
+            c[1] += w * (lo[0] * hi[1] + lo[1] * hi[0]);
+            c[2] += w * (lo[0] * hi[2] + lo[1] * hi[1] + lo[2] * hi[0]);
+            c[3] += w * (lo[1] * hi[2] + lo[2] * hi[1]);
+            c[4] += w * lo[2] * hi[2];
+        }
+        let y2g2 = c[2] / 6.0;
+        Pass2Sums {
+            ga4: c[4],
+            ga2_r: c[3] / 4.0,
+            r2: y2g2,
+            ya2_ga2: y2g2,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use faer::MatRef;
+
+    fn data(n: usize, len: usize) -> Vec<f64> {
+        let mut s = 0x1234_5678_9abc_def0u64;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        // Correlated, offset channels with a non-Gaussian shape.
+        let base: Vec<f64> = (0..n * len).map(|_| next().powi(3) + next()).collect();
+        let mut x = vec![0.0; n * len];
+        for i in 0..n {
+            for t in 0..len {
+                let mut v = 10.0 + i as f64;
+                for j in 0..=i {
+                    v += (1.0 + 0.3 * j as f64) * base[j * len + t];
+                }
+                x[i * len + t] = v;
+            }
+        }
+        x
+    }
+
+    #[test]
+    fn monomial_counts_are_binomial() {
+        for n in 1..7 {
+            let m = Monomials::new(n);
+            assert_eq!(m.pairs.len(), monomial_count(n, 2));
+            assert_eq!(m.triples.len(), monomial_count(n, 3));
+            assert_eq!(m.quads.len(), monomial_count(n, 4));
+            let total: f64 = m.quads.iter().map(multiplicity).sum();
+            assert_eq!(total, (n * n * n * n) as f64);
+        }
+        assert_eq!(monomial_count(3, 4), 15);
+    }
+
+    #[test]
+    fn accumulation_matches_naive_sums() {
+        let (n, len) = (3, 3 * CHUNK + 77);
+        let x = data(n, len);
+        let view = Samples::new(MatRef::from_row_major_slice(&x, n, len));
+        let index = Monomials::new(n);
+        let p = pilot(&view);
+        let sums = raw_sums(&view, &index, &p).unwrap();
+        let mut naive = RawSums::zeros(&index);
+        naive.count = len;
+        for t in 0..len {
+            let d: Vec<f64> = (0..n).map(|i| x[i * len + t] - p.mean[i]).collect();
+            let z = p.whitening.mul_vec(&d);
+            for i in 0..n {
+                naive.s1[i] += z[i];
+            }
+            for (q, &[i, j]) in index.pairs.iter().enumerate() {
+                naive.s2[q] += z[i] * z[j];
+            }
+            for (r, &(q, k)) in index.triples.iter().enumerate() {
+                let [i, j] = index.pairs[q];
+                naive.s3[r] += z[i] * z[j] * z[k];
+            }
+            for (r, &[i, j, k, l]) in index.quads.iter().enumerate() {
+                naive.s4[r] += z[i] * z[j] * z[k] * z[l];
+            }
+        }
+        assert_eq!(sums.count, naive.count);
+        for (a, b) in [
+            (&sums.s1, &naive.s1),
+            (&sums.s2, &naive.s2),
+            (&sums.s3, &naive.s3),
+            (&sums.s4, &naive.s4),
+        ] {
+            for (u, w) in a.iter().zip(b) {
+                assert!((u - w).abs() <= 1e-9 * (1.0 + w.abs()), "{u} vs {w}");
+            }
+        }
+    }
+
+    #[test]
+    fn merging_chunk_sums_equals_one_pass() {
+        let (n, len) = (4, 2 * CHUNK + 500);
+        let x = data(n, len);
+        let index = Monomials::new(n);
+        let whole = Samples::new(MatRef::from_row_major_slice(&x, n, len));
+        let p = pilot(&whole);
+        let all = raw_sums(&whole, &index, &p).unwrap();
+        // The same samples as two records (split at a chunk boundary) merged.
+        let split = CHUNK;
+        let left = MatRef::from_row_major_slice(&x, n, len).subcols(0, split);
+        let right = MatRef::from_row_major_slice(&x, n, len).subcols(split, len - split);
+        let mut merged = raw_sums(&Samples::new(left), &index, &p).unwrap();
+        merged.merge(&raw_sums(&Samples::new(right), &index, &p).unwrap());
+        assert_eq!(merged.count, all.count);
+        for (a, b) in [
+            (&merged.s4, &all.s4),
+            (&merged.s3, &all.s3),
+            (&merged.s1, &all.s1),
+        ] {
+            for (u, w) in a.iter().zip(b) {
+                assert!((u - w).abs() <= 1e-10 * (1.0 + w.abs()), "{u} vs {w}");
+            }
+        }
+    }
+
+    #[test]
+    fn central_moments_and_contractions_match_direct_computation() {
+        let (n, len) = (3, 20_000);
+        let x = data(n, len);
+        let view = Samples::new(MatRef::from_row_major_slice(&x, n, len));
+        let (mom, tensor) = tensor_moments(&view).unwrap();
+        let direct = crate::whiten::moments(&view).unwrap();
+        for i in 0..n {
+            assert!((mom.mean[i] - direct.mean[i]).abs() < 1e-12 * (1.0 + direct.mean[i].abs()));
+        }
+        for (a, b) in mom.cov.data.iter().zip(&direct.cov.data) {
+            assert!((a - b).abs() < 1e-11 * (1.0 + b.abs()), "{a} vs {b}");
+        }
+        let v = [0.3, -1.1, 0.7];
+        let u = [-0.5, 0.2, 0.9];
+        let (mut ya4, mut a) = (0.0, vec![0.0; n]);
+        let mut s = Pass2Sums::default();
+        for t in 0..len {
+            let xc: Vec<f64> = (0..n).map(|i| x[i * len + t] - direct.mean[i]).collect();
+            let y: f64 = (0..n).map(|i| v[i] * xc[i]).sum();
+            let g: f64 = (0..n).map(|i| u[i] * xc[i]).sum();
+            ya4 += y.powi(4);
+            for i in 0..n {
+                a[i] += y.powi(3) * xc[i];
+            }
+            s.ga4 += g.powi(4);
+            s.ga2_r += g.powi(3) * y;
+            s.r2 += (y * g).powi(2);
+        }
+        let inv = 1.0 / len as f64;
+        let (t_ya4, t_a) = tensor.first(&v);
+        let close = |p: f64, q: f64| (p - q).abs() <= 1e-10 * (1.0 + q.abs());
+        assert!(close(t_ya4, ya4 * inv), "{t_ya4} vs {}", ya4 * inv);
+        for i in 0..n {
+            assert!(close(t_a[i], a[i] * inv), "{} vs {}", t_a[i], a[i] * inv);
+        }
+        let t_s = tensor.second(&v, &u);
+        assert!(close(t_s.ga4, s.ga4 * inv));
+        assert!(close(t_s.ga2_r, s.ga2_r * inv));
+        assert!(close(t_s.r2, s.r2 * inv));
+        assert_eq!(t_s.r2, t_s.ya2_ga2);
+    }
+
+    #[test]
+    fn non_finite_values_are_located() {
+        let (n, len) = (3, 2 * CHUNK);
+        let mut x = data(n, len);
+        x[2 * len + CHUNK + 5] = f64::NAN;
+        let view = Samples::new(MatRef::from_row_major_slice(&x, n, len));
+        let err = tensor_moments(&view).unwrap_err();
+        assert_eq!(
+            err,
+            CoreError::NonFinite {
+                channel: 2,
+                sample: CHUNK + 5
+            }
+        );
+    }
+}
