@@ -209,6 +209,7 @@ pub struct TensorKernel<'a> {
 impl ChunkKernel<f64> for TensorKernel<'_> {
     type Out = RawSums;
 
+    #[inline(always)]
     fn chunk<B: Buf<f64>, L: Loader<f64>>(
         &self,
         n: usize,

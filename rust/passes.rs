@@ -21,6 +21,9 @@ pub const CHUNK: usize = 4096;
 const PAR_MIN_CHUNKS: usize = 8;
 /// Largest channel count with a fixed-size (stack array) kernel instantiation.
 pub const MAX_FIXED: usize = 8;
+/// From this many channels on, the iteration passes run block-wise (row operations over a block
+/// of samples) rather than per sample with unrolled channel loops (measured faster).
+const BLOCKED_FROM: usize = 4;
 /// Independent accumulators per chunk (see the pass kernels).
 const LANES: usize = 4;
 
@@ -258,15 +261,114 @@ fn run_chunks<T: Scalar, K: ChunkKernel<T>, B: Buf<T>, L: Loader<T>>(
     let n = x.n;
     let len = x.len;
     let n_chunks = len.div_ceil(CHUNK);
+    let wide = wide_vectors();
     let one = |c: usize| {
         let t0 = c * CHUNK;
         let t1 = (t0 + CHUNK).min(len);
+        #[cfg(target_arch = "x86_64")]
+        if wide {
+            // SAFETY: the CPU supports AVX2 (checked at run time).
+            return unsafe { chunk_avx2::<T, K, B, L>(kernel, n, data, t0, t1) };
+        }
+        let _ = wide;
         kernel.chunk::<B, L>(n, data, t0, t1)
     };
     if n_chunks >= PAR_MIN_CHUNKS {
         (0..n_chunks).into_par_iter().map(one).collect()
     } else {
         (0..n_chunks).map(one).collect()
+    }
+}
+
+/// Whether the chunk kernels run in their AVX2 instantiation. Without FMA (not enabled) the
+/// wider vectors perform the same operations in the same order: results are bit-identical to
+/// the baseline SSE2 build, only faster.
+fn wide_vectors() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// The kernel compiled with AVX2 enabled (the kernels are `#[inline(always)]`, so their loops
+/// are vectorised for the wider registers).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn chunk_avx2<T: Scalar, K: ChunkKernel<T>, B: Buf<T>, L: Loader<T>>(
+    kernel: &K,
+    n: usize,
+    data: L,
+    t0: usize,
+    t1: usize,
+) -> K::Out {
+    kernel.chunk::<B, L>(n, data, t0, t1)
+}
+
+/// Samples per sub-block of the blocked kernels (a block of every channel stays in L1/L2).
+pub const BLOCK: usize = 128;
+/// Independent accumulators of the blocked reductions (fixed order, vectorisable).
+pub const BLOCK_LANES: usize = 8;
+
+/// `Σ_b a[b] · c[b]` over one block, lane-split (fixed order).
+#[inline(always)]
+pub fn block_dot<T: Scalar>(a: &[T], c: &[T]) -> T {
+    let mut acc = [T::zero(); BLOCK_LANES];
+    for (ca, cc) in a.chunks_exact(BLOCK_LANES).zip(c.chunks_exact(BLOCK_LANES)) {
+        for j in 0..BLOCK_LANES {
+            acc[j] += ca[j] * cc[j];
+        }
+    }
+    acc.iter().fold(T::zero(), |s, &v| s + v)
+}
+
+/// `Σ_b a[b]` over one block, lane-split (fixed order).
+#[inline(always)]
+pub fn block_sum(a: &[f64]) -> f64 {
+    let mut acc = [0.0; BLOCK_LANES];
+    for ca in a.chunks_exact(BLOCK_LANES) {
+        for j in 0..BLOCK_LANES {
+            acc[j] += ca[j];
+        }
+    }
+    acc.iter().sum()
+}
+
+/// Loads samples `t..t + len` of every channel, centred, into the `n × BLOCK` scratch `xb`
+/// (rows zero-padded beyond `len`).
+#[inline(always)]
+pub fn load_block<T: Scalar, L: Loader<T>>(
+    data: L,
+    mean: &[T],
+    t: usize,
+    len: usize,
+    xb: &mut [T],
+) {
+    for (i, row) in xb.chunks_exact_mut(BLOCK).enumerate() {
+        let m = mean[i];
+        for b in 0..len {
+            // SAFETY: i < n and t + len <= the view's length (callers' contract).
+            row[b] = unsafe { data.load(i, t + b) } - m;
+        }
+        row[len..].fill(T::zero());
+    }
+}
+
+/// `y[b] = Σ_i vc[i] xb[i][b]` for one block.
+#[inline(always)]
+fn project_block<T: Scalar>(vc: &[T], xb: &[T], y: &mut [T]) {
+    y.fill(T::zero());
+    for (i, row) in xb.chunks_exact(BLOCK).enumerate() {
+        let c = vc[i];
+        for b in 0..BLOCK {
+            y[b] += c * row[b];
+        }
     }
 }
 
@@ -448,6 +550,9 @@ impl<T: Scalar> ChunkKernel<T> for Pass1Kernel<'_, T> {
 
     #[inline(always)]
     fn chunk<B: Buf<T>, L: Loader<T>>(&self, n: usize, data: L, t0: usize, t1: usize) -> Self::Out {
+        if n >= BLOCKED_FROM {
+            return self.blocked(n, data, t0, t1);
+        }
         let mean = B::from_slice(self.mean);
         let vc = B::from_slice(self.vc);
         let mut acc: [B; LANES] = std::array::from_fn(|_| B::zeroed(n));
@@ -495,6 +600,40 @@ impl<T: Scalar> ChunkKernel<T> for Pass1Kernel<'_, T> {
     }
 }
 
+impl<T: Scalar> Pass1Kernel<'_, T> {
+    /// Many channels: the projections of a block of samples are row operations over the block
+    /// (vectorised across samples) instead of per-sample loops over the channels.
+    #[inline(always)]
+    fn blocked<L: Loader<T>>(&self, n: usize, data: L, t0: usize, t1: usize) -> Pass1Chunk<T> {
+        let mut xb = vec![T::zero(); n * BLOCK];
+        let mut y = vec![T::zero(); BLOCK];
+        let mut coef = vec![T::zero(); BLOCK];
+        let mut ya4 = vec![0.0; BLOCK];
+        let mut sum_ya4 = 0.0;
+        let mut total = vec![T::zero(); n];
+        let mut t = t0;
+        while t < t1 {
+            let len = (t1 - t).min(BLOCK);
+            load_block(data, self.mean, t, len, &mut xb);
+            project_block(self.vc, &xb, &mut y);
+            for b in 0..BLOCK {
+                let ya2 = y[b].abs2();
+                ya4[b] = ya2 * ya2;
+                coef[b] = y[b].conj().scale(ya2);
+            }
+            sum_ya4 += block_sum(&ya4);
+            for (i, row) in xb.chunks_exact(BLOCK).enumerate() {
+                total[i] += block_dot(&coef, row);
+            }
+            t += len;
+        }
+        Pass1Chunk {
+            sum_ya4,
+            sum_ya2_ycx: total,
+        }
+    }
+}
+
 /// Pass 2: `y = v^H xc`, `γ = u^H xc`, `r = Re(y γ*)`; sums of the fourth-order terms of the
 /// step polynomial: `|γ|⁴`, `|γ|² r`, `r²`, `|y|² |γ|²`.
 pub struct Pass2Kernel<'a, T> {
@@ -516,6 +655,9 @@ impl<T: Scalar> ChunkKernel<T> for Pass2Kernel<'_, T> {
 
     #[inline(always)]
     fn chunk<B: Buf<T>, L: Loader<T>>(&self, n: usize, data: L, t0: usize, t1: usize) -> Self::Out {
+        if n >= BLOCKED_FROM {
+            return self.blocked(n, data, t0, t1);
+        }
         let mean = B::from_slice(self.mean);
         let vc = B::from_slice(self.vc);
         let uc = B::from_slice(self.uc);
@@ -557,6 +699,43 @@ impl<T: Scalar> ChunkKernel<T> for Pass2Kernel<'_, T> {
     }
 }
 
+impl<T: Scalar> Pass2Kernel<'_, T> {
+    /// Many channels: block-wise projections, as in [`Pass1Kernel`].
+    #[inline(always)]
+    fn blocked<L: Loader<T>>(&self, n: usize, data: L, t0: usize, t1: usize) -> Pass2Sums {
+        let mut xb = vec![T::zero(); n * BLOCK];
+        let mut y = vec![T::zero(); BLOCK];
+        let mut g = vec![T::zero(); BLOCK];
+        let mut terms = vec![0.0; 4 * BLOCK];
+        let mut s = Pass2Sums::default();
+        let mut t = t0;
+        while t < t1 {
+            let len = (t1 - t).min(BLOCK);
+            load_block(data, self.mean, t, len, &mut xb);
+            project_block(self.vc, &xb, &mut y);
+            project_block(self.uc, &xb, &mut g);
+            let (ga4, rest) = terms.split_at_mut(BLOCK);
+            let (ga2_r, rest) = rest.split_at_mut(BLOCK);
+            let (r2, ya2_ga2) = rest.split_at_mut(BLOCK);
+            for b in 0..BLOCK {
+                let ya2 = y[b].abs2();
+                let ga2 = g[b].abs2();
+                let r = y[b].re() * g[b].re() + y[b].im() * g[b].im();
+                ga4[b] = ga2 * ga2;
+                ga2_r[b] = ga2 * r;
+                r2[b] = r * r;
+                ya2_ga2[b] = ya2 * ga2;
+            }
+            s.ga4 += block_sum(ga4);
+            s.ga2_r += block_sum(ga2_r);
+            s.r2 += block_sum(r2);
+            s.ya2_ga2 += block_sum(ya2_ga2);
+            t += len;
+        }
+        s
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Output of the sources.
 
@@ -580,25 +759,34 @@ unsafe impl<T: Send> Sync for OutPtr<T> {}
 impl<T: Scalar> ChunkKernel<T> for SourcesKernel<'_, T> {
     type Out = ();
 
+    /// Block-wise: each output row of a block is a sum of scaled channel rows, written
+    /// contiguously (the sum runs over channels in order, as a per-sample dot product would).
+    #[inline(always)]
     fn chunk<B: Buf<T>, L: Loader<T>>(&self, n: usize, data: L, t0: usize, t1: usize) {
-        let mean = B::from_slice(self.mean);
-        let mut xc = B::zeroed(n);
-        for t in t0..t1 {
-            let xm = xc.m();
-            for i in 0..n {
-                // SAFETY: i < n, t < len.
-                xm[i] = unsafe { data.load(i, t) } - mean.s()[i];
-            }
+        let mut xb = vec![T::zero(); n * BLOCK];
+        let mut t = t0;
+        while t < t1 {
+            let len = (t1 - t).min(BLOCK);
+            load_block(data, self.mean, t, len, &mut xb);
             for r in 0..self.k {
-                let row = &self.vc[r * n..(r + 1) * n];
-                let mut s = T::zero();
-                for i in 0..n {
-                    s += row[i] * xc.s()[i];
+                let coef = &self.vc[r * n..(r + 1) * n];
+                // SAFETY: r < k, t + len <= len of the output: inside the k × len buffer;
+                // columns t0..t1 belong to this chunk only.
+                let out = unsafe {
+                    std::slice::from_raw_parts_mut(self.out.0.add(r * self.len + t), len)
+                };
+                let first = &xb[..len];
+                for b in 0..len {
+                    out[b] = coef[0] * first[b];
                 }
-                // SAFETY: r < k, t < len: inside the k × len buffer; columns t0..t1 belong to
-                // this chunk only.
-                unsafe { *self.out.0.add(r * self.len + t) = s };
+                for (i, row) in xb.chunks_exact(BLOCK).enumerate().skip(1) {
+                    let c = coef[i];
+                    for b in 0..len {
+                        out[b] += c * row[b];
+                    }
+                }
             }
+            t += len;
         }
     }
 }

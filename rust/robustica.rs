@@ -113,9 +113,12 @@ pub enum Mode {
     Moments,
 }
 
-/// Largest channel count for which `Mode::Auto` uses the moment tensor (measured crossover:
-/// the per-sample accumulation grows like n⁴/24, the data passes like n per iteration).
-pub const AUTO_TENSOR_MAX_CHANNELS: usize = 8;
+/// Largest channel count for which `Mode::Auto` uses the moment tensor. The accumulation costs
+/// ~n⁴/24 multiply-adds per sample once, the data passes ~4n per sample and iteration (memory
+/// bound), with ~6 iterations per source. Measured (2-core x86-64, T = 1e5, default tol):
+/// n = 8: 10 ms vs 42 ms, n = 16: 70 vs 156 ms, n = 24: 258 vs 360 ms; the crossover is near
+/// n = 28.
+pub const AUTO_TENSOR_MAX_CHANNELS: usize = 24;
 
 impl std::str::FromStr for Mode {
     type Err = CoreError;
