@@ -45,10 +45,13 @@ _RUN_OPTIONS: tuple[tuple[str, str, str, Any, str], ...] = (
 
 # help of the EstimateConfig fields (a field missing here still gets an option, named after it)
 _CONFIG_HELP = {
-    "method": "separation method: sources (paper: one source per track), subspace (ICA "
-    "removes noise sources), integrate (no separation, baseline)",
-    "inverse_filter": "inverse tyre/axle filter: none, vehicle ([vehicle] parameters) or data "
-    "(resonances found in the data)",
+    "method": "estimation method: kinematic (noise-weighted rigid-axle projection of the three "
+    "channels), subspace (ICA removes noise sources), sources (paper: one ICA source per track), "
+    "integrate (each wheel's own displacement, baseline)",
+    "inverse_filter": "inverse tyre/axle filter: auto (when the band reaches the bounce "
+    "resonance), none, vehicle ([vehicle] parameters) or data (resonances found in the data)",
+    "noise_shrinkage": "wiener (damp frequencies where the measured sensor noise rivals the "
+    "profile) or none (unbiased amplitude)",
     "band_cpm": "analysis band in cycles/m (integration, band-pass, RMS)",
     "dx_m": "spatial step of the output distance grid in metres",
     "detrend_order": "order of the polynomial removed after double integration",
@@ -136,6 +139,7 @@ def _choices_for(name: str) -> tuple[str, ...] | None:
         "method": ("effprof.profile", "METHODS"),
         "inverse_filter": ("effprof.pipeline", "INVERSE_FILTERS"),
         "deflation": ("effprof.pipeline", "DEFLATIONS"),
+        "noise_shrinkage": ("effprof.pipeline", "NOISE_SHRINKAGES"),
     }
     if name not in sources:
         return None
@@ -659,8 +663,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
     config = _make_config(args)
     run = _read(args, args.run)
-    check = getattr(pipeline, "check", None)
-    checks = check(run, config) if callable(check) else _estimate(args, run, config).checks
+    checks = pipeline.check(run, config)
     if args.json:
         _emit_json({"run": run.name, "checks": checks.to_dict()})
         return 0
