@@ -15,7 +15,7 @@ pub mod whiten;
 mod python;
 
 pub use error::{CoreError, ErrorKind, Result};
-pub use robustica::{robustica, Deflation, Mode, Options, Output};
+pub use robustica::{robustica, robustica_into, Deflation, Mode, Options, Output};
 pub use scalar::{Dense, Scalar, C64};
 pub use whiten::{moments, whiten, Moments, Whitening};
 #[cfg(test)]

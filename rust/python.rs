@@ -1,13 +1,13 @@
 //! The only file that knows pyo3/numpy: converts arrays (any strides, no copy), releases the GIL
 //! around compute, and maps the core's error type to Python exceptions in one place.
 use crate::error::{CoreError, ErrorKind};
-use crate::robustica::{robustica as core_robustica, Deflation, Mode, Options, Output};
+use crate::robustica::{robustica_into as core_robustica_into, Deflation, Mode, Options, Output};
 use crate::scalar::{Dense, Scalar, C64};
 use crate::whiten::{whiten as core_whiten, Whitening};
 use faer::MatRef;
 use numpy::ndarray::Array2;
 use numpy::prelude::*;
-use numpy::{Element, PyArray1, PyReadonlyArray2, PyUntypedArray};
+use numpy::{Element, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArray};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
@@ -185,11 +185,9 @@ fn w_init_dense<T: Element + Scalar>(
 fn output_to_py<'py, T: Element + Scalar>(
     py: Python<'py>,
     out: Output<T>,
+    sources: Bound<'py, PyArray2<T>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    let sources = Array2::from_shape_vec((out.n_sources, out.samples), out.sources)
-        .expect("k*T sources")
-        .into_pyarray(py);
     d.set_item("sources", sources)?;
     d.set_item("mixing", dense_to_py(py, out.mixing))?;
     let n_iter: Vec<i64> = out.n_iter.iter().map(|&i| i as i64).collect();
@@ -243,8 +241,20 @@ fn robustica<'py>(
         let view = mat_view(a)
             .map_err(to_py)?
             .ok_or_else(|| to_py(empty_error(a.shape())))?;
-        let out = py.detach(|| core_robustica(view, &opts)).map_err(to_py)?;
-        output_to_py(py, out)
+        let (n, len) = (view.nrows(), view.ncols());
+        let k = opts.n_sources.unwrap_or(n);
+        // The (k, T) output is allocated once here and filled in place by the core's one pass.
+        let rows = if k <= n { k } else { 0 };
+        // SAFETY: every entry is written by the core before the array is returned; on error
+        // the array is dropped unread.
+        let sources = unsafe { PyArray2::<T>::new(py, [rows, len], false) };
+        let out = {
+            let mut guard = sources.readwrite();
+            let buffer = guard.as_slice_mut().expect("a new array is contiguous");
+            py.detach(|| core_robustica_into(view, &opts, buffer))
+                .map_err(to_py)?
+        };
+        output_to_py(py, out, sources)
     }
     macro_rules! options {
         ($t:ty, $conv:expr) => {{

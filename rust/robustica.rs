@@ -346,6 +346,24 @@ fn mixing<T: Scalar>(cov: &Dense<T>, v: &Dense<T>) -> Result<Dense<T>> {
 
 /// RobustICA of `x` (channels × samples, any strides).
 pub fn robustica<T: Scalar>(x: MatRef<'_, T>, opts: &Options<T>) -> Result<Output<T>> {
+    let k = opts.n_sources.unwrap_or(x.nrows());
+    let mut sources = if k <= x.nrows() {
+        vec![T::zero(); k * x.ncols()]
+    } else {
+        Vec::new() // invalid n_sources: reported below
+    };
+    let mut out = robustica_into(x, opts, &mut sources)?;
+    out.sources = sources;
+    Ok(out)
+}
+
+/// [`robustica`] writing the `k × T` sources (row-major) into a caller-provided buffer (e.g. a
+/// freshly allocated numpy array, filled in one pass); `Output::sources` is then empty.
+pub fn robustica_into<T: Scalar>(
+    x: MatRef<'_, T>,
+    opts: &Options<T>,
+    sources: &mut [T],
+) -> Result<Output<T>> {
     let samples = Samples::new(x);
     let n = samples.channels();
     let tensor = match opts.mode {
@@ -498,7 +516,12 @@ pub fn robustica<T: Scalar>(x: MatRef<'_, T>, opts: &Options<T>) -> Result<Outpu
     }
     let mixing = mixing(&problem.mom.cov, &xspace)?;
     let vc_rows = xspace.adjoint();
-    let mut sources = vec![T::zero(); k * len];
+    if sources.len() != k * len {
+        return Err(CoreError::invalid(format!(
+            "the sources buffer has {} entries, expected {k} x {len}",
+            sources.len()
+        )));
+    }
     let kernel = SourcesKernel {
         mean: &problem.mom.mean,
         vc: &vc_rows.data,
@@ -508,7 +531,7 @@ pub fn robustica<T: Scalar>(x: MatRef<'_, T>, opts: &Options<T>) -> Result<Outpu
     };
     map_chunks(&samples, &kernel);
     Ok(Output {
-        sources,
+        sources: Vec::new(),
         n_sources: k,
         samples: len,
         mixing,

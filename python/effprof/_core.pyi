@@ -57,5 +57,11 @@ def robustica(
     w_init: NDArray[np.float64] | NDArray[np.complex128] | None = None,
     stop_on_small_gradient: bool = False,
     rcond: float = 1e-10,
+    mode: Literal["auto", "datapass", "moments"] = "auto",
 ) -> RobustICADict:
-    """RobustICA (Zarzoso & Comon 2010) by deflation; see robustica.md for the algorithm."""
+    """RobustICA (Zarzoso & Comon 2010) by deflation; see robustica.md for the algorithm.
+
+    ``mode``: ``"datapass"`` (two fused passes over the samples per iteration), ``"moments"``
+    (one pass accumulating the moment tensor, then iterations independent of ``T``; real data
+    only) or ``"auto"`` (the tensor for real data with up to 24 channels).
+    """

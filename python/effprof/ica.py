@@ -141,6 +141,9 @@ def whiten(X: Any, n_components: int | None = None, *, rcond: float = 1e-10) -> 
     )
 
 
+_MODES = ("auto", "datapass", "moments")
+
+
 def robustica(
     X: Any,
     *,
@@ -153,6 +156,7 @@ def robustica(
     dimred: bool = False,
     w_init: Any = None,
     stop_on_small_gradient: bool = False,
+    mode: str = "auto",
 ) -> RobustICAResult:
     """Separate ``X`` (``channels × samples``) into independent sources by RobustICA.
 
@@ -176,6 +180,11 @@ def robustica(
             ``n`` without); default the identity columns.
         stop_on_small_gradient: stop before stepping when the gradient norm is below
             ``tol / sqrt(T)`` (the reference steps once more along a rounding-noise direction).
+        mode: how the fourth-order statistics of each iteration are evaluated: ``"datapass"``
+            (two passes over the samples per iteration), ``"moments"`` (one pass accumulating
+            the moment tensor, then iterations independent of ``T``; real data only) or
+            ``"auto"`` (the moment tensor for real data with up to 24 channels, where it is
+            faster). All give the same iterates up to rounding.
 
     Returns:
         RobustICAResult. Warns :class:`ConvergenceWarning` when a source reaches ``max_iter``
@@ -194,6 +203,8 @@ def robustica(
         w_init=w_init,
         stop_on_small_gradient=stop_on_small_gradient,
     )
+    if mode not in _MODES:
+        raise ValueError(f"mode must be one of {', '.join(map(repr, _MODES))}, got {mode!r}")
     check_channels(x)
     raw = _core.robustica(
         x,
@@ -206,6 +217,8 @@ def robustica(
         dimred=options["dimred"],
         w_init=options["w_init"],
         stop_on_small_gradient=options["stop_on_small_gradient"],
+        # the core's default is "auto"; passed only when chosen, so stand-ins stay compatible
+        **({} if mode == "auto" else {"mode": mode}),
     )
     whitening = raw["whitening"]
     if whitening is not None:
