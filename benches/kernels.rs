@@ -1,7 +1,8 @@
 //! Micro-benchmarks of the core kernels: `cargo bench --bench kernels`.
+use _core::moments::{pilot, raw_sums, tensor_moments, LineEngine, Monomials};
 use _core::passes::{map_chunks, Pass1Kernel, Pass2Kernel, Samples};
 use _core::quartic::poly_roots;
-use _core::{moments, robustica, whiten, Options, C64};
+use _core::{moments, robustica, whiten, Mode, Options, C64};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use faer::MatRef;
 use std::hint::black_box;
@@ -52,7 +53,7 @@ const LEN: usize = 200_000;
 fn bench_passes(c: &mut Criterion) {
     let mut group = c.benchmark_group("pass");
     group.throughput(Throughput::Elements(LEN as u64));
-    for n in [3usize, 6, 12] {
+    for n in [3usize, 6, 12, 16] {
         let x = mixture(n, LEN);
         let view = Samples::new(MatRef::from_row_major_slice(&x, n, LEN));
         let mean = vec![0.01; n];
@@ -98,6 +99,34 @@ fn bench_passes(c: &mut Criterion) {
     group.finish();
 }
 
+/// The moment-tensor formulation: one accumulation pass, then T-independent iterations.
+fn bench_tensor(c: &mut Criterion) {
+    let mut group = c.benchmark_group("tensor");
+    for n in [3usize, 8, 16] {
+        let x = mixture(n, LEN);
+        let view = Samples::new(MatRef::from_row_major_slice(&x, n, LEN));
+        let index = Monomials::new(n);
+        let basis = pilot(&view);
+        group.throughput(Throughput::Elements(LEN as u64));
+        group.bench_with_input(BenchmarkId::new("accumulate", n), &n, |b, _| {
+            b.iter(|| raw_sums(black_box(&view), &index, &basis).unwrap())
+        });
+        group.throughput(Throughput::Elements(1));
+        let (_, tensor) = tensor_moments(&view).unwrap();
+        let v: Vec<f64> = (0..n).map(|i| 1.0 / (1.0 + i as f64)).collect();
+        let u: Vec<f64> = (0..n).map(|i| (i as f64).cos()).collect();
+        // the two contractions of one iteration (gradient, then step polynomial)
+        group.bench_with_input(BenchmarkId::new("iteration", n), &n, |b, _| {
+            b.iter(|| {
+                let first = tensor.first(black_box(&v));
+                let second = tensor.second(black_box(&v), black_box(&u));
+                (first, second)
+            })
+        });
+    }
+    group.finish();
+}
+
 fn bench_iteration(c: &mut Criterion) {
     let mut group = c.benchmark_group("robustica");
     let n = 3;
@@ -107,6 +136,7 @@ fn bench_iteration(c: &mut Criterion) {
         n_sources: Some(1),
         tol: -1.0,
         max_iter: iters,
+        mode: Mode::DataPass,
         ..Options::default()
     };
     // 10 iterations of one source minus 1 iteration isolates the per-iteration cost.
@@ -141,10 +171,18 @@ fn bench_iteration(c: &mut Criterion) {
             .unwrap()
         })
     });
-    group.bench_function("full_fit/3", |b| {
-        let o = Options::<f64>::default();
-        b.iter(|| robustica(MatRef::from_row_major_slice(black_box(&x), n, LEN), &o).unwrap())
-    });
+    for (name, mode) in [
+        ("full_fit_datapass/3", Mode::DataPass),
+        ("full_fit_moments/3", Mode::Moments),
+    ] {
+        group.bench_function(name, |b| {
+            let o = Options::<f64> {
+                mode,
+                ..Options::default()
+            };
+            b.iter(|| robustica(MatRef::from_row_major_slice(black_box(&x), n, LEN), &o).unwrap())
+        });
+    }
     group.finish();
 }
 
@@ -170,6 +208,6 @@ criterion_group! {
         .sample_size(20)
         .warm_up_time(Duration::from_millis(500))
         .measurement_time(Duration::from_secs(2));
-    targets = bench_passes, bench_iteration, bench_quartic
+    targets = bench_passes, bench_tensor, bench_iteration, bench_quartic
 }
 criterion_main!(benches);

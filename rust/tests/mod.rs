@@ -626,18 +626,59 @@ fn results_do_not_depend_on_the_thread_count() {
     let len = 50_000;
     let s = real_sources(3, len, 11);
     let x = mix(&real_mixing3(), &s, len, 0.0);
-    let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| robustica(view(&x, 3, len), &Options::default()).unwrap())
-    };
-    let one = run(1);
-    let three = run(3);
-    assert_eq!(one.n_iter, three.n_iter);
-    assert_eq!(one.extracting, three.extracting);
-    assert_eq!(one.sources, three.sources);
+    for mode in [Mode::DataPass, Mode::Moments] {
+        let opts = Options {
+            mode,
+            ..Options::default()
+        };
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| robustica(view(&x, 3, len), &opts).unwrap())
+        };
+        let one = run(1);
+        let three = run(3);
+        assert_eq!(one.n_iter, three.n_iter);
+        assert_eq!(one.extracting, three.extracting);
+        assert_eq!(one.sources, three.sources);
+    }
+}
+
+#[test]
+fn moment_tensor_and_data_passes_give_the_same_iterates() {
+    for n in [2usize, 3, 5, 10] {
+        let len = 30_000;
+        let s = real_sources(n, len, 40 + n as u64);
+        let mut rng = Rng::new(n as u64);
+        let mut a = Dense::identity(n);
+        for (idx, v) in a.data.iter_mut().enumerate() {
+            *v = if idx % (n + 1) == 0 {
+                2.0
+            } else {
+                rng.uniform() - 0.5
+            };
+        }
+        let x = mix(&a, &s, len, 3.0);
+        for deflation in [Deflation::Orthogonalization, Deflation::Regression] {
+            let run = |mode| {
+                let opts = Options {
+                    mode,
+                    deflation,
+                    dimred: deflation == Deflation::Regression,
+                    stop_on_small_gradient: true,
+                    ..Options::default()
+                };
+                robustica(view(&x, n, len), &opts).unwrap()
+            };
+            let (tensor, passes) = (run(Mode::Moments), run(Mode::DataPass));
+            assert_eq!(tensor.n_iter, passes.n_iter, "n = {n}, {deflation:?}");
+            for (p, q) in tensor.extracting.data.iter().zip(&passes.extracting.data) {
+                assert!((p - q).abs() < 1e-9, "n = {n}, {deflation:?}: {p} vs {q}");
+            }
+        }
+    }
 }
 
 #[test]
