@@ -109,9 +109,12 @@ def _status_kib(key: str) -> int | None:
     return None
 
 
-def run_effprof(x: np.ndarray) -> tuple[np.ndarray, int]:
-    r = effprof.robustica(x)
-    return r.sources, int(np.sum(r.n_iter))
+def _effprof(mode: str) -> Callable[[np.ndarray], tuple[np.ndarray, int]]:
+    def run(x: np.ndarray) -> tuple[np.ndarray, int]:
+        r = effprof.robustica(x, mode=mode)
+        return r.sources, int(np.sum(r.n_iter))
+
+    return run
 
 
 def run_reference(x: np.ndarray) -> tuple[np.ndarray, int]:
@@ -141,7 +144,8 @@ def _picard(**options: bool) -> Callable[[np.ndarray], tuple[np.ndarray, int]]:
 
 
 METHODS: dict[str, Callable[[np.ndarray], tuple[np.ndarray, int]]] = {
-    "effprof.robustica": run_effprof,
+    "effprof.robustica": _effprof("auto"),
+    "effprof datapass": _effprof("datapass"),
     "effprof.reference": run_reference,
     "FastICA parallel": _fastica("parallel"),
     "FastICA deflation": _fastica("deflation"),
@@ -180,6 +184,18 @@ def bench_case(case: Case, reps: int, seed: int) -> dict:
     outcomes = {name: Outcome() for name in METHODS}
     for name, outcome in outcomes.items():
         outcome.error = available(name)
+
+    # One untimed warm-up call per method on a short excerpt: imports, thread pools and caches
+    # are set up once per process, not charged to whichever repetition happens to run first.
+    warm = np.ascontiguousarray(x[:, : min(case.T, 5000)])
+    for name, outcome in outcomes.items():
+        if outcome.error is None:
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    METHODS[name](warm)
+            except Exception as exc:  # reported below, like a failure of the timed calls
+                outcome.error = f"{type(exc).__name__}: {exc}"
 
     schedule = [name for name in METHODS if outcomes[name].error is None] * reps
     random.Random(seed).shuffle(schedule)
@@ -221,6 +237,8 @@ def bench_case(case: Case, reps: int, seed: int) -> dict:
     return {
         "case": case.__dict__,
         "input_mib": x.nbytes / 2**20,
+        # every method returns the n x T sources
+        "output_mib": x.nbytes / 2**20,
         "read_pass_s": one_pass,
         "methods": rows,
     }
@@ -255,6 +273,49 @@ def print_table(result: dict) -> None:
         )
 
 
+def check_targets(results: list[dict]) -> list[tuple[str, bool, str]]:
+    """The performance targets of issue 5, evaluated on this run."""
+    by_name = {r["case"]["name"]: r for r in results}
+    checks = []
+
+    def ratio(case: dict, peer: str) -> float | None:
+        mine = case["methods"]["effprof.robustica"]["median_s"]
+        other = case["methods"][peer]["median_s"]
+        return other / mine if mine and other else None
+
+    big = by_name.get("n3-T1e6")
+    if big is not None:
+        for peer in ("FastICA parallel", "effprof.reference"):
+            r = ratio(big, peer)
+            checks.append((f"n3-T1e6: >= 40x faster than {peer}", bool(r and r >= 40),
+                           fmt(r, ".1f") + "x"))  # fmt: skip
+        passes = big["methods"]["effprof.robustica"]["passes_of_x"]
+        checks.append(("n3-T1e6: <= 5 read passes of X", bool(passes and passes <= 5),
+                       fmt(passes, ".2f")))  # fmt: skip
+    wide = by_name.get("n16-T1e5")
+    if wide is not None:
+        r = ratio(wide, "FastICA parallel")
+        checks.append(("n16-T1e5: >= 3x faster than FastICA parallel", bool(r and r >= 3),
+                       fmt(r, ".1f") + "x"))  # fmt: skip
+    for case in results:
+        name = case["case"]["name"]
+        mine = case["methods"]["effprof.robustica"]
+        ref = case["methods"]["effprof.reference"]
+        if mine["amari"] is not None and ref["amari"] is not None:
+            # Same algorithm: the last iterates differ at the level of the termination tolerance
+            # (rounding-noise steps, robustica.md §7), so "no worse" is judged to 0.1 %.
+            ok = mine["amari"] <= ref["amari"] * (1 + 1e-3)
+            checks.append((f"{name}: Amari <= reference (to 0.1 %)", ok,
+                           f"{mine['amari']:.5e} vs {ref['amari']:.5e}"))  # fmt: skip
+        if mine["peak_mib"] is not None:
+            # the input is resident before the call: peak above it vs output + 10 % of both
+            budget = case["output_mib"] + 0.1 * (case["input_mib"] + case["output_mib"])
+            value = f"+{mine['peak_mib']:.1f} MiB over the input (budget +{budget:.1f})"
+            checks.append((f"{name}: peak memory <= input + output + 10 %",
+                           mine["peak_mib"] <= budget, value))  # fmt: skip
+    return checks
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="T up to 1e5, 3 repetitions")
@@ -277,7 +338,12 @@ def main(argv: list[str] | None = None) -> int:
         result = bench_case(case, reps, args.seed)
         print_table(result)
         results.append(result)
+    checks = check_targets(results)
+    print("\ntargets (issue 5):")
+    for text, ok, value in checks:
+        print(f"  [{'ok' if ok else 'MISSED'}] {text}: {value}")
     payload = {
+        "targets": [{"target": t, "met": ok, "value": v} for t, ok, v in checks],
         "effprof_version": effprof.__version__,
         "python": sys.version.split()[0],
         "machine": platform.machine(),
