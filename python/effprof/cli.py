@@ -63,6 +63,8 @@ _CONFIG_HELP = {
     "tol": "RobustICA convergence tolerance",
     "max_iter": "RobustICA maximum iterations per source",
     "deflation": "RobustICA deflation",
+    "stop_on_small_gradient": "stop RobustICA before stepping along a numerically zero gradient "
+    "(reproducible; --no-stop-on-small-gradient gives the published behaviour)",
     "kinematic_threshold": "rigid-axle residual above which a source counts as noise",
     "inverse_max_gain": "largest gain of the inverse filter (regularisation)",
     "psd_band_cpm": "band of the C/W power-law fit in cycles/m",

@@ -68,6 +68,10 @@ class EstimateConfig:
     tol: float = 1e-3
     max_iter: int = 1000
     deflation: str = "orthogonalization"
+    # The published algorithm steps along a normalised rounding-noise gradient before its
+    # gradient test stops it (robustica.md §7); on near-Gaussian terrain sources that makes the
+    # later sources depend on 1e-12 perturbations of the data. Stopping first is reproducible.
+    stop_on_small_gradient: bool = True
     # profiles
     kinematic_threshold: float = profile_mod.DEFAULT_KINEMATIC_THRESHOLD
     # kinematic method: "wiener" attenuates frequencies where the measured sensor noise,
@@ -563,6 +567,7 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
             tol=cfg.tol,
             max_iter=cfg.max_iter,
             deflation=cfg.deflation,
+            stop_on_small_gradient=cfg.stop_on_small_gradient,
         )
         separation = {
             "sources": np.asarray(result.sources, dtype=float),
