@@ -89,7 +89,19 @@ def unmixing_from_sources(x: np.ndarray, s: np.ndarray) -> np.ndarray:
     return np.linalg.solve(xc @ xc.T, xc @ sc.T).T
 
 
+def _release_free_memory() -> None:
+    """Return freed heap memory to the OS (glibc ``malloc_trim``), so that a method's allocations
+    show up as new resident pages instead of silently reusing what an earlier call freed."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
 def _rss_reset() -> int | None:
+    _release_free_memory()
     try:
         with open("/proc/self/clear_refs", "w") as f:
             f.write("5")

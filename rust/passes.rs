@@ -261,16 +261,18 @@ fn run_chunks<T: Scalar, K: ChunkKernel<T>, B: Buf<T>, L: Loader<T>>(
     let n = x.n;
     let len = x.len;
     let n_chunks = len.div_ceil(CHUNK);
-    let wide = wide_vectors();
+    let width = vector_width();
     let one = |c: usize| {
         let t0 = c * CHUNK;
         let t1 = (t0 + CHUNK).min(len);
         #[cfg(target_arch = "x86_64")]
-        if wide {
-            // SAFETY: the CPU supports AVX2 (checked at run time).
-            return unsafe { chunk_avx2::<T, K, B, L>(kernel, n, data, t0, t1) };
+        match width {
+            // SAFETY: the CPU supports the instruction set (checked at run time).
+            Width::Avx512 => return unsafe { chunk_avx512::<T, K, B, L>(kernel, n, data, t0, t1) },
+            Width::Avx2 => return unsafe { chunk_avx2::<T, K, B, L>(kernel, n, data, t0, t1) },
+            Width::Baseline => {}
         }
-        let _ = wide;
+        let _ = width;
         kernel.chunk::<B, L>(n, data, t0, t1)
     };
     if n_chunks >= PAR_MIN_CHUNKS {
@@ -280,18 +282,46 @@ fn run_chunks<T: Scalar, K: ChunkKernel<T>, B: Buf<T>, L: Loader<T>>(
     }
 }
 
-/// Whether the chunk kernels run in their AVX2 instantiation. Without FMA (not enabled) the
-/// wider vectors perform the same operations in the same order: results are bit-identical to
-/// the baseline SSE2 build, only faster.
-fn wide_vectors() -> bool {
+/// Vector instruction set of the chunk kernels' instantiation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Width {
+    Baseline,
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Avx2,
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Avx512,
+}
+
+/// The widest vectors the CPU offers. Without FMA (never enabled) the wider vectors perform the
+/// same operations in the same order (every reduction has explicit lanes): results are
+/// bit-identical to the baseline SSE2 build, only faster.
+fn vector_width() -> Width {
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("avx2")
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return Width::Avx512;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return Width::Avx2;
+        }
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    Width::Baseline
+}
+
+/// The kernel compiled with AVX-512F enabled.
+///
+/// # Safety
+/// The CPU must support AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn chunk_avx512<T: Scalar, K: ChunkKernel<T>, B: Buf<T>, L: Loader<T>>(
+    kernel: &K,
+    n: usize,
+    data: L,
+    t0: usize,
+    t1: usize,
+) -> K::Out {
+    kernel.chunk::<B, L>(n, data, t0, t1)
 }
 
 /// The kernel compiled with AVX2 enabled (the kernels are `#[inline(always)]`, so their loops

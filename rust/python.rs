@@ -35,7 +35,7 @@ fn mat_view<'a, T: Element + Scalar>(
         )));
     }
     let ptr = a.data() as *const T;
-    if (ptr as usize) % std::mem::align_of::<T>() != 0 {
+    if !(ptr as usize).is_multiple_of(std::mem::align_of::<T>()) {
         return Err(CoreError::invalid(
             "array data are not aligned for their dtype; pass np.ascontiguousarray(x)",
         ));
