@@ -175,26 +175,46 @@ impl RawSums {
     }
 }
 
+/// `Σ_b a[b] c[b]` over one sub-block with [`DOT_LANES`] independent accumulators (a fixed
+/// order; written on fixed-size arrays so that the lanes become one vector register).
 #[inline(always)]
-fn lane_dot(a: &[f64], b: &[f64]) -> f64 {
+fn lane_dot(a: &[f64], c: &[f64]) -> f64 {
+    let a: &[f64; SUB] = a.try_into().expect("one sub-block");
+    let c: &[f64; SUB] = c.try_into().expect("one sub-block");
     let mut acc = [0.0; DOT_LANES];
-    for (ca, cb) in a.chunks_exact(DOT_LANES).zip(b.chunks_exact(DOT_LANES)) {
+    for k in 0..SUB / DOT_LANES {
+        let ak: &[f64; DOT_LANES] = a[k * DOT_LANES..][..DOT_LANES].try_into().unwrap();
+        let ck: &[f64; DOT_LANES] = c[k * DOT_LANES..][..DOT_LANES].try_into().unwrap();
         for j in 0..DOT_LANES {
-            acc[j] += ca[j] * cb[j];
+            acc[j] += ak[j] * ck[j];
         }
     }
-    acc.iter().sum()
+    reduce_lanes(&acc)
 }
 
 #[inline(always)]
 fn lane_sum(a: &[f64]) -> f64 {
+    let a: &[f64; SUB] = a.try_into().expect("one sub-block");
     let mut acc = [0.0; DOT_LANES];
-    for ca in a.chunks_exact(DOT_LANES) {
+    for k in 0..SUB / DOT_LANES {
+        let ak: &[f64; DOT_LANES] = a[k * DOT_LANES..][..DOT_LANES].try_into().unwrap();
         for j in 0..DOT_LANES {
-            acc[j] += ca[j];
+            acc[j] += ak[j];
         }
     }
-    acc.iter().sum()
+    reduce_lanes(&acc)
+}
+
+/// Lanes combined pairwise in a fixed order.
+#[inline(always)]
+fn reduce_lanes(acc: &[f64; DOT_LANES]) -> f64 {
+    let h = [
+        acc[0] + acc[4],
+        acc[1] + acc[5],
+        acc[2] + acc[6],
+        acc[3] + acc[7],
+    ];
+    (h[0] + h[2]) + (h[1] + h[3])
 }
 
 /// Accumulates [`RawSums`] over one chunk.
