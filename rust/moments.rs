@@ -175,46 +175,26 @@ impl RawSums {
     }
 }
 
-/// `Σ_b a[b] c[b]` over one sub-block with [`DOT_LANES`] independent accumulators (a fixed
-/// order; written on fixed-size arrays so that the lanes become one vector register).
 #[inline(always)]
-fn lane_dot(a: &[f64], c: &[f64]) -> f64 {
-    let a: &[f64; SUB] = a.try_into().expect("one sub-block");
-    let c: &[f64; SUB] = c.try_into().expect("one sub-block");
+fn lane_dot(a: &[f64], b: &[f64]) -> f64 {
     let mut acc = [0.0; DOT_LANES];
-    for k in 0..SUB / DOT_LANES {
-        let ak: &[f64; DOT_LANES] = a[k * DOT_LANES..][..DOT_LANES].try_into().unwrap();
-        let ck: &[f64; DOT_LANES] = c[k * DOT_LANES..][..DOT_LANES].try_into().unwrap();
+    for (ca, cb) in a.chunks_exact(DOT_LANES).zip(b.chunks_exact(DOT_LANES)) {
         for j in 0..DOT_LANES {
-            acc[j] += ak[j] * ck[j];
+            acc[j] += ca[j] * cb[j];
         }
     }
-    reduce_lanes(&acc)
+    acc.iter().sum()
 }
 
 #[inline(always)]
 fn lane_sum(a: &[f64]) -> f64 {
-    let a: &[f64; SUB] = a.try_into().expect("one sub-block");
     let mut acc = [0.0; DOT_LANES];
-    for k in 0..SUB / DOT_LANES {
-        let ak: &[f64; DOT_LANES] = a[k * DOT_LANES..][..DOT_LANES].try_into().unwrap();
+    for ca in a.chunks_exact(DOT_LANES) {
         for j in 0..DOT_LANES {
-            acc[j] += ak[j];
+            acc[j] += ca[j];
         }
     }
-    reduce_lanes(&acc)
-}
-
-/// Lanes combined pairwise in a fixed order.
-#[inline(always)]
-fn reduce_lanes(acc: &[f64; DOT_LANES]) -> f64 {
-    let h = [
-        acc[0] + acc[4],
-        acc[1] + acc[5],
-        acc[2] + acc[6],
-        acc[3] + acc[7],
-    ];
-    (h[0] + h[2]) + (h[1] + h[3])
+    acc.iter().sum()
 }
 
 /// Accumulates [`RawSums`] over one chunk.
@@ -388,7 +368,11 @@ pub struct TensorMoments {
     pub inverse: Dense<f64>,
 }
 
-/// Exact raw sums of a whole record (one pass, chunk-parallel, fixed merge order).
+/// Chunks whose results are held at once before merging (bounds the memory of the chunk sums
+/// to `GROUP_CHUNKS · C(n+3, 4)` values, whatever the length of the record).
+const GROUP_CHUNKS: usize = 64;
+
+/// Exact raw sums of a whole record (one pass, chunk-parallel, merged in chunk order).
 pub fn raw_sums(x: &Samples<'_, f64>, index: &Monomials, pilot: &Pilot) -> Result<RawSums> {
     let kernel = TensorKernel {
         index,
@@ -396,8 +380,16 @@ pub fn raw_sums(x: &Samples<'_, f64>, index: &Monomials, pilot: &Pilot) -> Resul
         pilot: &pilot.whitening.data,
     };
     let mut total = RawSums::zeros(index);
-    for c in map_chunks(x, &kernel) {
-        total.merge(&c);
+    let group = GROUP_CHUNKS * CHUNK;
+    for start in (0..x.len()).step_by(group) {
+        // Groups start on chunk boundaries: the same chunks, merged in the same order.
+        let part = x.columns(start, (start + group).min(x.len()));
+        for mut c in map_chunks(&part, &kernel) {
+            if let Some((_, sample)) = c.bad.as_mut() {
+                *sample += start; // positions are relative to the group
+            }
+            total.merge(&c);
+        }
     }
     if let Some((channel, sample)) = total.bad {
         return Err(if channel == usize::MAX {
@@ -700,16 +692,18 @@ mod tests {
 
     #[test]
     fn non_finite_values_are_located() {
-        let (n, len) = (3, 2 * CHUNK);
+        // beyond the first group of chunks, so that positions are made absolute
+        let (n, len) = (3, (GROUP_CHUNKS + 2) * CHUNK);
         let mut x = data(n, len);
-        x[2 * len + CHUNK + 5] = f64::NAN;
+        let at = (GROUP_CHUNKS + 1) * CHUNK + 5;
+        x[2 * len + at] = f64::NAN;
         let view = Samples::new(MatRef::from_row_major_slice(&x, n, len));
         let err = tensor_moments(&view).unwrap_err();
         assert_eq!(
             err,
             CoreError::NonFinite {
                 channel: 2,
-                sample: CHUNK + 5
+                sample: at
             }
         );
     }

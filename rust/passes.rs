@@ -67,6 +67,21 @@ impl<'a, T: Scalar> Samples<'a, T> {
         self.len == 0
     }
 
+    /// The samples `t0..t1` (a sub-view, no copy).
+    pub fn columns(&self, t0: usize, t1: usize) -> Self {
+        assert!(t0 <= t1 && t1 <= self.len);
+        Self {
+            // SAFETY: t0 <= len, so the offset stays inside (or one past) the viewed data.
+            ptr: if t0 < self.len {
+                unsafe { self.ptr.offset(t0 as isize * self.col_stride) }
+            } else {
+                self.ptr
+            },
+            len: t1 - t0,
+            ..*self
+        }
+    }
+
     /// Element `(channel, sample)`; bounds-checked (for diagnostics, not hot loops).
     pub fn get(&self, channel: usize, sample: usize) -> T {
         assert!(channel < self.n && sample < self.len);
