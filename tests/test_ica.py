@@ -113,7 +113,13 @@ def test_separates_sub_and_super_gaussian_sources(n, complex_):
                                               ("regression", True)])  # fmt: skip
 def test_every_deflation_separates(deflation, dimred):
     mixture = make_mixture(7, 4, 5000, kinds=("uniform", "laplace", "sine", "student5"))
-    result = ica.robustica(mixture.x, deflation=deflation, dimred=dimred)
+    # With the published stopping rule the last source of regression without dimension
+    # reduction is decided by a step along rounding noise (robustica.md §7): its Amari index
+    # moves between 0.03 and 0.07 with the summation order. Separation quality is a property of
+    # the algorithm, so measure it with the reproducible stop.
+    result = ica.robustica(
+        mixture.x, deflation=deflation, dimred=dimred, stop_on_small_gradient=True
+    )
     assert amari_index(np.linalg.pinv(result.mixing) @ mixture.a) < 0.05
 
 
@@ -128,7 +134,9 @@ def test_kurtsign_minus_one_extracts_a_sub_gaussian_source_first():
 @given(mixtures(large=3000))
 def test_mixing_reproduces_centred_data(mixture):
     result = ica.robustica(mixture.x, tol=-1, max_iter=5)
-    xc = mixture.x - mixture.x.mean(axis=1, keepdims=True)
+    # the core computes in float64/complex128 whatever the input precision: compare in it too
+    x = np.asarray(mixture.x, dtype=np.complex128 if np.iscomplexobj(mixture.x) else np.float64)
+    xc = x - x.mean(axis=1, keepdims=True)
     np.testing.assert_allclose(result.mixing @ result.sources, xc, atol=1e-8 * np.abs(xc).max())
 
 

@@ -172,7 +172,9 @@ def test_kurtsign_minus_one_extracts_a_sub_gaussian_source_first():
 @given(mixtures(large=3000))
 def test_mixing_reproduces_centred_data(mixture):
     result = reference.robustica(mixture.x, tol=-1, max_iter=5)
-    xc = mixture.x - mixture.x.mean(axis=1, keepdims=True)
+    # the reference computes in float64/complex128 whatever the input precision: compare in it
+    x = np.asarray(mixture.x, dtype=np.complex128 if np.iscomplexobj(mixture.x) else np.float64)
+    xc = x - x.mean(axis=1, keepdims=True)
     scale = np.abs(xc).max()
     np.testing.assert_allclose(result.mixing @ result.sources, xc, atol=1e-8 * scale)
     # with tol < 0 only a zero step ends a source before max_iter (and counts as converged)
