@@ -234,7 +234,7 @@ def check_assumptions(
             warnings.append(
                 f"left and right are correlated (ρ = {rho:.2f}): the tracks share long waves and "
                 "are not independent sources; one separated source per track loses the shared "
-                "part (method 'subspace' keeps it)"
+                "part (the default 'kinematic' and 'subspace' keep it)"
             )
     for i, name in enumerate(names):
         if labels[i] == "Gaussian":

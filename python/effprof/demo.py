@@ -210,7 +210,9 @@ def summary_text(
             align="lllrrrrl",
         ),
     ]
-    warnings = sorted({w for r in results for w in r.estimate.report.get("warnings", [])})
-    if warnings:
-        lines += ["", "Warnings:"] + [f"  - {w}" for w in warnings]
+    warned = [(r.name, sorted(set(r.estimate.report.get("warnings", [])))) for r in results]
+    if any(w for _, w in warned):
+        lines += ["", "Warnings (also in each run's report.json):"]
+        for name, warnings in warned:
+            lines += [f"  {name}:"] + [f"    - {w}" for w in warnings]
     return "\n".join(lines)
