@@ -21,7 +21,9 @@ pub enum CoreError {
     TooFewSamples { samples: usize, needed: usize },
     /// No channels at all.
     NoChannels,
-    /// A channel with zero variance.
+    /// Channels whose samples are all equal.
+    ConstantChannels(Vec<usize>),
+    /// A channel with zero variance (found by the whitening).
     ConstantChannel {
         channel: usize,
         eigenvalue_ratio: f64,
@@ -67,9 +69,21 @@ impl fmt::Display for CoreError {
         match self {
             CoreError::NonFinite { channel, sample } => write!(
                 f,
-                "input contains a non-finite value (NaN or inf) at channel {channel}, sample \
-                 {sample}; remove or interpolate invalid samples before calling"
+                "X contains a non-finite value (NaN or inf) at channel {channel}, sample \
+                 {sample}; remove or interpolate NaN/inf samples before separating"
             ),
+            CoreError::ConstantChannels(channels) => {
+                if let [one] = channels.as_slice() {
+                    write!(f, "channel {one} is")?;
+                } else {
+                    write!(f, "channels {channels:?} are")?;
+                }
+                write!(
+                    f,
+                    " constant in X (zero variance): a constant channel carries no signal and \
+                     makes the covariance singular; remove it (e.g. a disconnected sensor)"
+                )
+            }
             CoreError::Overflow => write!(
                 f,
                 "input values are so large that their sums overflow float64; rescale the data"

@@ -1,9 +1,11 @@
 //! effprof core: whitening and RobustICA (Zarzoso & Comon 2010), free of pyo3 so `cargo test`
 //! runs without Python. Real (`f64`) and complex (`c64`) data share one generic code path; data
 //! are faer `MatRef`s (channels × samples) with arbitrary strides, read in place.
+pub mod accumulate;
 pub mod contrast;
 pub mod error;
 pub mod householder;
+pub mod lanes;
 pub mod moments;
 pub mod passes;
 pub mod quartic;

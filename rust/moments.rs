@@ -10,21 +10,17 @@
 //! independent of the number of samples. The whitening and deflation maps act on these vectors
 //! only; the tensor itself is never transformed through an ill-conditioned matrix.
 //!
-//! Chunk sums are accumulated in fixed-size sub-blocks, each monomial as a lane-split dot product
-//! over the block (vectorised across samples), and merged in chunk order: the result does not
-//! depend on the number of threads.
+//! Chunk sums are accumulated by the kernels of `accumulate` (vectorised across samples) and
+//! merged in chunk order: the result does not depend on the number of threads.
 // Monomial loops index several per-channel arrays with the same index.
 #![allow(clippy::needless_range_loop)]
 
+use crate::accumulate::{TensorKernel, TilePlan};
 use crate::error::{CoreError, Result};
-use crate::passes::{map_chunks, Buf, ChunkKernel, Loader, Pass2Sums, Samples, CHUNK};
+use crate::passes::{map_chunks, Pass2Sums, Samples, CHUNK};
 use crate::scalar::{Dense, Scalar};
 use crate::whiten::{hermitian_eigen_desc, Moments};
 
-/// Samples per sub-block of the accumulation (the block's products stay in L1/L2 cache).
-pub const SUB: usize = 128;
-/// Independent accumulators of the per-block dot products (fixed order, vectorisable).
-const DOT_LANES: usize = 8;
 /// Pilot eigenvalues below this fraction of the largest are raised to it, so that `P` and
 /// `Q = P^{-1}` stay finite for a rank-deficient first chunk (they remain exact inverses).
 const PILOT_FLOOR: f64 = 1e-12;
@@ -140,6 +136,9 @@ pub struct RawSums {
     pub s2: Vec<f64>,
     pub s3: Vec<f64>,
     pub s4: Vec<f64>,
+    /// Smallest and largest raw value per channel (a constant channel has `lo == hi`).
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
     /// First non-finite `(channel, sample)`, or `(usize::MAX, _)` for an overflow of the sums.
     pub bad: Option<(usize, usize)>,
 }
@@ -152,6 +151,8 @@ impl RawSums {
             s2: vec![0.0; index.pairs.len()],
             s3: vec![0.0; index.triples.len()],
             s4: vec![0.0; index.quads.len()],
+            lo: vec![f64::INFINITY; index.n],
+            hi: vec![f64::NEG_INFINITY; index.n],
             bad: None,
         }
     }
@@ -162,6 +163,12 @@ impl RawSums {
             self.bad = other.bad;
         }
         self.count += other.count;
+        for (a, b) in self.lo.iter_mut().zip(&other.lo) {
+            *a = a.min(*b);
+        }
+        for (a, b) in self.hi.iter_mut().zip(&other.hi) {
+            *a = a.max(*b);
+        }
         for (a, b) in [
             (&mut self.s1, &other.s1),
             (&mut self.s2, &other.s2),
@@ -172,117 +179,6 @@ impl RawSums {
                 *x += *y;
             }
         }
-    }
-}
-
-#[inline(always)]
-fn lane_dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0; DOT_LANES];
-    for (ca, cb) in a.chunks_exact(DOT_LANES).zip(b.chunks_exact(DOT_LANES)) {
-        for j in 0..DOT_LANES {
-            acc[j] += ca[j] * cb[j];
-        }
-    }
-    acc.iter().sum()
-}
-
-#[inline(always)]
-fn lane_sum(a: &[f64]) -> f64 {
-    let mut acc = [0.0; DOT_LANES];
-    for ca in a.chunks_exact(DOT_LANES) {
-        for j in 0..DOT_LANES {
-            acc[j] += ca[j];
-        }
-    }
-    acc.iter().sum()
-}
-
-/// Accumulates [`RawSums`] over one chunk.
-pub struct TensorKernel<'a> {
-    pub index: &'a Monomials,
-    /// Pilot mean `m0`.
-    pub pilot_mean: &'a [f64],
-    /// Pilot whitening `P`, `n × n` row-major.
-    pub pilot: &'a [f64],
-}
-
-impl ChunkKernel<f64> for TensorKernel<'_> {
-    type Out = RawSums;
-
-    #[inline(always)]
-    fn chunk<B: Buf<f64>, L: Loader<f64>>(
-        &self,
-        n: usize,
-        data: L,
-        t0: usize,
-        t1: usize,
-    ) -> RawSums {
-        let index = self.index;
-        let n_pairs = index.pairs.len();
-        let mut sums = RawSums::zeros(index);
-        sums.count = t1 - t0;
-        // Fixed-size scratch (one sub-block), never a length-T temporary.
-        let mut xb = vec![0.0; n * SUB];
-        let mut z = vec![0.0; n * SUB];
-        let mut p = vec![0.0; n_pairs * SUB];
-        let mut t = t0;
-        while t < t1 {
-            let len = (t1 - t).min(SUB);
-            for (i, row) in xb.chunks_exact_mut(SUB).enumerate() {
-                let m = self.pilot_mean[i];
-                for b in 0..len {
-                    // SAFETY: i < n, t + b < t1 <= len of the view.
-                    row[b] = unsafe { data.load(i, t + b) } - m;
-                }
-                // Zero padding contributes nothing to monomials of degree ≥ 1.
-                row[len..].fill(0.0);
-            }
-            for (i, zr) in z.chunks_exact_mut(SUB).enumerate() {
-                zr.fill(0.0);
-                for (j, xr) in xb.chunks_exact(SUB).enumerate() {
-                    let c = self.pilot[i * n + j];
-                    for b in 0..SUB {
-                        zr[b] += c * xr[b];
-                    }
-                }
-            }
-            for (q, pr) in p.chunks_exact_mut(SUB).enumerate() {
-                let [i, j] = index.pairs[q];
-                let (zi, zj) = (&z[i * SUB..(i + 1) * SUB], &z[j * SUB..(j + 1) * SUB]);
-                for b in 0..SUB {
-                    pr[b] = zi[b] * zj[b];
-                }
-            }
-            for i in 0..n {
-                sums.s1[i] += lane_sum(&z[i * SUB..(i + 1) * SUB]);
-            }
-            for q in 0..n_pairs {
-                sums.s2[q] += lane_sum(&p[q * SUB..(q + 1) * SUB]);
-            }
-            for (r, &(q, k)) in index.triples.iter().enumerate() {
-                sums.s3[r] += lane_dot(&p[q * SUB..(q + 1) * SUB], &z[k * SUB..(k + 1) * SUB]);
-            }
-            for (r, &(a, b)) in index.quad_pairs.iter().enumerate() {
-                sums.s4[r] += lane_dot(&p[a * SUB..(a + 1) * SUB], &p[b * SUB..(b + 1) * SUB]);
-            }
-            t += len;
-        }
-        let finite = sums.s1.iter().chain(&sums.s4).all(|v| v.is_finite());
-        if !finite {
-            // Locate the culprit (error path only).
-            let mut bad = (usize::MAX, t0);
-            'scan: for t in t0..t1 {
-                for i in 0..n {
-                    // SAFETY: i < n, t < len.
-                    if !unsafe { data.load(i, t) }.is_finite() {
-                        bad = (i, t);
-                        break 'scan;
-                    }
-                }
-            }
-            sums.bad = Some(bad);
-        }
-        sums
     }
 }
 
@@ -374,8 +270,10 @@ const GROUP_CHUNKS: usize = 64;
 
 /// Exact raw sums of a whole record (one pass, chunk-parallel, merged in chunk order).
 pub fn raw_sums(x: &Samples<'_, f64>, index: &Monomials, pilot: &Pilot) -> Result<RawSums> {
+    let plan = TilePlan::new(index);
     let kernel = TensorKernel {
         index,
+        plan: &plan,
         pilot_mean: &pilot.mean,
         pilot: &pilot.whitening.data,
     };
@@ -476,6 +374,7 @@ pub fn from_raw_sums(
             mean,
             pcov: cov.clone(),
             cov,
+            constant: (0..n).filter(|&i| sums.lo[i] == sums.hi[i]).collect(),
         },
         TensorMoments {
             n,
@@ -583,12 +482,31 @@ mod tests {
 
     #[test]
     fn accumulation_matches_naive_sums() {
-        let (n, len) = (3, 3 * CHUNK + 77);
-        let x = data(n, len);
-        let view = Samples::new(MatRef::from_row_major_slice(&x, n, len));
+        // Register kernels (n = 2..4), tiled kernels (other n); rows in place, a strided copy
+        // (column-major storage) and a last chunk that is not a multiple of 8 samples.
+        for n in [1, 2, 3, 4, 5, 9] {
+            for column_major in [false, true] {
+                let len = 3 * CHUNK + 77;
+                let x = data(n, len);
+                let stored: Vec<f64> = if column_major {
+                    (0..n * len).map(|k| x[(k % n) * len + k / n]).collect()
+                } else {
+                    x.clone()
+                };
+                let view = if column_major {
+                    MatRef::from_column_major_slice(&stored, n, len)
+                } else {
+                    MatRef::from_row_major_slice(&stored, n, len)
+                };
+                check_against_naive(n, len, &x, &Samples::new(view));
+            }
+        }
+    }
+
+    fn check_against_naive(n: usize, len: usize, x: &[f64], view: &Samples<'_, f64>) {
         let index = Monomials::new(n);
-        let p = pilot(&view);
-        let sums = raw_sums(&view, &index, &p).unwrap();
+        let p = pilot(view);
+        let sums = raw_sums(view, &index, &p).unwrap();
         let mut naive = RawSums::zeros(&index);
         naive.count = len;
         for t in 0..len {
@@ -596,6 +514,8 @@ mod tests {
             let z = p.whitening.mul_vec(&d);
             for i in 0..n {
                 naive.s1[i] += z[i];
+                naive.lo[i] = naive.lo[i].min(x[i * len + t]);
+                naive.hi[i] = naive.hi[i].max(x[i * len + t]);
             }
             for (q, &[i, j]) in index.pairs.iter().enumerate() {
                 naive.s2[q] += z[i] * z[j];
@@ -609,6 +529,7 @@ mod tests {
             }
         }
         assert_eq!(sums.count, naive.count);
+        assert_eq!((&sums.lo, &sums.hi), (&naive.lo, &naive.hi), "n = {n}");
         for (a, b) in [
             (&sums.s1, &naive.s1),
             (&sums.s2, &naive.s2),
@@ -616,7 +537,10 @@ mod tests {
             (&sums.s4, &naive.s4),
         ] {
             for (u, w) in a.iter().zip(b) {
-                assert!((u - w).abs() <= 1e-9 * (1.0 + w.abs()), "{u} vs {w}");
+                assert!(
+                    (u - w).abs() <= 1e-9 * (1.0 + w.abs()),
+                    "n = {n}: {u} vs {w}"
+                );
             }
         }
     }

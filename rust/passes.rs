@@ -99,6 +99,14 @@ pub trait Loader<T>: Copy + Send + Sync {
     /// # Safety
     /// `i < n`, `t < len` of the view it was made from.
     unsafe fn load(&self, i: usize, t: usize) -> T;
+    /// Address of element `(i, t)` when the samples of a channel are contiguous in memory.
+    ///
+    /// # Safety
+    /// `i < n`, `t < len` of the view it was made from.
+    #[inline(always)]
+    unsafe fn contiguous(&self, _i: usize, _t: usize) -> Option<*const T> {
+        None
+    }
 }
 
 /// Rows contiguous in memory (column stride 1), the common C-order case.
@@ -125,6 +133,10 @@ impl<T: Copy + Sync> Loader<T> for UnitColStride<T> {
     #[inline(always)]
     unsafe fn load(&self, i: usize, t: usize) -> T {
         *self.ptr.offset(i as isize * self.row_stride + t as isize)
+    }
+    #[inline(always)]
+    unsafe fn contiguous(&self, i: usize, t: usize) -> Option<*const T> {
+        Some(self.ptr.offset(i as isize * self.row_stride + t as isize))
     }
 }
 
@@ -429,6 +441,9 @@ pub struct CovChunk<T> {
     pub m2: Vec<T>,
     /// `Σ d_i d_j` (complex data only; empty for real data).
     pub pm2: Vec<T>,
+    /// First value of each channel, and whether any other value of the chunk differs from it.
+    pub first: Vec<T>,
+    pub varies: Vec<bool>,
     /// First non-finite `(channel, sample)` of the chunk, or `Some((usize::MAX, _))` when the
     /// values are finite but their sum overflows.
     pub bad: Option<(usize, usize)>,
@@ -467,6 +482,8 @@ impl<T: Scalar> ChunkKernel<T> for CovKernel {
                 mean: Vec::new(),
                 m2: Vec::new(),
                 pm2: Vec::new(),
+                first: Vec::new(),
+                varies: Vec::new(),
                 bad: Some(bad),
             };
         }
@@ -475,8 +492,19 @@ impl<T: Scalar> ChunkKernel<T> for CovKernel {
         for (m, &s) in mean.m().iter_mut().zip(sum.s()) {
             *m = s.scale(inv);
         }
+        // Constant channels (exact test; stops at the first differing sample, i.e. at once for
+        // a channel that carries a signal).
+        // SAFETY: i < n, t0 <= t < t1 <= len.
+        let first: Vec<T> = (0..n).map(|i| unsafe { data.load(i, t0) }).collect();
+        let varies: Vec<bool> = (0..n)
+            .map(|i| (t0 + 1..t1).any(|t| unsafe { data.load(i, t) } != first[i]))
+            .collect();
         if n > MAX_FIXED {
-            return cov_chunk_matmul(n, data, t0, t1, mean.s());
+            return CovChunk {
+                first,
+                varies,
+                ..cov_chunk_matmul(n, data, t0, t1, mean.s())
+            };
         }
         let mut m2 = B::Square::zeroed(n);
         let mut pm2 = B::Square::zeroed(n);
@@ -511,6 +539,8 @@ impl<T: Scalar> ChunkKernel<T> for CovKernel {
             mean: mean.s().to_vec(),
             m2: flat(&m2),
             pm2: if T::COMPLEX { flat(&pm2) } else { Vec::new() },
+            first,
+            varies,
             bad: None,
         }
     }
@@ -566,6 +596,8 @@ fn cov_chunk_matmul<T: Scalar, L: Loader<T>>(
         mean: mean.to_vec(),
         m2: flat(&m2),
         pm2,
+        first: Vec::new(),
+        varies: Vec::new(),
         bad: None,
     }
 }

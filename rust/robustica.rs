@@ -413,6 +413,7 @@ pub fn robustica_into<T: Scalar>(
             (mom, engine)
         }
     };
+    mom.reject_constant()?;
     let len = samples.len();
     let k = opts.n_sources.unwrap_or(n);
     if k == 0 || k > n {

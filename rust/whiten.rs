@@ -14,6 +14,20 @@ pub struct Moments<T> {
     pub cov: Dense<T>,
     /// `E{xc xc^T}` (the pseudo-covariance; equal to `cov` for real data).
     pub pcov: Dense<T>,
+    /// Channels whose samples are all equal (exact test).
+    pub constant: Vec<usize>,
+}
+
+impl<T> Moments<T> {
+    /// An error naming the constant channels, if there are any: they carry no signal and make
+    /// the covariance singular, whatever is done next.
+    pub fn reject_constant(&self) -> Result<()> {
+        if self.constant.is_empty() {
+            Ok(())
+        } else {
+            Err(CoreError::ConstantChannels(self.constant.clone()))
+        }
+    }
 }
 
 /// Mean and covariance in one pass over the samples, rejecting non-finite values.
@@ -36,6 +50,7 @@ pub fn moments<T: Scalar>(x: &Samples<'_, T>) -> Result<Moments<T>> {
     let mut mean = vec![T::zero(); n];
     let mut m2 = vec![T::zero(); n * n];
     let mut pm2 = vec![T::zero(); if T::COMPLEX { n * n } else { 0 }];
+    let mut steady = vec![true; n];
     for c in &chunks {
         if let Some((channel, sample)) = c.bad {
             return Err(if channel == usize::MAX {
@@ -43,6 +58,9 @@ pub fn moments<T: Scalar>(x: &Samples<'_, T>) -> Result<Moments<T>> {
             } else {
                 CoreError::NonFinite { channel, sample }
             });
+        }
+        for (i, s) in steady.iter_mut().enumerate() {
+            *s &= !c.varies[i] && c.first[i] == chunks[0].first[i];
         }
         let total = count + c.count;
         let w = (count as f64) * (c.count as f64) / total as f64;
@@ -82,6 +100,7 @@ pub fn moments<T: Scalar>(x: &Samples<'_, T>) -> Result<Moments<T>> {
         mean,
         cov,
         pcov,
+        constant: (0..n).filter(|&i| steady[i]).collect(),
     })
 }
 
@@ -223,5 +242,6 @@ pub fn whiten<T: Scalar>(
     rcond: f64,
 ) -> Result<Whitening<T>> {
     let mom = moments(&Samples::new(x))?;
+    mom.reject_constant()?;
     whiten_moments(&mom, n_components, rcond)
 }

@@ -22,7 +22,6 @@ from effprof import _core
 from effprof._validation import (
     ConvergenceWarning,
     as_data_matrix,
-    check_channels,
     check_n_components,
     check_options,
     check_rcond,
@@ -131,7 +130,7 @@ def whiten(X: Any, n_components: int | None = None, *, rcond: float = 1e-10) -> 
     x = as_data_matrix(X)
     m = check_n_components(n_components, x.shape[0])
     rcond = check_rcond(rcond)
-    check_channels(x)
+    # NaN/inf and constant channels are diagnosed by the core in its one pass over the data.
     mean, matrix, dewhitening, eigenvalues = _core.whiten(x, m, rcond)
     return Whitening(
         mean=np.asarray(mean),
@@ -205,7 +204,8 @@ def robustica(
     )
     if mode not in _MODES:
         raise ValueError(f"mode must be one of {', '.join(map(repr, _MODES))}, got {mode!r}")
-    check_channels(x)
+    # NaN/inf and constant channels are diagnosed by the core within its first pass (a separate
+    # scan here cost two more passes over the data).
     raw = _core.robustica(
         x,
         n_sources=options["n_sources"],

@@ -229,6 +229,23 @@ fn whitening_errors_name_the_problem() {
     let mut constant = x.clone();
     constant[2 * len..].iter_mut().for_each(|v| *v = 3.0);
     let err = whiten(view(&constant, 3, len), None, 1e-10).unwrap_err();
+    assert_eq!(err, CoreError::ConstantChannels(vec![2]));
+    assert!(err.to_string().contains("channel 2 is constant"));
+    // ... also without whitening, in both ways of computing the statistics
+    for mode in [Mode::DataPass, Mode::Moments] {
+        let opts = Options::<f64> {
+            prewhiten: false,
+            mode,
+            ..Default::default()
+        };
+        let err = robustica(view(&constant, 3, len), &opts).unwrap_err();
+        assert_eq!(err, CoreError::ConstantChannels(vec![2]), "{mode:?}");
+    }
+    // a nearly constant channel: found by the whitening
+    for (t, v) in constant[2 * len..].iter_mut().enumerate() {
+        *v += 1e-12 * (t % 7) as f64;
+    }
+    let err = whiten(view(&constant, 3, len), None, 1e-10).unwrap_err();
     assert!(
         matches!(err, CoreError::ConstantChannel { channel: 2, .. }),
         "{err:?}"

@@ -1,0 +1,873 @@
+//! One pass over the samples accumulating the raw moment sums of the pilot coordinates
+//! `z = P (x − m0)` (see `moments`): the chunk kernels.
+//!
+//! Two kernels, both vectorised across samples with explicit eight-lane vectors (`lanes`), lane
+//! sums carried over a whole chunk and reduced once at its end, in a fixed order (thread-count
+//! independent):
+//! - 2–4 channels: everything in registers. Each 8-sample vector is loaded once per register
+//!   sweep, centred, mapped to pilot coordinates and multiplied out into every monomial of degree
+//!   1–4 (34 for three channels, in two sweeps of 17 accumulators).
+//! - other channel counts: sub-blocks of `SUB` samples in cache; the pilot coordinates and pair
+//!   products are stored once per sub-block and the third- and fourth-order sums computed as
+//!   dense rectangles of dot products in 4 × 4 register tiles.
+//!
+//! Both also track the range of every channel (a constant channel is reported by name).
+// Kernels index several per-channel arrays with the same index.
+#![allow(clippy::needless_range_loop)]
+
+use crate::lanes::{isa, Isa, Lanes, Portable, LANES};
+#[cfg(target_arch = "x86_64")]
+use crate::lanes::{Avx2, Avx512};
+use crate::moments::{Monomials, RawSums};
+use crate::passes::{Buf, ChunkKernel, Loader};
+
+/// Samples per sub-block of the accumulation (the block's products stay in L1/L2 cache).
+pub const SUB: usize = 128;
+
+/// How the products of one sub-block are grouped into register tiles.
+///
+/// Every distinct monomial `z_i z_j z_k z_l` (`i ≤ j ≤ k ≤ l`) is the product of the pair rows
+/// `p_(i,j)` and `p_(k,l)` with `k ≥ j`. For a fixed `j`, the rows `p_(0,j) … p_(j,j)` all meet
+/// the same contiguous run of pairs (those with first index `≥ j`, from `p_(j,j)` to the last):
+/// a dense rectangle of dot products. Third-order monomials `p_(i,j) z_k` (`k ≥ j`) form the
+/// rectangle of the same rows with `z_j … z_(n−1)`. Rectangles are computed in small register
+/// tiles, so each loaded row segment serves several products (the dot products themselves, and
+/// so the results, are those of a plain lane-split dot product).
+#[derive(Clone, Debug)]
+pub struct TilePlan {
+    n: usize,
+    /// Per `j`: the pair rows `pair(i, j)`, `i = 0..=j`.
+    rows: Vec<Vec<usize>>,
+    /// Per `j`: the first pair with first index `j` (`pair(j, j)`).
+    start: Vec<usize>,
+    /// Per `j`: position in `s4` of row `r`, column `c` of the rectangle (`r · cols + c`).
+    out4: Vec<Vec<usize>>,
+    /// Per `j`: position in `s3` of row `r`, column `k − j`.
+    out3: Vec<Vec<usize>>,
+}
+
+impl TilePlan {
+    pub fn new(index: &Monomials) -> Self {
+        let n = index.n;
+        let n_pairs = index.pairs.len();
+        let mut quad_of = vec![usize::MAX; n_pairs * n_pairs];
+        for (q, &(a, b)) in index.quad_pairs.iter().enumerate() {
+            quad_of[a * n_pairs + b] = q;
+        }
+        let (mut rows, mut start, mut out4, mut out3) = (vec![], vec![], vec![], vec![]);
+        for j in 0..n {
+            let r: Vec<usize> = (0..=j).map(|i| index.pair(i, j)).collect();
+            let s = index.pair(j, j);
+            let mut o4 = Vec::new();
+            let mut o3 = Vec::new();
+            for &a in &r {
+                let [i, _] = index.pairs[a];
+                for b in s..n_pairs {
+                    o4.push(quad_of[a * n_pairs + b]);
+                }
+                for k in j..n {
+                    o3.push(index.triple(i, j, k));
+                }
+            }
+            debug_assert!(o4.iter().all(|&q| q != usize::MAX));
+            rows.push(r);
+            start.push(s);
+            out4.push(o4);
+            out3.push(o3);
+        }
+        Self {
+            n,
+            rows,
+            start,
+            out4,
+            out3,
+        }
+    }
+}
+
+/// One sub-block row (`SUB` samples, zero-padded).
+type Row = [f64; SUB];
+
+/// `R × C` lane-split dot products of `rows[ri[r]]` with `cols[c]`, accumulated into the lane
+/// accumulators `out[map[r · stride + c]]` (reduced once per chunk).
+///
+/// # Safety
+/// The instruction set of `V` is available.
+#[inline(always)]
+unsafe fn tile<V: Lanes, const R: usize, const C: usize>(
+    rows: &[Row],
+    ri: &[usize],
+    cols: &[Row],
+    out: &mut [[f64; LANES]],
+    map: &[usize],
+    stride: usize,
+) {
+    let rr: [*const f64; R] = std::array::from_fn(|r| rows[ri[r]].as_ptr());
+    let cc: [*const f64; C] = std::array::from_fn(|c| cols[c].as_ptr());
+    let slot: [[usize; C]; R] =
+        std::array::from_fn(|r| std::array::from_fn(|c| map[r * stride + c]));
+    assert!(slot.iter().flatten().all(|&s| s < out.len()));
+    // SAFETY: every row pointer addresses SUB values and offsets stay below SUB; the slots were
+    // checked above.
+    unsafe {
+        // Loops, not closures: a closure would not inherit the caller's instruction set and
+        // the intrinsics inside it would become function calls.
+        let mut acc = [[V::splat(0.0); C]; R];
+        for r in 0..R {
+            for c in 0..C {
+                acc[r][c] = V::load(out.as_ptr().add(slot[r][c]).cast());
+            }
+        }
+        for o in (0..SUB).step_by(LANES) {
+            let mut cv = [V::splat(0.0); C];
+            for c in 0..C {
+                cv[c] = V::load(cc[c].add(o));
+            }
+            for r in 0..R {
+                let rv = V::load(rr[r].add(o));
+                for c in 0..C {
+                    acc[r][c] = rv.mul_add(cv[c], acc[r][c]);
+                }
+            }
+        }
+        for r in 0..R {
+            for c in 0..C {
+                acc[r][c].store(out.as_mut_ptr().add(slot[r][c]).cast());
+            }
+        }
+    }
+}
+
+/// Largest register tile (rows × columns of accumulators): 4 × 4 needs 16 accumulator and 8
+/// operand vectors, within AVX-512's 32 registers.
+const TILE_ROWS: usize = 4;
+const TILE_COLS: usize = 4;
+
+/// The dense rectangle `rows[ri[..]] × cols[..]`, tile by tile.
+///
+/// # Safety
+/// The instruction set of `V` is available.
+#[inline(always)]
+unsafe fn rectangle<V: Lanes>(
+    rows: &[Row],
+    ri: &[usize],
+    cols: &[Row],
+    out: &mut [[f64; LANES]],
+    map: &[usize],
+) {
+    let stride = cols.len();
+    let mut r0 = 0;
+    while r0 < ri.len() {
+        let nr = (ri.len() - r0).min(TILE_ROWS);
+        let mut c0 = 0;
+        while c0 < stride {
+            let nc = (stride - c0).min(TILE_COLS);
+            let (ri, cols, map) = (&ri[r0..], &cols[c0..], &map[r0 * stride + c0..]);
+            macro_rules! go {
+                ($($r:literal $c:literal),*) => {
+                    match (nr, nc) {
+                        // SAFETY: forwarded from the caller.
+                        $(($r, $c) => unsafe { tile::<V, $r, $c>(rows, ri, cols, out, map, stride) },)*
+                        _ => unreachable!("tiles are at most {TILE_ROWS} x {TILE_COLS}"),
+                    }
+                };
+            }
+            go!(1 1, 1 2, 1 3, 1 4, 2 1, 2 2, 2 3, 2 4, 3 1, 3 2, 3 3, 3 4, 4 1, 4 2, 4 3, 4 4);
+            c0 += nc;
+        }
+        r0 += nr;
+    }
+}
+
+/// Adds `row` to the lane accumulator `acc`.
+///
+/// # Safety
+/// The instruction set of `V` is available.
+#[inline(always)]
+unsafe fn row_sum<V: Lanes>(row: &Row, acc: &mut [f64; LANES]) {
+    // SAFETY: offsets stay below SUB; `acc` has LANES entries.
+    unsafe {
+        let mut a = V::load(acc.as_ptr());
+        for o in (0..SUB).step_by(LANES) {
+            a = a.add(V::load(row.as_ptr().add(o)));
+        }
+        a.store(acc.as_mut_ptr());
+    }
+}
+
+/// Lane accumulators of one chunk: lane `l` sums the samples `≡ l (mod 8)` of the chunk; the
+/// monomials of degree 1, 2, 3, 4 one after the other (`s1 ‖ s2 ‖ s3 ‖ s4`).
+struct LaneSums {
+    acc: Vec<[f64; LANES]>,
+    /// Start of `s2`, `s3`, `s4` in `acc`.
+    split: [usize; 3],
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+}
+
+impl LaneSums {
+    fn zeros(index: &Monomials) -> Self {
+        let s2 = index.n;
+        let s3 = s2 + index.pairs.len();
+        let s4 = s3 + index.triples.len();
+        Self {
+            acc: vec![[0.0; LANES]; s4 + index.quads.len()],
+            split: [s2, s3, s4],
+            lo: vec![f64::INFINITY; index.n],
+            hi: vec![f64::NEG_INFINITY; index.n],
+        }
+    }
+
+    /// `(s1, s2, s3, s4)`.
+    #[allow(clippy::type_complexity)]
+    fn parts(
+        &mut self,
+    ) -> (
+        &mut [[f64; LANES]],
+        &mut [[f64; LANES]],
+        &mut [[f64; LANES]],
+        &mut [[f64; LANES]],
+    ) {
+        let [a, b, c] = self.split;
+        let (s1, rest) = self.acc.split_at_mut(a);
+        let (s2, rest) = rest.split_at_mut(b - a);
+        let (s3, s4) = rest.split_at_mut(c - b);
+        (s1, s2, s3, s4)
+    }
+
+    /// The chunk's sums (lanes added in order).
+    fn reduce(mut self, count: usize) -> RawSums {
+        let (lo, hi) = (std::mem::take(&mut self.lo), std::mem::take(&mut self.hi));
+        let r = |v: &[[f64; LANES]]| -> Vec<f64> { v.iter().map(|l| l.iter().sum()).collect() };
+        let (s1, s2, s3, s4) = self.parts();
+        RawSums {
+            count,
+            s1: r(s1),
+            s2: r(s2),
+            s3: r(s3),
+            s4: r(s4),
+            lo,
+            hi,
+            bad: None,
+        }
+    }
+}
+
+/// Inputs of one sub-block and its scratch.
+struct Block<'a> {
+    plan: &'a TilePlan,
+    pairs: &'a [[usize; 2]],
+    pilot_mean: &'a [f64],
+    pilot: &'a [f64],
+    /// Raw samples of each channel (`len` valid values at each address).
+    src: &'a [*const f64],
+    /// The samples centred on the pilot mean (zero-padded).
+    xb: &'a mut [Row],
+    len: usize,
+    z: &'a mut [Row],
+    p: &'a mut [Row],
+}
+
+/// Sums of one sub-block: range of the raw values, centring on the pilot mean, `z = P xb`, the
+/// pair rows, then every monomial of degree 1–4.
+///
+/// # Safety
+/// The instruction set of `V` is available.
+#[inline(always)]
+unsafe fn block_sums<V: Lanes>(blk: Block<'_>, sums: &mut LaneSums) {
+    let Block {
+        plan,
+        pairs,
+        pilot_mean,
+        pilot,
+        src,
+        xb,
+        len,
+        z,
+        p,
+    } = blk;
+    let n = plan.n;
+    // SAFETY (whole body): offsets stay below SUB; the instruction set is the caller's promise.
+    unsafe {
+        for (i, row) in xb.iter_mut().enumerate() {
+            if len == SUB {
+                let (mut lo, mut hi) = (V::splat(f64::INFINITY), V::splat(f64::NEG_INFINITY));
+                let m = V::splat(pilot_mean[i]);
+                for o in (0..SUB).step_by(LANES) {
+                    let v = V::load(src[i].add(o));
+                    lo = lo.min(v);
+                    hi = hi.max(v);
+                    v.sub(m).store(row.as_mut_ptr().add(o));
+                }
+                let (lo, hi) = (lo.to_array(), hi.to_array());
+                sums.lo[i] = lo.iter().fold(sums.lo[i], |a, &b| a.min(b));
+                sums.hi[i] = hi.iter().fold(sums.hi[i], |a, &b| a.max(b));
+            } else {
+                // The last, partial sub-block of the record.
+                for b in 0..len {
+                    let v = *src[i].add(b);
+                    sums.lo[i] = sums.lo[i].min(v);
+                    sums.hi[i] = sums.hi[i].max(v);
+                    row[b] = v - pilot_mean[i];
+                }
+                // Zero padding contributes nothing to monomials of degree ≥ 1.
+                row[len..].fill(0.0);
+            }
+        }
+        for (i, zr) in z.iter_mut().enumerate() {
+            let coef = &pilot[i * n..(i + 1) * n];
+            for o in (0..SUB).step_by(LANES) {
+                // In channel order: ((0 + c_0 x_0) + c_1 x_1) + …, fused.
+                let mut acc = V::splat(0.0);
+                for (&c, xr) in coef.iter().zip(xb.iter()) {
+                    acc = V::splat(c).mul_add(V::load(xr.as_ptr().add(o)), acc);
+                }
+                acc.store(zr.as_mut_ptr().add(o));
+            }
+        }
+        for (pr, &[i, j]) in p.iter_mut().zip(pairs) {
+            let (zi, zj) = (z[i].as_ptr(), z[j].as_ptr());
+            for o in (0..SUB).step_by(LANES) {
+                V::load(zi.add(o))
+                    .mul(V::load(zj.add(o)))
+                    .store(pr.as_mut_ptr().add(o));
+            }
+        }
+        let (s1, s2, s3, s4) = sums.parts();
+        for (s, zr) in s1.iter_mut().zip(z.iter()) {
+            row_sum::<V>(zr, s);
+        }
+        for (s, pr) in s2.iter_mut().zip(p.iter()) {
+            row_sum::<V>(pr, s);
+        }
+        let (z, p) = (&*z, &*p);
+        for j in 0..n {
+            let ri = &plan.rows[j];
+            rectangle::<V>(p, ri, &z[j..], s3, &plan.out3[j]);
+            rectangle::<V>(p, ri, &p[plan.start[j]..], s4, &plan.out4[j]);
+        }
+    }
+}
+
+/// [`block_sums`] for the best instruction set of this CPU.
+fn block_sums_dispatch(width: Isa, blk: Block<'_>, sums: &mut LaneSums) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f")]
+        unsafe fn avx512(blk: Block<'_>, sums: &mut LaneSums) {
+            // SAFETY: AVX-512F is enabled here.
+            unsafe { block_sums::<Avx512>(blk, sums) }
+        }
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn avx2(blk: Block<'_>, sums: &mut LaneSums) {
+            // SAFETY: AVX2 (and so AVX) is enabled here.
+            unsafe { block_sums::<Avx2>(blk, sums) }
+        }
+        match width {
+            // SAFETY: `width` was detected on this CPU.
+            Isa::Avx512 => return unsafe { avx512(blk, sums) },
+            Isa::Avx2Fma => return unsafe { avx2(blk, sums) },
+            Isa::Portable => {}
+        }
+    }
+    let _ = width;
+    // SAFETY: the portable lanes need no instruction set.
+    unsafe { block_sums::<Portable>(blk, sums) }
+}
+
+/// Samples ahead of the current position that are requested from memory early: the arithmetic
+/// between two loads is too long for the hardware prefetcher to keep several interleaved channel
+/// streams flowing (measured: a third of the time went to waiting for the data).
+const PREFETCH_AHEAD: usize = 16 * SUB;
+
+/// Asks for the cache line at `ptr` (a hint: it never faults, whatever the address).
+#[inline(always)]
+fn prefetch_line(ptr: *const f64) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        // SAFETY: prefetching is a hint without memory access semantics.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(ptr as *const i8) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = ptr;
+}
+
+/// Asks for the cache lines of one sub-block `PREFETCH_AHEAD` samples after `ptr`.
+#[inline(always)]
+fn prefetch_ahead(ptr: *const f64) {
+    let ahead = ptr.wrapping_add(PREFETCH_AHEAD);
+    for line in (0..SUB).step_by(LANES) {
+        prefetch_line(ahead.wrapping_add(line));
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Fixed channel counts (2–4): everything in registers.
+
+/// "No second factor" in [`FixedTables::MONO`] (degree-1 and degree-2 sums).
+const ONE: usize = usize::MAX;
+
+/// Accumulators per register sweep over a chunk: with the `n` centred values, the `n` pilot
+/// coordinates and the pair products of one 8-sample vector, they fill AVX-512's 32 registers.
+const SWEEP: usize = 17;
+
+/// Compile-time monomial tables for `N` channels (`NP` pairs, `NM` monomials of degree 1–4), in
+/// the order of [`Monomials`] (`s1`, `s2`, `s3`, `s4` concatenated). Factor `k < N` is `z_k`,
+/// factor `N + q` the pair product `p_q`.
+struct FixedTables<const N: usize, const NP: usize, const NM: usize>;
+
+impl<const N: usize, const NP: usize, const NM: usize> FixedTables<N, NP, NM> {
+    const PAIRS: [[usize; 2]; NP] = fixed_pairs::<N, NP>();
+    const MONO: [[usize; 2]; NM] = fixed_monomials::<N, NP, NM>();
+}
+
+const fn fixed_pairs<const N: usize, const NP: usize>() -> [[usize; 2]; NP] {
+    let mut out = [[0; 2]; NP];
+    let (mut q, mut i) = (0, 0);
+    while i < N {
+        let mut j = i;
+        while j < N {
+            out[q] = [i, j];
+            q += 1;
+            j += 1;
+        }
+        i += 1;
+    }
+    assert!(q == NP, "NP must be N (N + 1) / 2");
+    out
+}
+
+/// Lexicographic position of the pair `(i, j)`, `i ≤ j < n`.
+const fn pair_position(n: usize, i: usize, j: usize) -> usize {
+    i * n - (i * i - i) / 2 + (j - i)
+}
+
+const fn fixed_monomials<const N: usize, const NP: usize, const NM: usize>() -> [[usize; 2]; NM] {
+    let mut out = [[0; 2]; NM];
+    let mut m = 0;
+    let mut k = 0;
+    while k < N {
+        out[m] = [k, ONE];
+        m += 1;
+        k += 1;
+    }
+    let mut q = 0;
+    while q < NP {
+        out[m] = [N + q, ONE];
+        m += 1;
+        q += 1;
+    }
+    let mut i = 0;
+    while i < N {
+        let mut j = i;
+        while j < N {
+            let mut k = j;
+            while k < N {
+                out[m] = [N + pair_position(N, i, j), k];
+                m += 1;
+                k += 1;
+            }
+            j += 1;
+        }
+        i += 1;
+    }
+    let mut i = 0;
+    while i < N {
+        let mut j = i;
+        while j < N {
+            let mut k = j;
+            while k < N {
+                let mut l = k;
+                while l < N {
+                    out[m] = [N + pair_position(N, i, j), N + pair_position(N, k, l)];
+                    m += 1;
+                    l += 1;
+                }
+                k += 1;
+            }
+            j += 1;
+        }
+        i += 1;
+    }
+    assert!(m == NM, "NM must be the number of monomials of degree 1-4");
+    out
+}
+
+/// One register sweep (number `S`) over `groups` 8-sample vectors of a chunk: recomputes the
+/// centred values, pilot coordinates and pair products of every vector and accumulates the
+/// monomials `S · NM / sweeps ..` of this sweep. Sweep 0 also tracks the range of the raw values
+/// and prefetches ahead.
+///
+/// # Safety
+/// The instruction set of `V` is available; each `src[j]` addresses `groups · 8` values.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn fixed_sweep<
+    V: Lanes,
+    const N: usize,
+    const NP: usize,
+    const NM: usize,
+    const S: usize,
+>(
+    src: &[*const f64; N],
+    groups: usize,
+    mean: &[f64; N],
+    pilot: &[[f64; N]; N],
+    acc: &mut [[f64; LANES]],
+    lo: &mut [f64; N],
+    hi: &mut [f64; N],
+    prefetch: bool,
+) {
+    let sweeps = NM.div_ceil(SWEEP);
+    if S >= sweeps {
+        return;
+    }
+    let (m0, m1) = (S * NM / sweeps, (S + 1) * NM / sweeps);
+    // SAFETY: the caller's promises; slot indices stay below NM <= acc.len().
+    unsafe {
+        // Loops, not closures: a closure would not inherit the caller's instruction set and
+        // the intrinsics inside it would become function calls.
+        let mut a = [V::splat(0.0); SWEEP];
+        for g in 0..SWEEP {
+            if m0 + g < m1 {
+                a[g] = V::load(acc[m0 + g].as_ptr());
+            }
+        }
+        let mut mv = [V::splat(0.0); N];
+        let mut pv = [[V::splat(0.0); N]; N];
+        for i in 0..N {
+            mv[i] = V::splat(mean[i]);
+            for j in 0..N {
+                pv[i][j] = V::splat(pilot[i][j]);
+            }
+        }
+        let mut vlo = [V::splat(f64::INFINITY); N];
+        let mut vhi = [V::splat(f64::NEG_INFINITY); N];
+        for g8 in 0..groups {
+            let o = g8 * LANES;
+            if S == 0 && prefetch {
+                for j in 0..N {
+                    prefetch_line(src[j].wrapping_add(o + PREFETCH_AHEAD));
+                }
+            }
+            let mut x = [V::splat(0.0); N];
+            for j in 0..N {
+                x[j] = V::load(src[j].add(o));
+            }
+            if S == 0 {
+                for j in 0..N {
+                    vlo[j] = vlo[j].min(x[j]);
+                    vhi[j] = vhi[j].max(x[j]);
+                }
+            }
+            for j in 0..N {
+                x[j] = x[j].sub(mv[j]);
+            }
+            // In channel order: ((0 + c_0 x_0) + c_1 x_1) + …, fused.
+            // f = [z ‖ p]: the pilot coordinates, then the pair products.
+            let mut f = [V::splat(0.0); 16];
+            for i in 0..N {
+                let mut t = V::splat(0.0);
+                for j in 0..N {
+                    t = pv[i][j].mul_add(x[j], t);
+                }
+                f[i] = t;
+            }
+            let pairs = &FixedTables::<N, NP, NM>::PAIRS;
+            for q in 0..NP {
+                let [i, j] = pairs[q];
+                f[N + q] = f[i].mul(f[j]);
+            }
+            // Spelled out slot by slot: as a loop, the compiler kept it rolled and moved the
+            // accumulators to memory.
+            macro_rules! slots {
+                ($($g:literal)*) => {$(
+                    if m0 + $g < m1 {
+                        let [u, v] = FixedTables::<N, NP, NM>::MONO[m0 + $g];
+                        a[$g] = if v == ONE { a[$g].add(f[u]) } else { f[u].mul_add(f[v], a[$g]) };
+                    }
+                )*};
+            }
+            slots!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16);
+        }
+        for g in 0..SWEEP {
+            if m0 + g < m1 {
+                a[g].store(acc[m0 + g].as_mut_ptr());
+            }
+        }
+        if S == 0 {
+            for j in 0..N {
+                lo[j] = vlo[j].to_array().iter().fold(lo[j], |a, &b| a.min(b));
+                hi[j] = vhi[j].to_array().iter().fold(hi[j], |a, &b| a.max(b));
+            }
+        }
+    }
+}
+
+/// All sweeps of one chunk for `N` channels.
+///
+/// # Safety
+/// As [`fixed_sweep`].
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn fixed_chunk<V: Lanes, const N: usize, const NP: usize, const NM: usize>(
+    src: &[*const f64; N],
+    groups: usize,
+    mean: &[f64; N],
+    pilot: &[[f64; N]; N],
+    acc: &mut [[f64; LANES]],
+    lo: &mut [f64; N],
+    hi: &mut [f64; N],
+    prefetch: bool,
+) {
+    assert!(acc.len() >= NM && NM.div_ceil(SWEEP) <= 5);
+    // SAFETY: forwarded.
+    unsafe {
+        fixed_sweep::<V, N, NP, NM, 0>(src, groups, mean, pilot, acc, lo, hi, prefetch);
+        fixed_sweep::<V, N, NP, NM, 1>(src, groups, mean, pilot, acc, lo, hi, prefetch);
+        fixed_sweep::<V, N, NP, NM, 2>(src, groups, mean, pilot, acc, lo, hi, prefetch);
+        fixed_sweep::<V, N, NP, NM, 3>(src, groups, mean, pilot, acc, lo, hi, prefetch);
+        fixed_sweep::<V, N, NP, NM, 4>(src, groups, mean, pilot, acc, lo, hi, prefetch);
+    }
+}
+
+/// Accumulates a chunk of `N` channels into `lanes` (flat `s1 ‖ s2 ‖ s3 ‖ s4` lane sums) with
+/// the widest instruction set of this CPU; `samples` values per channel from `src`, the last
+/// `samples % 8` through a padded copy (padding = the pilot mean, so its centred value is 0).
+#[allow(clippy::too_many_arguments)]
+fn fixed_dispatch<const N: usize, const NP: usize, const NM: usize>(
+    width: Isa,
+    src: &[*const f64],
+    samples: usize,
+    mean: &[f64],
+    pilot: &[f64],
+    acc: &mut [[f64; LANES]],
+    lo: &mut [f64],
+    hi: &mut [f64],
+) {
+    let src: [*const f64; N] = src.try_into().expect("N source rows");
+    let mean: [f64; N] = mean.try_into().expect("N means");
+    let pilot: [[f64; N]; N] = std::array::from_fn(|i| std::array::from_fn(|j| pilot[i * N + j]));
+    let (lo, hi): (&mut [f64; N], &mut [f64; N]) = (
+        lo.try_into().expect("N minima"),
+        hi.try_into().expect("N maxima"),
+    );
+    let groups = samples / LANES;
+    let rest = samples % LANES;
+    let mut pad = [[0.0; LANES]; N];
+    for j in 0..N {
+        pad[j] = [mean[j]; LANES];
+        for b in 0..rest {
+            // SAFETY: src[j] addresses `samples` values.
+            let v = unsafe { *src[j].add(groups * LANES + b) };
+            pad[j][b] = v;
+            lo[j] = lo[j].min(v);
+            hi[j] = hi[j].max(v);
+        }
+    }
+    let tail: [*const f64; N] = std::array::from_fn(|j| pad[j].as_ptr());
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f")]
+        #[allow(clippy::too_many_arguments)]
+        unsafe fn avx512<const N: usize, const NP: usize, const NM: usize>(
+            src: &[*const f64; N],
+            tail: &[*const f64; N],
+            groups: usize,
+            rest: usize,
+            mean: &[f64; N],
+            pilot: &[[f64; N]; N],
+            acc: &mut [[f64; LANES]],
+            lo: &mut [f64; N],
+            hi: &mut [f64; N],
+        ) {
+            // SAFETY: AVX-512F is enabled; the rows hold what the counts say.
+            unsafe {
+                fixed_chunk::<Avx512, N, NP, NM>(src, groups, mean, pilot, acc, lo, hi, true);
+                if rest > 0 {
+                    let (mut l, mut h) = (*lo, *hi);
+                    fixed_chunk::<Avx512, N, NP, NM>(
+                        tail, 1, mean, pilot, acc, &mut l, &mut h, false,
+                    );
+                }
+            }
+        }
+        #[target_feature(enable = "avx2,fma")]
+        #[allow(clippy::too_many_arguments)]
+        unsafe fn avx2<const N: usize, const NP: usize, const NM: usize>(
+            src: &[*const f64; N],
+            tail: &[*const f64; N],
+            groups: usize,
+            rest: usize,
+            mean: &[f64; N],
+            pilot: &[[f64; N]; N],
+            acc: &mut [[f64; LANES]],
+            lo: &mut [f64; N],
+            hi: &mut [f64; N],
+        ) {
+            // SAFETY: AVX2 is enabled; the rows hold what the counts say.
+            unsafe {
+                fixed_chunk::<Avx2, N, NP, NM>(src, groups, mean, pilot, acc, lo, hi, true);
+                if rest > 0 {
+                    let (mut l, mut h) = (*lo, *hi);
+                    fixed_chunk::<Avx2, N, NP, NM>(
+                        tail, 1, mean, pilot, acc, &mut l, &mut h, false,
+                    );
+                }
+            }
+        }
+        match width {
+            // SAFETY: `width` was detected on this CPU.
+            Isa::Avx512 => {
+                return unsafe {
+                    avx512::<N, NP, NM>(&src, &tail, groups, rest, &mean, &pilot, acc, lo, hi)
+                }
+            }
+            Isa::Avx2Fma => {
+                return unsafe {
+                    avx2::<N, NP, NM>(&src, &tail, groups, rest, &mean, &pilot, acc, lo, hi)
+                }
+            }
+            Isa::Portable => {}
+        }
+    }
+    let _ = width;
+    // SAFETY: the portable lanes need no instruction set; the rows hold what the counts say.
+    unsafe {
+        fixed_chunk::<Portable, N, NP, NM>(&src, groups, &mean, &pilot, acc, lo, hi, true);
+        if rest > 0 {
+            let (mut l, mut h) = (*lo, *hi);
+            fixed_chunk::<Portable, N, NP, NM>(&tail, 1, &mean, &pilot, acc, &mut l, &mut h, false);
+        }
+    }
+}
+
+impl TensorKernel<'_> {
+    /// The chunk's sums; locates the first non-finite value if there is one.
+    fn finish<L: Loader<f64>>(
+        &self,
+        lanes: LaneSums,
+        n: usize,
+        data: L,
+        t0: usize,
+        t1: usize,
+    ) -> RawSums {
+        let mut sums = lanes.reduce(t1 - t0);
+        let finite = sums.s1.iter().chain(&sums.s4).all(|v| v.is_finite());
+        if !finite {
+            // Locate the culprit (error path only).
+            let mut bad = (usize::MAX, t0);
+            'scan: for t in t0..t1 {
+                for i in 0..n {
+                    // SAFETY: i < n, t < len.
+                    if !unsafe { data.load(i, t) }.is_finite() {
+                        bad = (i, t);
+                        break 'scan;
+                    }
+                }
+            }
+            sums.bad = Some(bad);
+        }
+        sums
+    }
+}
+
+/// Accumulates [`RawSums`] over one chunk.
+pub struct TensorKernel<'a> {
+    pub index: &'a Monomials,
+    pub plan: &'a TilePlan,
+    /// Pilot mean `m0`.
+    pub pilot_mean: &'a [f64],
+    /// Pilot whitening `P`, `n × n` row-major.
+    pub pilot: &'a [f64],
+}
+
+impl ChunkKernel<f64> for TensorKernel<'_> {
+    type Out = RawSums;
+
+    #[inline(always)]
+    fn chunk<B: Buf<f64>, L: Loader<f64>>(
+        &self,
+        n: usize,
+        data: L,
+        t0: usize,
+        t1: usize,
+    ) -> RawSums {
+        let index = self.index;
+        let mut lanes = LaneSums::zeros(index);
+        let width = isa();
+        if (2..=4).contains(&n) {
+            // Whole chunk at once, from the data in place or from a copy of the chunk.
+            let len = t1 - t0;
+            let mut copy = Vec::new();
+            let mut src = vec![std::ptr::null::<f64>(); n];
+            for i in 0..n {
+                // SAFETY: i < n, t0 < t1 <= len of the view.
+                src[i] = match unsafe { data.contiguous(i, t0) } {
+                    Some(ptr) => ptr,
+                    None => std::ptr::null(),
+                };
+            }
+            if src.iter().any(|p| p.is_null()) {
+                copy = vec![0.0; n * len];
+                for (i, row) in copy.chunks_exact_mut(len).enumerate() {
+                    for (b, v) in row.iter_mut().enumerate() {
+                        // SAFETY: i < n, t0 + b < t1.
+                        *v = unsafe { data.load(i, t0 + b) };
+                    }
+                }
+                for (i, row) in copy.chunks_exact(len).enumerate() {
+                    src[i] = row.as_ptr();
+                }
+            }
+            let (acc, lo, hi) = (&mut lanes.acc, &mut lanes.lo, &mut lanes.hi);
+            let (m, pl) = (self.pilot_mean, self.pilot);
+            match n {
+                2 => fixed_dispatch::<2, 3, 14>(width, &src, len, m, pl, acc, lo, hi),
+                3 => fixed_dispatch::<3, 6, 34>(width, &src, len, m, pl, acc, lo, hi),
+                _ => fixed_dispatch::<4, 10, 69>(width, &src, len, m, pl, acc, lo, hi),
+            }
+            drop(copy);
+            return self.finish(lanes, n, data, t0, t1);
+        }
+        // Fixed-size scratch (one sub-block), never a length-T temporary.
+        let mut xb = vec![[0.0; SUB]; n];
+        let mut raw = vec![[0.0; SUB]; n];
+        let mut src = vec![std::ptr::null::<f64>(); n];
+        let mut z = vec![[0.0; SUB]; n];
+        let mut p = vec![[0.0; SUB]; index.pairs.len()];
+        for t in (t0..t1).step_by(SUB) {
+            let len = (t1 - t).min(SUB);
+            for i in 0..n {
+                // SAFETY: i < n, t < t1 <= len of the view.
+                src[i] = match unsafe { data.contiguous(i, t) } {
+                    Some(ptr) if len == SUB => {
+                        prefetch_ahead(ptr);
+                        ptr
+                    }
+                    _ => {
+                        for b in 0..len {
+                            // SAFETY: i < n, t + b < t1.
+                            raw[i][b] = unsafe { data.load(i, t + b) };
+                        }
+                        raw[i].as_ptr()
+                    }
+                };
+            }
+            let blk = Block {
+                plan: self.plan,
+                pairs: &index.pairs,
+                pilot_mean: self.pilot_mean,
+                pilot: self.pilot,
+                src: &src,
+                xb: &mut xb,
+                len,
+                z: &mut z,
+                p: &mut p,
+            };
+            block_sums_dispatch(width, blk, &mut lanes);
+        }
+        self.finish(lanes, n, data, t0, t1)
+    }
+}

@@ -1,0 +1,331 @@
+//! Eight-lane `f64` vectors for the moment-tensor kernels, one implementation per instruction set.
+//!
+//! Lane `l` of an accumulator always holds the samples `b ≡ l (mod 8)`, and every operation is
+//! one IEEE operation, `mul_add` a fused multiply-add: the AVX-512, AVX2+FMA and portable
+//! implementations give bit-identical results wherever the portable one has a hardware FMA
+//! (aarch64, x86 with FMA); on an x86 CPU without FMA the portable `mul_add` rounds twice. Explicit
+//! intrinsics, rather than auto-vectorisation, keep register tiles in registers (the vectoriser
+//! spilled them).
+//!
+//! The methods are `unsafe`: the x86 ones require their instruction set, which the callers check
+//! at run time ([`isa`]) before entering a `#[target_feature]` function that inlines them.
+
+/// Instruction set of the lane kernels on this CPU.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Isa {
+    Portable,
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Avx2Fma,
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Avx512,
+}
+
+/// The widest instruction set the lane kernels can use here (detected once, then cached).
+pub fn isa() -> Isa {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return Isa::Avx512;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            return Isa::Avx2Fma;
+        }
+    }
+    Isa::Portable
+}
+
+/// Number of lanes.
+pub const LANES: usize = 8;
+
+/// An eight-lane vector of `f64`.
+pub trait Lanes: Copy {
+    /// # Safety
+    /// `p` points to 8 readable `f64`; the instruction set is available.
+    unsafe fn load(p: *const f64) -> Self;
+    /// # Safety
+    /// `p` points to 8 writable `f64`; the instruction set is available.
+    unsafe fn store(self, p: *mut f64);
+    /// # Safety
+    /// The instruction set is available.
+    unsafe fn splat(v: f64) -> Self;
+    /// # Safety
+    /// The instruction set is available.
+    unsafe fn add(self, o: Self) -> Self;
+    /// # Safety
+    /// The instruction set is available.
+    unsafe fn sub(self, o: Self) -> Self;
+    /// # Safety
+    /// The instruction set is available.
+    unsafe fn mul(self, o: Self) -> Self;
+    /// `self · b + c`, rounded once.
+    ///
+    /// # Safety
+    /// The instruction set is available.
+    unsafe fn mul_add(self, b: Self, c: Self) -> Self;
+    /// Lane-wise `if o < self { o } else { self }` (NaN in `o` is ignored).
+    ///
+    /// # Safety
+    /// The instruction set is available.
+    unsafe fn min(self, o: Self) -> Self;
+    /// Lane-wise `if o > self { o } else { self }` (NaN in `o` is ignored).
+    ///
+    /// # Safety
+    /// The instruction set is available.
+    unsafe fn max(self, o: Self) -> Self;
+
+    /// The lanes in order.
+    ///
+    /// # Safety
+    /// The instruction set is available.
+    #[inline(always)]
+    unsafe fn to_array(self) -> [f64; LANES] {
+        let mut out = [0.0; LANES];
+        // SAFETY: `out` has 8 entries.
+        unsafe { self.store(out.as_mut_ptr()) };
+        out
+    }
+}
+
+/// `a · b + c`: fused where the target has the instruction, else (x86 without FMA, where the
+/// library call would be emulated in software) multiplied and added.
+#[inline(always)]
+fn fused(a: f64, b: f64, c: f64) -> f64 {
+    if cfg!(any(target_feature = "fma", target_arch = "aarch64")) {
+        a.mul_add(b, c)
+    } else {
+        a * b + c
+    }
+}
+
+/// Portable implementation (any target).
+#[derive(Clone, Copy)]
+pub struct Portable([f64; LANES]);
+
+impl Lanes for Portable {
+    #[inline(always)]
+    unsafe fn load(p: *const f64) -> Self {
+        // SAFETY: the caller guarantees 8 readable values.
+        Portable(unsafe { std::ptr::read_unaligned(p as *const [f64; LANES]) })
+    }
+    #[inline(always)]
+    unsafe fn store(self, p: *mut f64) {
+        // SAFETY: the caller guarantees 8 writable values.
+        unsafe { std::ptr::write_unaligned(p as *mut [f64; LANES], self.0) }
+    }
+    #[inline(always)]
+    unsafe fn splat(v: f64) -> Self {
+        Portable([v; LANES])
+    }
+    #[inline(always)]
+    unsafe fn add(self, o: Self) -> Self {
+        Portable(std::array::from_fn(|l| self.0[l] + o.0[l]))
+    }
+    #[inline(always)]
+    unsafe fn sub(self, o: Self) -> Self {
+        Portable(std::array::from_fn(|l| self.0[l] - o.0[l]))
+    }
+    #[inline(always)]
+    unsafe fn mul(self, o: Self) -> Self {
+        Portable(std::array::from_fn(|l| self.0[l] * o.0[l]))
+    }
+    #[inline(always)]
+    unsafe fn mul_add(self, b: Self, c: Self) -> Self {
+        Portable(std::array::from_fn(|l| fused(self.0[l], b.0[l], c.0[l])))
+    }
+    #[inline(always)]
+    unsafe fn min(self, o: Self) -> Self {
+        Portable(std::array::from_fn(|l| {
+            if o.0[l] < self.0[l] {
+                o.0[l]
+            } else {
+                self.0[l]
+            }
+        }))
+    }
+    #[inline(always)]
+    unsafe fn max(self, o: Self) -> Self {
+        Portable(std::array::from_fn(|l| {
+            if o.0[l] > self.0[l] {
+                o.0[l]
+            } else {
+                self.0[l]
+            }
+        }))
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub use x86::{Avx2, Avx512};
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::Lanes;
+    use std::arch::x86_64::*;
+
+    /// One AVX-512 register.
+    #[derive(Clone, Copy)]
+    pub struct Avx512(__m512d);
+
+    impl Lanes for Avx512 {
+        #[inline(always)]
+        unsafe fn load(p: *const f64) -> Self {
+            // SAFETY: caller: 8 readable values, AVX-512F available.
+            Avx512(unsafe { _mm512_loadu_pd(p) })
+        }
+        #[inline(always)]
+        unsafe fn store(self, p: *mut f64) {
+            // SAFETY: caller: 8 writable values, AVX-512F available.
+            unsafe { _mm512_storeu_pd(p, self.0) }
+        }
+        #[inline(always)]
+        unsafe fn splat(v: f64) -> Self {
+            // SAFETY: caller: AVX-512F available.
+            Avx512(unsafe { _mm512_set1_pd(v) })
+        }
+        #[inline(always)]
+        unsafe fn add(self, o: Self) -> Self {
+            // SAFETY: caller: AVX-512F available.
+            Avx512(unsafe { _mm512_add_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        unsafe fn sub(self, o: Self) -> Self {
+            // SAFETY: caller: AVX-512F available.
+            Avx512(unsafe { _mm512_sub_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        unsafe fn mul(self, o: Self) -> Self {
+            // SAFETY: caller: AVX-512F available.
+            Avx512(unsafe { _mm512_mul_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        unsafe fn mul_add(self, b: Self, c: Self) -> Self {
+            // SAFETY: caller: AVX-512F available.
+            Avx512(unsafe { _mm512_fmadd_pd(self.0, b.0, c.0) })
+        }
+        #[inline(always)]
+        unsafe fn min(self, o: Self) -> Self {
+            // SAFETY: caller: AVX-512F available. vminpd(a, b) returns b when either is NaN or
+            // both are equal: with a = o, b = self this is `if o < self { o } else { self }`.
+            Avx512(unsafe { _mm512_min_pd(o.0, self.0) })
+        }
+        #[inline(always)]
+        unsafe fn max(self, o: Self) -> Self {
+            // SAFETY: as `min`.
+            Avx512(unsafe { _mm512_max_pd(o.0, self.0) })
+        }
+    }
+
+    /// Two AVX2 registers (lanes 0–3 and 4–7); `mul_add` needs FMA as well.
+    #[derive(Clone, Copy)]
+    pub struct Avx2(__m256d, __m256d);
+
+    impl Lanes for Avx2 {
+        #[inline(always)]
+        unsafe fn load(p: *const f64) -> Self {
+            // SAFETY: caller: 8 readable values, AVX available.
+            unsafe { Avx2(_mm256_loadu_pd(p), _mm256_loadu_pd(p.add(4))) }
+        }
+        #[inline(always)]
+        unsafe fn store(self, p: *mut f64) {
+            // SAFETY: caller: 8 writable values, AVX available.
+            unsafe {
+                _mm256_storeu_pd(p, self.0);
+                _mm256_storeu_pd(p.add(4), self.1);
+            }
+        }
+        #[inline(always)]
+        unsafe fn splat(v: f64) -> Self {
+            // SAFETY: caller: AVX available.
+            unsafe { Avx2(_mm256_set1_pd(v), _mm256_set1_pd(v)) }
+        }
+        #[inline(always)]
+        unsafe fn add(self, o: Self) -> Self {
+            // SAFETY: caller: AVX available.
+            unsafe { Avx2(_mm256_add_pd(self.0, o.0), _mm256_add_pd(self.1, o.1)) }
+        }
+        #[inline(always)]
+        unsafe fn sub(self, o: Self) -> Self {
+            // SAFETY: caller: AVX available.
+            unsafe { Avx2(_mm256_sub_pd(self.0, o.0), _mm256_sub_pd(self.1, o.1)) }
+        }
+        #[inline(always)]
+        unsafe fn mul(self, o: Self) -> Self {
+            // SAFETY: caller: AVX available.
+            unsafe { Avx2(_mm256_mul_pd(self.0, o.0), _mm256_mul_pd(self.1, o.1)) }
+        }
+        #[inline(always)]
+        unsafe fn mul_add(self, b: Self, c: Self) -> Self {
+            // SAFETY: caller: FMA available.
+            unsafe {
+                Avx2(
+                    _mm256_fmadd_pd(self.0, b.0, c.0),
+                    _mm256_fmadd_pd(self.1, b.1, c.1),
+                )
+            }
+        }
+        #[inline(always)]
+        unsafe fn min(self, o: Self) -> Self {
+            // SAFETY: caller: AVX available (operand order as in `Avx512::min`).
+            unsafe { Avx2(_mm256_min_pd(o.0, self.0), _mm256_min_pd(o.1, self.1)) }
+        }
+        #[inline(always)]
+        unsafe fn max(self, o: Self) -> Self {
+            // SAFETY: as `min`.
+            unsafe { Avx2(_mm256_max_pd(o.0, self.0), _mm256_max_pd(o.1, self.1)) }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `hardware_fma`: `mul_add` must round once (the x86 implementations always do).
+    fn check<V: Lanes>(hardware_fma: bool) {
+        let a: Vec<f64> = (0..8).map(|i| 0.1 * i as f64 - 0.3).collect();
+        let b: Vec<f64> = (0..8).map(|i| 1.7 - 0.37 * i as f64).collect();
+        // SAFETY: 8 values each; the instruction set was checked by the caller.
+        unsafe {
+            let (va, vb) = (V::load(a.as_ptr()), V::load(b.as_ptr()));
+            let expect = |f: fn(f64, f64) -> f64| -> Vec<f64> {
+                a.iter().zip(&b).map(|(&x, &y)| f(x, y)).collect()
+            };
+            assert_eq!(va.add(vb).to_array().to_vec(), expect(|x, y| x + y));
+            assert_eq!(va.sub(vb).to_array().to_vec(), expect(|x, y| x - y));
+            assert_eq!(va.mul(vb).to_array().to_vec(), expect(|x, y| x * y));
+            let vc = V::splat(0.1);
+            let fma = |x: f64, y: f64| {
+                if hardware_fma {
+                    x.mul_add(y, 0.1)
+                } else {
+                    super::fused(x, y, 0.1)
+                }
+            };
+            let fused: Vec<f64> = a.iter().zip(&b).map(|(&x, &y)| fma(x, y)).collect();
+            assert_eq!(va.mul_add(vb, vc).to_array().to_vec(), fused);
+            assert_eq!(va.min(vb).to_array().to_vec(), expect(f64::min));
+            assert_eq!(va.max(vb).to_array().to_vec(), expect(f64::max));
+            assert_eq!(V::splat(2.5).to_array(), [2.5; 8]);
+            let nan = V::splat(f64::NAN);
+            assert_eq!(va.min(nan).to_array().to_vec(), a);
+            assert_eq!(va.max(nan).to_array().to_vec(), a);
+        }
+    }
+
+    #[test]
+    fn every_instruction_set_computes_the_same_lanes() {
+        check::<Portable>(false);
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                check::<Avx2>(true);
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                check::<Avx512>(true);
+            }
+        }
+    }
+}
