@@ -7,10 +7,13 @@ Run as a script (not a test), with the optional benchmark extra installed::
     python benches/compare.py --quick    # smaller T, fewer repetitions
 
 Every method sees the same data in the same process. Times are medians over repetitions run in a
-shuffled order and are also given as "passes of X": the time of one read pass ``w @ X`` measured in
-the same run, so ratios stay meaningful on a shared, noisy machine. Peak memory is the resident
-set high-water mark above the level before the call (Linux ``/proc/self/clear_refs``), which also
-sees allocations made by native code. Separation quality is the Amari index of the global matrix
+shuffled order and are also given as "passes of X": the time of one read pass ``w @ X`` timed in
+the same shuffled schedule (so it meets X in the same cache state as the methods do), so ratios
+stay meaningful on a shared, noisy machine. Peak memory is measured in
+one extra, untimed call per method: the resident set high-water mark above the level before the
+call (Linux ``/proc/self/clear_refs``, after returning freed heap memory to the OS), which also
+sees allocations made by native code. The timed calls run without that reset, as in a program
+that calls the method repeatedly. Separation quality is the Amari index of the global matrix
 (estimated unmixing times true mixing).
 """
 
@@ -178,12 +181,20 @@ def available(name: str) -> str | None:
     return None
 
 
+READ_PASS = "one read pass (w @ X)"
+
+
+def read_pass(x: np.ndarray) -> None:
+    """The unit of "passes of X": one read of the data, ``w @ X`` in NumPy."""
+    np.ones(x.shape[0]) @ x
+
+
 def read_pass_time(x: np.ndarray, reps: int) -> float:
-    w = np.ones(x.shape[0])
+    """Median of back-to-back read passes (X stays in the cache between them)."""
     times = []
     for _ in range(max(reps, 5)):
         t0 = time.perf_counter()
-        w @ x
+        read_pass(x)
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
@@ -209,14 +220,12 @@ def bench_case(case: Case, reps: int, seed: int) -> dict:
             except Exception as exc:  # reported below, like a failure of the timed calls
                 outcome.error = f"{type(exc).__name__}: {exc}"
 
-    schedule = [name for name in METHODS if outcomes[name].error is None] * reps
-    random.Random(seed).shuffle(schedule)
-    for name in schedule:
-        outcome = outcomes[name]
+    # Peak memory and separation quality: one untimed call per method (resetting the resident
+    # set accounting perturbs the timing of the call that follows it).
+    for name, outcome in outcomes.items():
         if outcome.error is not None:
             continue
         before = _rss_reset()
-        t0 = time.perf_counter()
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -224,16 +233,49 @@ def bench_case(case: Case, reps: int, seed: int) -> dict:
         except Exception as exc:  # a peer failing is a result to report, not a crash
             outcome.error = f"{type(exc).__name__}: {exc}"
             continue
-        outcome.times_s.append(time.perf_counter() - t0)
         peak = _status_kib("VmHWM")
         if before is not None and peak is not None:
-            mib = max(peak - before, 0) / 1024
-            outcome.peak_mib = max(outcome.peak_mib or 0.0, mib)
-        if outcome.amari is None:
-            outcome.n_iter = n_iter
-            outcome.amari = amari_index(unmixing_from_sources(x, est) @ a)
+            outcome.peak_mib = max(peak - before, 0) / 1024
+        outcome.n_iter = n_iter
+        outcome.amari = amari_index(unmixing_from_sources(x, est) @ a)
+        del est
 
-    one_pass = read_pass_time(x, reps)
+    # The read pass is timed inside the same shuffled schedule, so that it meets X in the same
+    # cache state as the methods (after a peer's large allocations X is no longer cached).
+    passes: list[float] = []
+    schedule = [name for name in METHODS if outcomes[name].error is None] + [READ_PASS]
+    schedule *= reps
+    random.Random(seed).shuffle(schedule)
+    previous = None
+    for name in schedule:
+        if os.environ.get("COMPARE_TRACE"):
+            print(f"  after {previous}: {name}", end="", flush=True)
+        if name == READ_PASS:
+            t0 = time.perf_counter()
+            read_pass(x)
+            passes.append(time.perf_counter() - t0)
+            if os.environ.get("COMPARE_TRACE"):
+                print(f" {passes[-1] * 1e3:.1f} ms")
+            previous = name
+            continue
+        outcome = outcomes[name]
+        if outcome.error is not None:
+            continue
+        t0 = time.perf_counter()
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                METHODS[name](x)
+        except Exception as exc:
+            outcome.error = f"{type(exc).__name__}: {exc}"
+            continue
+        outcome.times_s.append(time.perf_counter() - t0)
+        if os.environ.get("COMPARE_TRACE"):
+            print(f" {outcome.times_s[-1] * 1e3:.1f} ms")
+        previous = name
+
+    one_pass = statistics.median(passes)
+    warm_pass = read_pass_time(x, reps)
     rows = {}
     for name, o in outcomes.items():
         med = statistics.median(o.times_s) if o.times_s else None
@@ -245,6 +287,7 @@ def bench_case(case: Case, reps: int, seed: int) -> dict:
             "peak_mib": o.peak_mib,
             "error": o.error,
             "repetitions": len(o.times_s),
+            "times_s": o.times_s,
         }
     return {
         "case": case.__dict__,
@@ -252,6 +295,8 @@ def bench_case(case: Case, reps: int, seed: int) -> dict:
         # every method returns the n x T sources
         "output_mib": x.nbytes / 2**20,
         "read_pass_s": one_pass,
+        # back-to-back passes, X cached: for reference, not used in the ratios
+        "read_pass_cached_s": warm_pass,
         "methods": rows,
     }
 
@@ -264,7 +309,8 @@ def print_table(result: dict) -> None:
     c = result["case"]
     print(
         f"\n{c['name']}: n = {c['n']}, T = {c['T']:.0e}, input {result['input_mib']:.1f} MiB, "
-        f"one read pass {result['read_pass_s'] * 1e3:.2f} ms"
+        f"one read pass {result['read_pass_s'] * 1e3:.2f} ms in the schedule "
+        f"({result['read_pass_cached_s'] * 1e3:.2f} ms back to back)"
     )
     base = result["methods"]["effprof.robustica"]["median_s"]
     header = (
@@ -333,6 +379,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="T up to 1e5, 3 repetitions")
     parser.add_argument("--reps", type=int, default=None, help="repetitions per method (≥ 5)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--case", action="append", help="run only this case (repeatable)")
     parser.add_argument("--out", type=Path, default=Path(__file__).with_name("compare.json"))
     args = parser.parse_args(argv)
     reps = args.reps or (3 if args.quick else 5)
@@ -345,6 +392,11 @@ def main(argv: list[str] | None = None) -> int:
     ]
     if args.quick:
         cases = [c for c in cases if c.T <= 100_000]
+    if args.case:
+        unknown = set(args.case) - {c.name for c in cases}
+        if unknown:
+            parser.error(f"unknown case {sorted(unknown)}; choose from {[c.name for c in cases]}")
+        cases = [c for c in cases if c.name in args.case]
     results = []
     for case in cases:
         result = bench_case(case, reps, args.seed)

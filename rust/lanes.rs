@@ -63,6 +63,22 @@ pub trait Lanes: Copy {
     /// # Safety
     /// The instruction set is available.
     unsafe fn mul_add(self, b: Self, c: Self) -> Self;
+    /// `a · b + c` for one value, rounded as [`Lanes::mul_add`] rounds.
+    ///
+    /// # Safety
+    /// The instruction set is available.
+    unsafe fn mul_add_one(a: f64, b: f64, c: f64) -> f64;
+    /// Stores bypassing the caches (the data are not read again soon), where the instruction set
+    /// has such stores; [`Lanes::fence`] orders them before later stores.
+    ///
+    /// # Safety
+    /// `p` points to 8 writable `f64` and is 64-byte aligned; the instruction set is available.
+    unsafe fn stream(self, p: *mut f64);
+    /// Makes earlier [`Lanes::stream`] stores visible before any later store.
+    ///
+    /// # Safety
+    /// The instruction set is available.
+    unsafe fn fence();
     /// Lane-wise `if o < self { o } else { self }` (NaN in `o` is ignored).
     ///
     /// # Safety
@@ -134,6 +150,17 @@ impl Lanes for Portable {
         Portable(std::array::from_fn(|l| fused(self.0[l], b.0[l], c.0[l])))
     }
     #[inline(always)]
+    unsafe fn mul_add_one(a: f64, b: f64, c: f64) -> f64 {
+        fused(a, b, c)
+    }
+    #[inline(always)]
+    unsafe fn stream(self, p: *mut f64) {
+        // SAFETY: the caller guarantees 8 writable values.
+        unsafe { self.store(p) }
+    }
+    #[inline(always)]
+    unsafe fn fence() {}
+    #[inline(always)]
     unsafe fn min(self, o: Self) -> Self {
         Portable(std::array::from_fn(|l| {
             if o.0[l] < self.0[l] {
@@ -204,6 +231,21 @@ mod x86 {
             Avx512(unsafe { _mm512_fmadd_pd(self.0, b.0, c.0) })
         }
         #[inline(always)]
+        unsafe fn mul_add_one(a: f64, b: f64, c: f64) -> f64 {
+            // SAFETY: caller: AVX-512F (which includes FMA) available.
+            unsafe { _mm_cvtsd_f64(_mm_fmadd_sd(_mm_set_sd(a), _mm_set_sd(b), _mm_set_sd(c))) }
+        }
+        #[inline(always)]
+        unsafe fn stream(self, p: *mut f64) {
+            // SAFETY: caller: 64-byte aligned, 8 writable values, AVX-512F available.
+            unsafe { _mm512_stream_pd(p, self.0) }
+        }
+        #[inline(always)]
+        unsafe fn fence() {
+            // SAFETY: SSE is part of x86_64.
+            unsafe { _mm_sfence() }
+        }
+        #[inline(always)]
         unsafe fn min(self, o: Self) -> Self {
             // SAFETY: caller: AVX-512F available. vminpd(a, b) returns b when either is NaN or
             // both are equal: with a = o, b = self this is `if o < self { o } else { self }`.
@@ -265,6 +307,24 @@ mod x86 {
             }
         }
         #[inline(always)]
+        unsafe fn mul_add_one(a: f64, b: f64, c: f64) -> f64 {
+            // SAFETY: caller: FMA available.
+            unsafe { _mm_cvtsd_f64(_mm_fmadd_sd(_mm_set_sd(a), _mm_set_sd(b), _mm_set_sd(c))) }
+        }
+        #[inline(always)]
+        unsafe fn stream(self, p: *mut f64) {
+            // SAFETY: caller: 64-byte aligned (so both halves are 32-byte aligned), AVX available.
+            unsafe {
+                _mm256_stream_pd(p, self.0);
+                _mm256_stream_pd(p.add(4), self.1);
+            }
+        }
+        #[inline(always)]
+        unsafe fn fence() {
+            // SAFETY: SSE is part of x86_64.
+            unsafe { _mm_sfence() }
+        }
+        #[inline(always)]
         unsafe fn min(self, o: Self) -> Self {
             // SAFETY: caller: AVX available (operand order as in `Avx512::min`).
             unsafe { Avx2(_mm256_min_pd(o.0, self.0), _mm256_min_pd(o.1, self.1)) }
@@ -304,6 +364,18 @@ mod tests {
             };
             let fused: Vec<f64> = a.iter().zip(&b).map(|(&x, &y)| fma(x, y)).collect();
             assert_eq!(va.mul_add(vb, vc).to_array().to_vec(), fused);
+            let one: Vec<f64> = a
+                .iter()
+                .zip(&b)
+                .map(|(&x, &y)| V::mul_add_one(x, y, 0.1))
+                .collect();
+            assert_eq!(one, fused);
+            let mut aligned = [[0.0f64; 8]; 3];
+            let p = aligned.as_mut_ptr() as *mut f64;
+            let p = p.add((8 - (p as usize % 64) / 8) % 8);
+            va.stream(p);
+            V::fence();
+            assert_eq!(std::slice::from_raw_parts(p, 8), &a[..]);
             assert_eq!(va.min(vb).to_array().to_vec(), expect(f64::min));
             assert_eq!(va.max(vb).to_array().to_vec(), expect(f64::max));
             assert_eq!(V::splat(2.5).to_array(), [2.5; 8]);

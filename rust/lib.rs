@@ -7,6 +7,7 @@ pub mod error;
 pub mod householder;
 pub mod lanes;
 pub mod moments;
+pub mod output;
 pub mod passes;
 pub mod quartic;
 pub mod robustica;

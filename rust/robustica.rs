@@ -5,9 +5,7 @@ use crate::contrast::{gradient, optimal_step, step_polynomials, LineMoments};
 use crate::error::{CoreError, Result};
 use crate::householder::complement_basis;
 use crate::moments::LineEngine;
-use crate::passes::{
-    map_chunks, OutPtr, Pass1Kernel, Pass2Kernel, Pass2Sums, Samples, SourcesKernel,
-};
+use crate::passes::{map_chunks, Pass1Kernel, Pass2Kernel, Pass2Sums, Samples};
 use crate::scalar::{dot, norm, Dense, Scalar};
 use crate::whiten::{moments, whiten_moments, Moments, Whitening};
 use faer::{MatRef, Side};
@@ -549,14 +547,7 @@ pub fn robustica_into<T: Scalar>(
         )));
     }
     advise_huge_pages(sources);
-    let kernel = SourcesKernel {
-        mean: &problem.mom.mean,
-        vc: &vc_rows.data,
-        k,
-        len,
-        out: OutPtr(sources.as_mut_ptr()),
-    };
-    map_chunks(&samples, &kernel);
+    T::write_sources(&samples, &problem.mom.mean, &vc_rows.data, k, sources);
     Ok(Output {
         sources: Vec::new(),
         n_sources: k,

@@ -2,7 +2,7 @@
 //! dense matrix type for the `O(n²)` bookkeeping (n is the number of channels, typically 3).
 use crate::error::Result;
 use crate::moments::LineEngine;
-use crate::passes::Samples;
+use crate::passes::{map_chunks, OutPtr, Samples, SourcesKernel};
 use crate::whiten::Moments;
 use faer::traits::ComplexField;
 use num_complex::Complex;
@@ -48,6 +48,24 @@ pub trait Scalar:
     /// Mean/covariance and the moment-tensor engine (robustica.md §6) from one pass over `x`,
     /// for the scalar types that have that formulation (real data); `None` otherwise.
     fn tensor_engine<'a>(x: &Samples<'a, Self>) -> Option<Result<TensorEngine<'a, Self>>>;
+    /// Writes the `k × len` sources `s_r = Σ_i vc[r][i] (x_i − mean_i)` into `out` (row-major)
+    /// in one pass.
+    fn write_sources(
+        x: &Samples<'_, Self>,
+        mean: &[Self],
+        vc: &[Self],
+        k: usize,
+        out: &mut [Self],
+    ) {
+        let kernel = SourcesKernel {
+            mean,
+            vc,
+            k,
+            len: x.len(),
+            out: OutPtr(out.as_mut_ptr()),
+        };
+        map_chunks(x, &kernel);
+    }
     /// `|x|`
     #[inline(always)]
     fn modulus(self) -> f64 {
@@ -92,6 +110,26 @@ impl Scalar for f64 {
     #[inline(always)]
     fn finite(self) -> bool {
         self.is_finite()
+    }
+    fn write_sources(
+        x: &Samples<'_, Self>,
+        mean: &[Self],
+        vc: &[Self],
+        k: usize,
+        out: &mut [Self],
+    ) {
+        if x.channels() <= crate::output::MAX_CHANNELS {
+            crate::output::write_sources(x, mean, vc, k, out);
+        } else {
+            let kernel = SourcesKernel {
+                mean,
+                vc,
+                k,
+                len: x.len(),
+                out: OutPtr(out.as_mut_ptr()),
+            };
+            map_chunks(x, &kernel);
+        }
     }
     fn tensor_engine<'a>(x: &Samples<'a, Self>) -> Option<Result<TensorEngine<'a, Self>>> {
         Some(crate::moments::tensor_moments(x).map(|(m, t)| {
