@@ -208,9 +208,11 @@ def bench_case(case: Case, reps: int, seed: int) -> dict:
     for name, outcome in outcomes.items():
         outcome.error = available(name)
 
-    # One untimed warm-up call per method on a short excerpt: imports, thread pools and caches
-    # are set up once per process, not charged to whichever repetition happens to run first.
-    warm = np.ascontiguousarray(x[:, : min(case.T, 5000)])
+    # One untimed warm-up call per method on an excerpt: imports, thread pools (and their
+    # per-thread heaps) and caches are set up once per process, not charged to whichever call
+    # happens to run first. The excerpt is long enough for effprof's chunked passes to run on
+    # every thread (from 8 chunks of 4096 samples on).
+    warm = np.ascontiguousarray(x[:, : min(case.T, 50_000)])
     for name, outcome in outcomes.items():
         if outcome.error is None:
             try:

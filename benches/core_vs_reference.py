@@ -79,11 +79,18 @@ def measure(n: int, n_samples: int, repeat: int, blas_threads: int | None = 1) -
         for name, module, reps in (("core", ica, repeat), ("reference", reference, slow_repeat)):
             with blas_limit(blas_threads if module is reference else None):
                 fit_time, result = median_time(lambda m=module: m.robustica(x), reps)
+                # Per-iteration cost of the data-pass iteration: in the default moment-tensor
+                # mode an iteration costs microseconds and the difference would be noise.
+                per_iter = {"mode": "datapass"} if module is ica else {}
                 short, _ = median_time(
-                    lambda m=module: m.robustica(x, tol=-1, max_iter=ITERATIONS), reps
+                    lambda m=module, o=per_iter: m.robustica(x, tol=-1, max_iter=ITERATIONS, **o),
+                    reps,
                 )
                 long, _ = median_time(
-                    lambda m=module: m.robustica(x, tol=-1, max_iter=2 * ITERATIONS), reps
+                    lambda m=module, o=per_iter: m.robustica(
+                        x, tol=-1, max_iter=2 * ITERATIONS, **o
+                    ),
+                    reps,
                 )
             row[f"{name}_fit_s"] = fit_time
             row[f"{name}_iterations"] = int(np.sum(result.n_iter))
