@@ -19,7 +19,7 @@ use crate::lanes::{isa, Isa, Lanes, Portable, LANES};
 #[cfg(target_arch = "x86_64")]
 use crate::lanes::{Avx2, Avx512};
 use crate::moments::{Monomials, RawSums};
-use crate::passes::{Buf, ChunkKernel, Loader};
+use crate::passes::{chunk_rows, first_non_finite, Buf, ChunkKernel, Loader};
 
 /// Samples per sub-block of the accumulation (the block's products stay in L1/L2 cache).
 pub const SUB: usize = 128;
@@ -667,78 +667,78 @@ fn fixed_dispatch<const N: usize, const NP: usize, const NM: usize>(
         }
     }
     let tail: [*const f64; N] = std::array::from_fn(|j| pad[j].as_ptr());
+    let job = FixedJob {
+        src: &src,
+        tail: &tail,
+        groups,
+        rest,
+        mean: &mean,
+        pilot: &pilot,
+        acc,
+        lo,
+        hi,
+    };
     #[cfg(target_arch = "x86_64")]
     {
         #[target_feature(enable = "avx512f")]
-        #[allow(clippy::too_many_arguments)]
-        unsafe fn avx512<const N: usize, const NP: usize, const NM: usize>(
-            src: &[*const f64; N],
-            tail: &[*const f64; N],
-            groups: usize,
-            rest: usize,
-            mean: &[f64; N],
-            pilot: &[[f64; N]; N],
-            acc: &mut [[f64; LANES]],
-            lo: &mut [f64; N],
-            hi: &mut [f64; N],
-        ) {
-            // SAFETY: AVX-512F is enabled; the rows hold what the counts say.
-            unsafe {
-                fixed_chunk::<Avx512, N, NP, NM>(src, groups, mean, pilot, acc, lo, hi, true);
-                if rest > 0 {
-                    let (mut l, mut h) = (*lo, *hi);
-                    fixed_chunk::<Avx512, N, NP, NM>(
-                        tail, 1, mean, pilot, acc, &mut l, &mut h, false,
-                    );
-                }
-            }
+        unsafe fn avx512<const N: usize, const NP: usize, const NM: usize>(job: FixedJob<'_, N>) {
+            // SAFETY: AVX-512F is enabled here.
+            unsafe { fixed_job::<Avx512, N, NP, NM>(job) }
         }
         #[target_feature(enable = "avx2,fma")]
-        #[allow(clippy::too_many_arguments)]
-        unsafe fn avx2<const N: usize, const NP: usize, const NM: usize>(
-            src: &[*const f64; N],
-            tail: &[*const f64; N],
-            groups: usize,
-            rest: usize,
-            mean: &[f64; N],
-            pilot: &[[f64; N]; N],
-            acc: &mut [[f64; LANES]],
-            lo: &mut [f64; N],
-            hi: &mut [f64; N],
-        ) {
-            // SAFETY: AVX2 is enabled; the rows hold what the counts say.
-            unsafe {
-                fixed_chunk::<Avx2, N, NP, NM>(src, groups, mean, pilot, acc, lo, hi, true);
-                if rest > 0 {
-                    let (mut l, mut h) = (*lo, *hi);
-                    fixed_chunk::<Avx2, N, NP, NM>(
-                        tail, 1, mean, pilot, acc, &mut l, &mut h, false,
-                    );
-                }
-            }
+        unsafe fn avx2<const N: usize, const NP: usize, const NM: usize>(job: FixedJob<'_, N>) {
+            // SAFETY: AVX2 and FMA are enabled here.
+            unsafe { fixed_job::<Avx2, N, NP, NM>(job) }
         }
         match width {
             // SAFETY: `width` was detected on this CPU.
-            Isa::Avx512 => {
-                return unsafe {
-                    avx512::<N, NP, NM>(&src, &tail, groups, rest, &mean, &pilot, acc, lo, hi)
-                }
-            }
-            Isa::Avx2Fma => {
-                return unsafe {
-                    avx2::<N, NP, NM>(&src, &tail, groups, rest, &mean, &pilot, acc, lo, hi)
-                }
-            }
+            Isa::Avx512 => return unsafe { avx512::<N, NP, NM>(job) },
+            Isa::Avx2Fma => return unsafe { avx2::<N, NP, NM>(job) },
             Isa::Portable => {}
         }
     }
     let _ = width;
-    // SAFETY: the portable lanes need no instruction set; the rows hold what the counts say.
+    // SAFETY: the portable lanes need no instruction set.
+    unsafe { fixed_job::<Portable, N, NP, NM>(job) }
+}
+
+/// One chunk for [`fixed_dispatch`]: whole vectors from `src`, then the padded `tail`.
+struct FixedJob<'a, const N: usize> {
+    src: &'a [*const f64; N],
+    tail: &'a [*const f64; N],
+    groups: usize,
+    rest: usize,
+    mean: &'a [f64; N],
+    pilot: &'a [[f64; N]; N],
+    acc: &'a mut [[f64; LANES]],
+    lo: &'a mut [f64; N],
+    hi: &'a mut [f64; N],
+}
+
+/// # Safety
+/// The instruction set of `V` is available; the rows hold what the counts say.
+#[inline(always)]
+unsafe fn fixed_job<V: Lanes, const N: usize, const NP: usize, const NM: usize>(
+    job: FixedJob<'_, N>,
+) {
+    let FixedJob {
+        src,
+        tail,
+        groups,
+        rest,
+        mean,
+        pilot,
+        acc,
+        lo,
+        hi,
+    } = job;
+    // SAFETY: forwarded from the caller.
     unsafe {
-        fixed_chunk::<Portable, N, NP, NM>(&src, groups, &mean, &pilot, acc, lo, hi, true);
+        fixed_chunk::<V, N, NP, NM>(src, groups, mean, pilot, acc, lo, hi, true);
         if rest > 0 {
+            // The range of the tail was taken above, without the padding.
             let (mut l, mut h) = (*lo, *hi);
-            fixed_chunk::<Portable, N, NP, NM>(&tail, 1, &mean, &pilot, acc, &mut l, &mut h, false);
+            fixed_chunk::<V, N, NP, NM>(tail, 1, mean, pilot, acc, &mut l, &mut h, false);
         }
     }
 }
@@ -757,17 +757,7 @@ impl TensorKernel<'_> {
         let finite = sums.s1.iter().chain(&sums.s4).all(|v| v.is_finite());
         if !finite {
             // Locate the culprit (error path only).
-            let mut bad = (usize::MAX, t0);
-            'scan: for t in t0..t1 {
-                for i in 0..n {
-                    // SAFETY: i < n, t < len.
-                    if !unsafe { data.load(i, t) }.is_finite() {
-                        bad = (i, t);
-                        break 'scan;
-                    }
-                }
-            }
-            sums.bad = Some(bad);
+            sums.bad = Some(first_non_finite(data, n, t0, t1));
         }
         sums
     }
@@ -801,26 +791,7 @@ impl ChunkKernel<f64> for TensorKernel<'_> {
             // Whole chunk at once, from the data in place or from a copy of the chunk.
             let len = t1 - t0;
             let mut copy = Vec::new();
-            let mut src = vec![std::ptr::null::<f64>(); n];
-            for i in 0..n {
-                // SAFETY: i < n, t0 < t1 <= len of the view.
-                src[i] = match unsafe { data.contiguous(i, t0) } {
-                    Some(ptr) => ptr,
-                    None => std::ptr::null(),
-                };
-            }
-            if src.iter().any(|p| p.is_null()) {
-                copy = vec![0.0; n * len];
-                for (i, row) in copy.chunks_exact_mut(len).enumerate() {
-                    for (b, v) in row.iter_mut().enumerate() {
-                        // SAFETY: i < n, t0 + b < t1.
-                        *v = unsafe { data.load(i, t0 + b) };
-                    }
-                }
-                for (i, row) in copy.chunks_exact(len).enumerate() {
-                    src[i] = row.as_ptr();
-                }
-            }
+            let src = chunk_rows(data, n, t0, t1, &mut copy);
             let (acc, lo, hi) = (&mut lanes.acc, &mut lanes.lo, &mut lanes.hi);
             let (m, pl) = (self.pilot_mean, self.pilot);
             match n {

@@ -13,7 +13,7 @@
 use crate::lanes::{isa, Isa, Lanes, Portable, LANES};
 #[cfg(target_arch = "x86_64")]
 use crate::lanes::{Avx2, Avx512};
-use crate::passes::{map_chunks, Buf, ChunkKernel, Loader, OutPtr, Samples};
+use crate::passes::{chunk_rows, map_chunks, Buf, ChunkKernel, Loader, OutPtr, Samples};
 
 /// Largest channel count of the kernel (its per-sample values live in registers).
 pub const MAX_CHANNELS: usize = 8;
@@ -51,22 +51,7 @@ impl ChunkKernel<f64> for OutputKernel<'_> {
     fn chunk<B: Buf<f64>, L: Loader<f64>>(&self, n: usize, data: L, t0: usize, t1: usize) {
         let count = t1 - t0;
         let mut copy = Vec::new();
-        // SAFETY: i < n, t0 < t1 <= len of the view.
-        let mut src: Vec<*const f64> = (0..n)
-            .map(|i| unsafe { data.contiguous(i, t0) }.unwrap_or(std::ptr::null()))
-            .collect();
-        if src.iter().any(|p| p.is_null()) {
-            copy = vec![0.0; n * count];
-            for (i, row) in copy.chunks_exact_mut(count).enumerate() {
-                for (b, v) in row.iter_mut().enumerate() {
-                    // SAFETY: i < n, t0 + b < t1.
-                    *v = unsafe { data.load(i, t0 + b) };
-                }
-            }
-            for (i, row) in copy.chunks_exact(count).enumerate() {
-                src[i] = row.as_ptr();
-            }
-        }
+        let src = chunk_rows(data, n, t0, t1, &mut copy);
         let job = Job {
             src: &src,
             count,

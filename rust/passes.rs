@@ -149,6 +149,55 @@ impl<T: Copy + Sync> Loader<T> for Strided<T> {
     }
 }
 
+/// Addresses of the `n` channel rows of samples `t0..t1`: in place when the samples of each
+/// channel are contiguous, else in `copy` (filled here, `n × (t1 − t0)`), which must outlive
+/// the pointers.
+pub fn chunk_rows<L: Loader<f64>>(
+    data: L,
+    n: usize,
+    t0: usize,
+    t1: usize,
+    copy: &mut Vec<f64>,
+) -> Vec<*const f64> {
+    let count = t1 - t0;
+    // SAFETY: i < n, t0 < t1 <= len of the view.
+    let mut src: Vec<*const f64> = (0..n)
+        .map(|i| unsafe { data.contiguous(i, t0) }.unwrap_or(std::ptr::null()))
+        .collect();
+    if src.iter().any(|p| p.is_null()) {
+        *copy = vec![0.0; n * count];
+        for (i, row) in copy.chunks_exact_mut(count).enumerate() {
+            for (b, v) in row.iter_mut().enumerate() {
+                // SAFETY: i < n, t0 + b < t1.
+                *v = unsafe { data.load(i, t0 + b) };
+            }
+        }
+        for (i, row) in copy.chunks_exact(count).enumerate() {
+            src[i] = row.as_ptr();
+        }
+    }
+    src
+}
+
+/// `(channel, sample)` of the first non-finite value of samples `t0..t1` in sample order, or
+/// `(usize::MAX, t0)` when all are finite (their sums overflowed). Error path only.
+pub fn first_non_finite<T: Scalar, L: Loader<T>>(
+    data: L,
+    n: usize,
+    t0: usize,
+    t1: usize,
+) -> (usize, usize) {
+    for t in t0..t1 {
+        for i in 0..n {
+            // SAFETY: i < n, t < t1 <= len of the view.
+            if !unsafe { data.load(i, t) }.finite() {
+                return (i, t);
+            }
+        }
+    }
+    (usize::MAX, t0)
+}
+
 /// Per-channel accumulator storage: `[T; N]` for fixed `N`, `Vec<T>` otherwise.
 pub trait Buf<T: Scalar>: Send {
     /// Matching `n × n` storage.
@@ -467,16 +516,7 @@ impl<T: Scalar> ChunkKernel<T> for CovKernel {
         }
         if !sum.s().iter().all(|v| v.finite()) {
             // Locate the culprit (only on the error path: the chunk is still in cache).
-            let mut bad = (usize::MAX, t0);
-            'scan: for t in t0..t1 {
-                for i in 0..n {
-                    // SAFETY: i < n, t < len.
-                    if !unsafe { data.load(i, t) }.finite() {
-                        bad = (i, t);
-                        break 'scan;
-                    }
-                }
-            }
+            let bad = first_non_finite(data, n, t0, t1);
             return CovChunk {
                 count,
                 mean: Vec::new(),
@@ -824,6 +864,24 @@ pub struct SourcesKernel<'a, T> {
     pub k: usize,
     pub len: usize,
     pub out: OutPtr<T>,
+}
+
+/// Writes the `k × len` sources with [`SourcesKernel`] (any scalar type and channel count).
+pub fn write_sources_blocked<T: Scalar>(
+    x: &Samples<'_, T>,
+    mean: &[T],
+    vc: &[T],
+    k: usize,
+    out: &mut [T],
+) {
+    let kernel = SourcesKernel {
+        mean,
+        vc,
+        k,
+        len: x.len(),
+        out: OutPtr(out.as_mut_ptr()),
+    };
+    map_chunks(x, &kernel);
 }
 
 /// Output pointer shared by chunks that write disjoint column ranges.

@@ -2,7 +2,7 @@
 //! dense matrix type for the `O(n²)` bookkeeping (n is the number of channels, typically 3).
 use crate::error::Result;
 use crate::moments::LineEngine;
-use crate::passes::{map_chunks, OutPtr, Samples, SourcesKernel};
+use crate::passes::{write_sources_blocked, Samples};
 use crate::whiten::Moments;
 use faer::traits::ComplexField;
 use num_complex::Complex;
@@ -57,14 +57,7 @@ pub trait Scalar:
         k: usize,
         out: &mut [Self],
     ) {
-        let kernel = SourcesKernel {
-            mean,
-            vc,
-            k,
-            len: x.len(),
-            out: OutPtr(out.as_mut_ptr()),
-        };
-        map_chunks(x, &kernel);
+        write_sources_blocked(x, mean, vc, k, out);
     }
     /// `|x|`
     #[inline(always)]
@@ -121,14 +114,7 @@ impl Scalar for f64 {
         if x.channels() <= crate::output::MAX_CHANNELS {
             crate::output::write_sources(x, mean, vc, k, out);
         } else {
-            let kernel = SourcesKernel {
-                mean,
-                vc,
-                k,
-                len: x.len(),
-                out: OutPtr(out.as_mut_ptr()),
-            };
-            map_chunks(x, &kernel);
+            write_sources_blocked(x, mean, vc, k, out);
         }
     }
     fn tensor_engine<'a>(x: &Samples<'a, Self>) -> Option<Result<TensorEngine<'a, Self>>> {
