@@ -94,7 +94,10 @@ def unmixing_from_sources(x: np.ndarray, s: np.ndarray) -> np.ndarray:
 
 def _release_free_memory() -> None:
     """Return freed heap memory to the OS (glibc ``malloc_trim``), so that a method's allocations
-    show up as new resident pages instead of silently reusing what an earlier call freed."""
+    show up as new resident pages instead of silently reusing what an earlier call freed.
+    effprof's idle output buffer (kept for reuse by the next call) is released too, so its
+    sources count as new memory like everyone else's."""
+    effprof.clear_buffer_cache()
     try:
         import ctypes
 

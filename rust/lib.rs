@@ -10,6 +10,7 @@ pub mod moments;
 pub mod output;
 pub mod passes;
 pub mod quartic;
+pub mod recycle;
 pub mod robustica;
 pub mod scalar;
 pub mod whiten;

@@ -1,13 +1,16 @@
 //! The only file that knows pyo3/numpy: converts arrays (any strides, no copy), releases the GIL
 //! around compute, and maps the core's error type to Python exceptions in one place.
 use crate::error::{CoreError, ErrorKind};
+use crate::recycle::{self, Recyclable};
 use crate::robustica::{robustica_into as core_robustica_into, Deflation, Mode, Options, Output};
 use crate::scalar::{Dense, Scalar, C64};
 use crate::whiten::{whiten as core_whiten, Whitening};
 use faer::MatRef;
-use numpy::ndarray::Array2;
+use numpy::ndarray::{Array2, ArrayView2};
 use numpy::prelude::*;
-use numpy::{Element, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArray};
+use numpy::{
+    BorrowError, Element, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArray,
+};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
@@ -202,12 +205,91 @@ fn output_to_py<'py, T: Element + Scalar>(
     Ok(d)
 }
 
+/// Owner of a sources array's memory: when numpy releases the array, the buffer goes back to
+/// the core's recycler for the next call of a similar size (see rust/recycle.rs).
+#[pyclass(frozen, module = "effprof._core")]
+struct RecycledBuffer {
+    storage: Storage,
+}
+
+enum Storage {
+    Real(Vec<f64>),
+    Complex(Vec<C64>),
+}
+
+impl Drop for RecycledBuffer {
+    fn drop(&mut self) {
+        match &mut self.storage {
+            Storage::Real(v) => f64::recycler().give(std::mem::take(v)),
+            Storage::Complex(v) => C64::recycler().give(std::mem::take(v)),
+        }
+    }
+}
+
+/// The element types whose sources arrays live in recycled buffers.
+trait Recycled: Element + Recyclable {
+    fn storage(buf: Vec<Self>) -> Storage;
+}
+
+impl Recycled for f64 {
+    fn storage(buf: Vec<Self>) -> Storage {
+        Storage::Real(buf)
+    }
+}
+
+impl Recycled for C64 {
+    fn storage(buf: Vec<Self>) -> Storage {
+        Storage::Complex(buf)
+    }
+}
+
+/// Releases the idle output buffer kept for the next call; returns its size in bytes.
+#[pyfunction]
+fn clear_buffer_cache(py: Python<'_>) -> usize {
+    py.detach(recycle::clear_all)
+}
+
+/// A caller's `out` array for `k × len` sources: exactly that shape and the data's dtype,
+/// C-contiguous, writeable and not overlapping `x`.
+fn out_array<'py, T: Element>(
+    out: &Bound<'py, PyAny>,
+    k: usize,
+    len: usize,
+    dtype: &str,
+) -> PyResult<Bound<'py, PyArray2<T>>> {
+    let wanted = format!(
+        "out must be a C-contiguous, writeable {dtype} array of shape ({k}, {len}) (sources x \
+         samples)"
+    );
+    let fix = format!("allocate it with np.empty(({k}, {len}), dtype=np.{dtype})");
+    let Ok(a) = out.cast::<PyArray2<T>>() else {
+        let got = match out.cast::<PyUntypedArray>() {
+            Ok(a) => format!("a {}-D array of dtype {}", a.ndim(), a.dtype()),
+            Err(_) => format!("{}", out.get_type().name()?),
+        };
+        return Err(PyTypeError::new_err(format!("{wanted}, got {got}; {fix}")));
+    };
+    let shape = a.shape();
+    if shape != [k, len] {
+        return Err(PyValueError::new_err(format!(
+            "{wanted}, got shape ({}, {}); {fix}",
+            shape[0], shape[1]
+        )));
+    }
+    if !a.is_c_contiguous() {
+        return Err(PyValueError::new_err(format!(
+            "{wanted}, got a non-contiguous array; {fix}"
+        )));
+    }
+    Ok(a.clone())
+}
+
 /// RobustICA of `x` (n × T); returns the dict of the contract.
 #[pyfunction]
 #[pyo3(signature = (
     x, n_sources=None, kurtsign=None, tol=1e-3, max_iter=1000, prewhiten=true,
     deflation="orthogonalization", dimred=false, w_init=None, stop_on_small_gradient=false,
-    rcond=1e-10, mode="auto"
+    rcond=1e-10, mode="auto", out=None
 ))]
 #[allow(clippy::too_many_arguments)]
 fn robustica<'py>(
@@ -224,6 +306,7 @@ fn robustica<'py>(
     stop_on_small_gradient: bool,
     rcond: f64,
     mode: &str,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let mode: Mode = mode.parse().map_err(to_py)?;
     let n_sources = optional_count(n_sources, "n_sources").map_err(to_py)?;
@@ -233,28 +316,66 @@ fn robustica<'py>(
         ))));
     }
     let deflation: Deflation = deflation.parse().map_err(to_py)?;
-    fn run<'py, T: Element + Scalar>(
+    fn run<'py, T: Recycled>(
         py: Python<'py>,
         a: &PyReadonlyArray2<'py, T>,
         opts: Options<T>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let view = mat_view(a)
             .map_err(to_py)?
             .ok_or_else(|| to_py(empty_error(a.shape())))?;
         let (n, len) = (view.nrows(), view.ncols());
         let k = opts.n_sources.unwrap_or(n);
-        // The (k, T) output is allocated once here and filled in place by the core's one pass.
+        // An invalid n_sources is reported by the core, before any question about `out`.
+        if let Some(out) = out.filter(|_| (1..=n).contains(&k)) {
+            let dtype = if T::COMPLEX { "complex128" } else { "float64" };
+            let target = out_array::<T>(out, k, len, dtype)?;
+            let result = {
+                let mut guard = target.try_readwrite().map_err(|e| {
+                    PyValueError::new_err(match e {
+                        BorrowError::NotWriteable => "out is read-only; pass a writeable array",
+                        _ => "out overlaps x (or is in use elsewhere); pass a separate array",
+                    })
+                })?;
+                let buffer = guard.as_slice_mut().expect("checked C-contiguous");
+                py.detach(|| core_robustica_into(view, &opts, buffer))
+                    .map_err(to_py)?
+            };
+            return output_to_py(py, result, target);
+        }
+        // The (k, T) output is filled in place by the core's one pass, in a recycled buffer
+        // when one of a similar size is idle (no fresh pages to fault in).
         let rows = if k <= n { k } else { 0 };
-        // SAFETY: every entry is written by the core before the array is returned; on error
-        // the array is dropped unread.
-        let sources = unsafe { PyArray2::<T>::new(py, [rows, len], false) };
-        let out = {
-            let mut guard = sources.readwrite();
-            let buffer = guard.as_slice_mut().expect("a new array is contiguous");
-            py.detach(|| core_robustica_into(view, &opts, buffer))
-                .map_err(to_py)?
+        let recycler = T::recycler();
+        let mut buffer = recycler.take(rows * len);
+        let ptr = buffer.as_mut_ptr().cast::<T>();
+        // SAFETY: the core writes every entry before anything reads them; on error the buffer
+        // goes back to the recycler as uninitialised memory.
+        let slice = unsafe { std::slice::from_raw_parts_mut(ptr, rows * len) };
+        let result = match py.detach(|| core_robustica_into(view, &opts, slice)) {
+            Ok(result) => result,
+            Err(e) => {
+                recycler.give_uninit(buffer);
+                return Err(to_py(e));
+            }
         };
-        output_to_py(py, out, sources)
+        // SAFETY: every entry has been written.
+        let buffer = unsafe { recycle::assume_init(buffer) };
+        let owner = Bound::new(
+            py,
+            RecycledBuffer {
+                storage: T::storage(buffer),
+            },
+        )?;
+        // SAFETY: `ptr` addresses rows × len initialised values owned by `owner` (moving the Vec
+        // into it did not move its heap allocation); the array keeps `owner` alive as its base
+        // and the Vec is never reallocated.
+        let sources = unsafe {
+            let view = ArrayView2::from_shape_ptr((rows, len), ptr.cast_const());
+            PyArray2::borrow_from_array(&view, owner.into_any())
+        };
+        output_to_py(py, result, sources)
     }
     macro_rules! options {
         ($t:ty, $conv:expr) => {{
@@ -277,8 +398,8 @@ fn robustica<'py>(
         }};
     }
     match data_array(x)? {
-        Data::Real(a) => run(py, &a, options!(f64, |v| v)),
-        Data::Complex(a) => run(py, &a, options!(C64, |v| C64::new(v, 0.0))),
+        Data::Real(a) => run(py, &a, options!(f64, |v| v), out),
+        Data::Complex(a) => run(py, &a, options!(C64, |v| C64::new(v, 0.0)), out),
     }
 }
 
@@ -287,5 +408,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(whiten, m)?)?;
     m.add_function(wrap_pyfunction!(robustica, m)?)?;
+    m.add_function(wrap_pyfunction!(clear_buffer_cache, m)?)?;
     Ok(())
 }

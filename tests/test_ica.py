@@ -158,7 +158,8 @@ def test_no_warning_for_fixed_trajectories():
 
 def test_public_names():
     assert set(ica.__all__) >= {
-        "robustica", "RobustICA", "RobustICAResult", "whiten", "Whitening", "ConvergenceWarning"
+        "robustica", "RobustICA", "RobustICAResult", "whiten", "Whitening", "ConvergenceWarning",
+        "clear_buffer_cache",
     }  # fmt: skip
     assert issubclass(ica.ConvergenceWarning, UserWarning)
     assert effprof.robustica is ica.robustica

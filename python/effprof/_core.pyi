@@ -58,10 +58,17 @@ def robustica(
     stop_on_small_gradient: bool = False,
     rcond: float = 1e-10,
     mode: Literal["auto", "datapass", "moments"] = "auto",
+    out: NDArray[np.float64] | NDArray[np.complex128] | None = None,
 ) -> RobustICADict:
     """RobustICA (Zarzoso & Comon 2010) by deflation; see robustica.md for the algorithm.
 
     ``mode``: ``"datapass"`` (two fused passes over the samples per iteration), ``"moments"``
     (one pass accumulating the moment tensor, then iterations independent of ``T``; real data
     only) or ``"auto"`` (the tensor for real data with up to 24 channels).
+    ``out``: a C-contiguous, writeable ``(k, T)`` array of the data's dtype, not overlapping ``x``,
+    to write the sources into (returned as ``sources``). Without it the sources get a new array
+    whose memory is kept for reuse when the array is released (see ``clear_buffer_cache``).
     """
+
+def clear_buffer_cache() -> int:
+    """Release the idle output buffer kept for the next call; returns its size in bytes."""

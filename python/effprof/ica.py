@@ -33,6 +33,7 @@ __all__ = [
     "RobustICA",
     "RobustICAResult",
     "Whitening",
+    "clear_buffer_cache",
     "robustica",
     "whiten",
 ]
@@ -156,6 +157,7 @@ def robustica(
     w_init: Any = None,
     stop_on_small_gradient: bool = False,
     mode: str = "auto",
+    out: np.ndarray | None = None,
 ) -> RobustICAResult:
     """Separate ``X`` (``channels × samples``) into independent sources by RobustICA.
 
@@ -184,6 +186,11 @@ def robustica(
             the moment tensor, then iterations independent of ``T``; real data only) or
             ``"auto"`` (the moment tensor for real data with up to 24 channels, where it is
             faster). All give the same iterates up to rounding.
+        out: optional array to write the sources into, like NumPy's ``out=``: shape ``(k, T)``,
+            C-contiguous, writeable, not overlapping ``X``, dtype float64 for real data and
+            complex128 for complex data. ``result.sources`` is then ``out`` itself. Without it
+            the sources get a new array (whose memory is recycled once that array is released,
+            see :func:`clear_buffer_cache`).
 
     Returns:
         RobustICAResult. Warns :class:`ConvergenceWarning` when a source reaches ``max_iter``
@@ -219,6 +226,7 @@ def robustica(
         stop_on_small_gradient=options["stop_on_small_gradient"],
         # the core's default is "auto"; passed only when chosen, so stand-ins stay compatible
         **({} if mode == "auto" else {"mode": mode}),
+        **({} if out is None else {"out": out}),
     )
     whitening = raw["whitening"]
     if whitening is not None:
@@ -230,7 +238,7 @@ def robustica(
             eigenvalues=np.asarray(eigenvalues, dtype=np.float64),
         )
     result = RobustICAResult(
-        sources=np.asarray(raw["sources"]),
+        sources=raw["sources"] if out is not None else np.asarray(raw["sources"]),
         mixing=np.asarray(raw["mixing"]),
         n_iter=np.asarray(raw["n_iter"], dtype=np.int64),
         extracting=np.asarray(raw["extracting"]),
@@ -240,6 +248,19 @@ def robustica(
     )
     warn_not_converged(result.converged, options["tol"], options["max_iter"])
     return result
+
+
+def clear_buffer_cache() -> int:
+    """Release the memory kept for the next :func:`robustica` call; returns its size in bytes.
+
+    When a sources array that :func:`robustica` returned is released, its memory (if at least
+    1 MiB) is kept, one buffer per dtype, and reused by the next call whose output has a similar
+    size (the same, or up to 20 % smaller): fresh memory from the operating system has to be zeroed
+    by the kernel first, which took as long as the rest of a 3 × 1e6 fit on the machines this was
+    measured on. A kept buffer is released as soon as a call needs a different size, so it never
+    adds to a call's peak memory; call this to hand it back to the system right away.
+    """
+    return int(_core.clear_buffer_cache())
 
 
 class RobustICA:
