@@ -8,6 +8,7 @@ pub mod householder;
 pub mod lanes;
 pub mod moments;
 pub mod output;
+pub mod parallel;
 pub mod passes;
 pub mod quartic;
 pub mod recycle;

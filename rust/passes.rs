@@ -1,5 +1,6 @@
 //! The passes over the samples: data view with arbitrary strides, chunked deterministic
-//! reductions (rayon-parallel for long records), and the fused kernels of the algorithm.
+//! reductions (parallel for long records, see [`crate::parallel`]), and the fused kernels of the
+//! algorithm.
 //!
 //! Every reduction splits the samples into fixed chunks of [`CHUNK`] columns, reduces each chunk
 //! serially, and combines the chunk results in chunk order, so results do not depend on the
@@ -10,14 +11,14 @@
 // chains would obscure that without changing the generated code.
 #![allow(clippy::needless_range_loop)]
 
+use crate::parallel;
 use crate::scalar::Scalar;
 use faer::MatRef;
-use rayon::prelude::*;
 use std::marker::PhantomData;
 
 /// Samples per chunk of every reduction.
 pub const CHUNK: usize = 4096;
-/// Use rayon from this many chunks on (below it the thread hand-off costs more than it saves).
+/// Parallel from this many chunks on (below it the thread hand-off costs more than it saves).
 const PAR_MIN_CHUNKS: usize = 8;
 /// Largest channel count with a fixed-size (stack array) kernel instantiation.
 pub const MAX_FIXED: usize = 8;
@@ -351,11 +352,12 @@ fn run_chunks<T: Scalar, K: ChunkKernel<T>, B: Buf<T>, L: Loader<T>>(
         let _ = width;
         kernel.chunk::<B, L>(n, data, t0, t1)
     };
-    if n_chunks >= PAR_MIN_CHUNKS {
-        (0..n_chunks).into_par_iter().map(one).collect()
+    let helpers = if n_chunks >= PAR_MIN_CHUNKS {
+        parallel::helpers()
     } else {
-        (0..n_chunks).map(one).collect()
-    }
+        0
+    };
+    parallel::map_indexed(n_chunks, helpers, one)
 }
 
 /// Vector instruction set of the chunk kernels' instantiation.

@@ -171,7 +171,10 @@ def test_sources_are_a_fresh_writable_array():
     raw = _core.robustica(x)
     sources = raw["sources"]
     assert sources.shape == (3, 5000)
-    assert sources.flags.c_contiguous and sources.flags.writeable and sources.flags.owndata
+    assert sources.flags.c_contiguous and sources.flags.writeable
+    # its memory belongs to the core's buffer owner (recycled once the array is released)
+    assert type(sources.base).__name__ == "RecycledBuffer"
+    assert not np.may_share_memory(sources, x)
     xc = x - x.mean(axis=1, keepdims=True)
     v = raw["whitening"][1].T @ raw["extracting"]  # x-space extracting vectors
     np.testing.assert_allclose(sources, v.T @ xc, atol=1e-10 * np.abs(sources).max())
