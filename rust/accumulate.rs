@@ -11,7 +11,7 @@
 //!   products are stored once per sub-block and the third- and fourth-order sums computed as
 //!   dense rectangles of dot products in 4 × 4 register tiles.
 //!
-//! Both also track the range of every channel (a constant channel is reported by name).
+//! Constant channels are found apart from these kernels (`moments::constant_channels`).
 // Kernels index several per-channel arrays with the same index.
 #![allow(clippy::needless_range_loop)]
 
@@ -201,8 +201,6 @@ struct LaneSums {
     acc: Vec<[f64; LANES]>,
     /// Start of `s2`, `s3`, `s4` in `acc`.
     split: [usize; 3],
-    lo: Vec<f64>,
-    hi: Vec<f64>,
 }
 
 impl LaneSums {
@@ -213,8 +211,6 @@ impl LaneSums {
         Self {
             acc: vec![[0.0; LANES]; s4 + index.quads.len()],
             split: [s2, s3, s4],
-            lo: vec![f64::INFINITY; index.n],
-            hi: vec![f64::NEG_INFINITY; index.n],
         }
     }
 
@@ -237,7 +233,6 @@ impl LaneSums {
 
     /// The chunk's sums (lanes added in order).
     fn reduce(mut self, count: usize) -> RawSums {
-        let (lo, hi) = (std::mem::take(&mut self.lo), std::mem::take(&mut self.hi));
         let r = |v: &[[f64; LANES]]| -> Vec<f64> { v.iter().map(|l| l.iter().sum()).collect() };
         let (s1, s2, s3, s4) = self.parts();
         RawSums {
@@ -246,8 +241,6 @@ impl LaneSums {
             s2: r(s2),
             s3: r(s3),
             s4: r(s4),
-            lo,
-            hi,
             bad: None,
         }
     }
@@ -268,7 +261,7 @@ struct Block<'a> {
     p: &'a mut [Row],
 }
 
-/// Sums of one sub-block: range of the raw values, centring on the pilot mean, `z = P xb`, the
+/// Sums of one sub-block: centring on the pilot mean, `z = P xb`, the
 /// pair rows, then every monomial of degree 1–4.
 ///
 /// # Safety
@@ -291,24 +284,14 @@ unsafe fn block_sums<V: Lanes>(blk: Block<'_>, sums: &mut LaneSums) {
     unsafe {
         for (i, row) in xb.iter_mut().enumerate() {
             if len == SUB {
-                let (mut lo, mut hi) = (V::splat(f64::INFINITY), V::splat(f64::NEG_INFINITY));
                 let m = V::splat(pilot_mean[i]);
                 for o in (0..SUB).step_by(LANES) {
-                    let v = V::load(src[i].add(o));
-                    lo = lo.min(v);
-                    hi = hi.max(v);
-                    v.sub(m).store(row.as_mut_ptr().add(o));
+                    V::load(src[i].add(o)).sub(m).store(row.as_mut_ptr().add(o));
                 }
-                let (lo, hi) = (lo.to_array(), hi.to_array());
-                sums.lo[i] = lo.iter().fold(sums.lo[i], |a, &b| a.min(b));
-                sums.hi[i] = hi.iter().fold(sums.hi[i], |a, &b| a.max(b));
             } else {
                 // The last, partial sub-block of the record.
                 for b in 0..len {
-                    let v = *src[i].add(b);
-                    sums.lo[i] = sums.lo[i].min(v);
-                    sums.hi[i] = sums.hi[i].max(v);
-                    row[b] = v - pilot_mean[i];
+                    row[b] = *src[i].add(b) - pilot_mean[i];
                 }
                 // Zero padding contributes nothing to monomials of degree ≥ 1.
                 row[len..].fill(0.0);
@@ -496,8 +479,7 @@ const fn fixed_monomials<const N: usize, const NP: usize, const NM: usize>() -> 
 
 /// One register sweep (number `S`) over `groups` 8-sample vectors of a chunk: recomputes the
 /// centred values, pilot coordinates and pair products of every vector and accumulates the
-/// monomials `S · NM / sweeps ..` of this sweep. Sweep 0 also tracks the range of the raw values
-/// and prefetches ahead.
+/// monomials `S · NM / sweeps ..` of this sweep. Sweep 0 also prefetches ahead.
 ///
 /// # Safety
 /// The instruction set of `V` is available; each `src[j]` addresses `groups · 8` values.
@@ -515,8 +497,6 @@ unsafe fn fixed_sweep<
     mean: &[f64; N],
     pilot: &[[f64; N]; N],
     acc: &mut [[f64; LANES]],
-    lo: &mut [f64; N],
-    hi: &mut [f64; N],
     prefetch: bool,
 ) {
     let sweeps = NM.div_ceil(SWEEP);
@@ -542,8 +522,6 @@ unsafe fn fixed_sweep<
                 pv[i][j] = V::splat(pilot[i][j]);
             }
         }
-        let mut vlo = [V::splat(f64::INFINITY); N];
-        let mut vhi = [V::splat(f64::NEG_INFINITY); N];
         for g8 in 0..groups {
             let o = g8 * LANES;
             if S == 0 && prefetch {
@@ -554,12 +532,6 @@ unsafe fn fixed_sweep<
             let mut x = [V::splat(0.0); N];
             for j in 0..N {
                 x[j] = V::load(src[j].add(o));
-            }
-            if S == 0 {
-                for j in 0..N {
-                    vlo[j] = vlo[j].min(x[j]);
-                    vhi[j] = vhi[j].max(x[j]);
-                }
             }
             for j in 0..N {
                 x[j] = x[j].sub(mv[j]);
@@ -596,12 +568,6 @@ unsafe fn fixed_sweep<
                 a[g].store(acc[m0 + g].as_mut_ptr());
             }
         }
-        if S == 0 {
-            for j in 0..N {
-                lo[j] = vlo[j].to_array().iter().fold(lo[j], |a, &b| a.min(b));
-                hi[j] = vhi[j].to_array().iter().fold(hi[j], |a, &b| a.max(b));
-            }
-        }
     }
 }
 
@@ -617,18 +583,16 @@ unsafe fn fixed_chunk<V: Lanes, const N: usize, const NP: usize, const NM: usize
     mean: &[f64; N],
     pilot: &[[f64; N]; N],
     acc: &mut [[f64; LANES]],
-    lo: &mut [f64; N],
-    hi: &mut [f64; N],
     prefetch: bool,
 ) {
     assert!(acc.len() >= NM && NM.div_ceil(SWEEP) <= 5);
     // SAFETY: forwarded.
     unsafe {
-        fixed_sweep::<V, N, NP, NM, 0>(src, groups, mean, pilot, acc, lo, hi, prefetch);
-        fixed_sweep::<V, N, NP, NM, 1>(src, groups, mean, pilot, acc, lo, hi, prefetch);
-        fixed_sweep::<V, N, NP, NM, 2>(src, groups, mean, pilot, acc, lo, hi, prefetch);
-        fixed_sweep::<V, N, NP, NM, 3>(src, groups, mean, pilot, acc, lo, hi, prefetch);
-        fixed_sweep::<V, N, NP, NM, 4>(src, groups, mean, pilot, acc, lo, hi, prefetch);
+        fixed_sweep::<V, N, NP, NM, 0>(src, groups, mean, pilot, acc, prefetch);
+        fixed_sweep::<V, N, NP, NM, 1>(src, groups, mean, pilot, acc, prefetch);
+        fixed_sweep::<V, N, NP, NM, 2>(src, groups, mean, pilot, acc, prefetch);
+        fixed_sweep::<V, N, NP, NM, 3>(src, groups, mean, pilot, acc, prefetch);
+        fixed_sweep::<V, N, NP, NM, 4>(src, groups, mean, pilot, acc, prefetch);
     }
 }
 
@@ -643,16 +607,10 @@ fn fixed_dispatch<const N: usize, const NP: usize, const NM: usize>(
     mean: &[f64],
     pilot: &[f64],
     acc: &mut [[f64; LANES]],
-    lo: &mut [f64],
-    hi: &mut [f64],
 ) {
     let src: [*const f64; N] = src.try_into().expect("N source rows");
     let mean: [f64; N] = mean.try_into().expect("N means");
     let pilot: [[f64; N]; N] = std::array::from_fn(|i| std::array::from_fn(|j| pilot[i * N + j]));
-    let (lo, hi): (&mut [f64; N], &mut [f64; N]) = (
-        lo.try_into().expect("N minima"),
-        hi.try_into().expect("N maxima"),
-    );
     let groups = samples / LANES;
     let rest = samples % LANES;
     let mut pad = [[0.0; LANES]; N];
@@ -660,10 +618,7 @@ fn fixed_dispatch<const N: usize, const NP: usize, const NM: usize>(
         pad[j] = [mean[j]; LANES];
         for b in 0..rest {
             // SAFETY: src[j] addresses `samples` values.
-            let v = unsafe { *src[j].add(groups * LANES + b) };
-            pad[j][b] = v;
-            lo[j] = lo[j].min(v);
-            hi[j] = hi[j].max(v);
+            pad[j][b] = unsafe { *src[j].add(groups * LANES + b) };
         }
     }
     let tail: [*const f64; N] = std::array::from_fn(|j| pad[j].as_ptr());
@@ -675,8 +630,6 @@ fn fixed_dispatch<const N: usize, const NP: usize, const NM: usize>(
         mean: &mean,
         pilot: &pilot,
         acc,
-        lo,
-        hi,
     };
     #[cfg(target_arch = "x86_64")]
     {
@@ -711,8 +664,6 @@ struct FixedJob<'a, const N: usize> {
     mean: &'a [f64; N],
     pilot: &'a [[f64; N]; N],
     acc: &'a mut [[f64; LANES]],
-    lo: &'a mut [f64; N],
-    hi: &'a mut [f64; N],
 }
 
 /// # Safety
@@ -729,16 +680,12 @@ unsafe fn fixed_job<V: Lanes, const N: usize, const NP: usize, const NM: usize>(
         mean,
         pilot,
         acc,
-        lo,
-        hi,
     } = job;
     // SAFETY: forwarded from the caller.
     unsafe {
-        fixed_chunk::<V, N, NP, NM>(src, groups, mean, pilot, acc, lo, hi, true);
+        fixed_chunk::<V, N, NP, NM>(src, groups, mean, pilot, acc, true);
         if rest > 0 {
-            // The range of the tail was taken above, without the padding.
-            let (mut l, mut h) = (*lo, *hi);
-            fixed_chunk::<V, N, NP, NM>(tail, 1, mean, pilot, acc, &mut l, &mut h, false);
+            fixed_chunk::<V, N, NP, NM>(tail, 1, mean, pilot, acc, false);
         }
     }
 }
@@ -792,12 +739,12 @@ impl ChunkKernel<f64> for TensorKernel<'_> {
             let len = t1 - t0;
             let mut copy = Vec::new();
             let src = chunk_rows(data, n, t0, t1, &mut copy);
-            let (acc, lo, hi) = (&mut lanes.acc, &mut lanes.lo, &mut lanes.hi);
+            let acc = &mut lanes.acc;
             let (m, pl) = (self.pilot_mean, self.pilot);
             match n {
-                2 => fixed_dispatch::<2, 3, 14>(width, &src, len, m, pl, acc, lo, hi),
-                3 => fixed_dispatch::<3, 6, 34>(width, &src, len, m, pl, acc, lo, hi),
-                _ => fixed_dispatch::<4, 10, 69>(width, &src, len, m, pl, acc, lo, hi),
+                2 => fixed_dispatch::<2, 3, 14>(width, &src, len, m, pl, acc),
+                3 => fixed_dispatch::<3, 6, 34>(width, &src, len, m, pl, acc),
+                _ => fixed_dispatch::<4, 10, 69>(width, &src, len, m, pl, acc),
             }
             drop(copy);
             return self.finish(lanes, n, data, t0, t1);

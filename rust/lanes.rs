@@ -79,16 +79,6 @@ pub trait Lanes: Copy {
     /// # Safety
     /// The instruction set is available.
     unsafe fn fence();
-    /// Lane-wise `if o < self { o } else { self }` (NaN in `o` is ignored).
-    ///
-    /// # Safety
-    /// The instruction set is available.
-    unsafe fn min(self, o: Self) -> Self;
-    /// Lane-wise `if o > self { o } else { self }` (NaN in `o` is ignored).
-    ///
-    /// # Safety
-    /// The instruction set is available.
-    unsafe fn max(self, o: Self) -> Self;
 
     /// The lanes in order.
     ///
@@ -160,26 +150,6 @@ impl Lanes for Portable {
     }
     #[inline(always)]
     unsafe fn fence() {}
-    #[inline(always)]
-    unsafe fn min(self, o: Self) -> Self {
-        Portable(std::array::from_fn(|l| {
-            if o.0[l] < self.0[l] {
-                o.0[l]
-            } else {
-                self.0[l]
-            }
-        }))
-    }
-    #[inline(always)]
-    unsafe fn max(self, o: Self) -> Self {
-        Portable(std::array::from_fn(|l| {
-            if o.0[l] > self.0[l] {
-                o.0[l]
-            } else {
-                self.0[l]
-            }
-        }))
-    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -244,17 +214,6 @@ mod x86 {
         unsafe fn fence() {
             // SAFETY: SSE is part of x86_64.
             unsafe { _mm_sfence() }
-        }
-        #[inline(always)]
-        unsafe fn min(self, o: Self) -> Self {
-            // SAFETY: caller: AVX-512F available. vminpd(a, b) returns b when either is NaN or
-            // both are equal: with a = o, b = self this is `if o < self { o } else { self }`.
-            Avx512(unsafe { _mm512_min_pd(o.0, self.0) })
-        }
-        #[inline(always)]
-        unsafe fn max(self, o: Self) -> Self {
-            // SAFETY: as `min`.
-            Avx512(unsafe { _mm512_max_pd(o.0, self.0) })
         }
     }
 
@@ -324,16 +283,6 @@ mod x86 {
             // SAFETY: SSE is part of x86_64.
             unsafe { _mm_sfence() }
         }
-        #[inline(always)]
-        unsafe fn min(self, o: Self) -> Self {
-            // SAFETY: caller: AVX available (operand order as in `Avx512::min`).
-            unsafe { Avx2(_mm256_min_pd(o.0, self.0), _mm256_min_pd(o.1, self.1)) }
-        }
-        #[inline(always)]
-        unsafe fn max(self, o: Self) -> Self {
-            // SAFETY: as `min`.
-            unsafe { Avx2(_mm256_max_pd(o.0, self.0), _mm256_max_pd(o.1, self.1)) }
-        }
     }
 }
 
@@ -376,12 +325,7 @@ mod tests {
             va.stream(p);
             V::fence();
             assert_eq!(std::slice::from_raw_parts(p, 8), &a[..]);
-            assert_eq!(va.min(vb).to_array().to_vec(), expect(f64::min));
-            assert_eq!(va.max(vb).to_array().to_vec(), expect(f64::max));
             assert_eq!(V::splat(2.5).to_array(), [2.5; 8]);
-            let nan = V::splat(f64::NAN);
-            assert_eq!(va.min(nan).to_array().to_vec(), a);
-            assert_eq!(va.max(nan).to_array().to_vec(), a);
         }
     }
 

@@ -136,9 +136,6 @@ pub struct RawSums {
     pub s2: Vec<f64>,
     pub s3: Vec<f64>,
     pub s4: Vec<f64>,
-    /// Smallest and largest raw value per channel (a constant channel has `lo == hi`).
-    pub lo: Vec<f64>,
-    pub hi: Vec<f64>,
     /// First non-finite `(channel, sample)`, or `(usize::MAX, _)` for an overflow of the sums.
     pub bad: Option<(usize, usize)>,
 }
@@ -151,8 +148,6 @@ impl RawSums {
             s2: vec![0.0; index.pairs.len()],
             s3: vec![0.0; index.triples.len()],
             s4: vec![0.0; index.quads.len()],
-            lo: vec![f64::INFINITY; index.n],
-            hi: vec![f64::NEG_INFINITY; index.n],
             bad: None,
         }
     }
@@ -163,12 +158,6 @@ impl RawSums {
             self.bad = other.bad;
         }
         self.count += other.count;
-        for (a, b) in self.lo.iter_mut().zip(&other.lo) {
-            *a = a.min(*b);
-        }
-        for (a, b) in self.hi.iter_mut().zip(&other.hi) {
-            *a = a.max(*b);
-        }
         for (a, b) in [
             (&mut self.s1, &other.s1),
             (&mut self.s2, &other.s2),
@@ -187,6 +176,8 @@ pub struct Pilot {
     pub mean: Vec<f64>,
     pub whitening: Dense<f64>,
     pub inverse: Dense<f64>,
+    /// Channels with a single value over the pilot chunk: the only ones that can be constant.
+    pub steady: Vec<bool>,
 }
 
 /// Pilot estimate from the first `min(CHUNK, T)` samples. Falls back to the identity basis when
@@ -195,10 +186,14 @@ pub struct Pilot {
 pub fn pilot(x: &Samples<'_, f64>) -> Pilot {
     let n = x.channels();
     let len = x.len().min(CHUNK);
+    let steady: Vec<bool> = (0..n)
+        .map(|i| len > 0 && (1..len).all(|t| x.get(i, t) == x.get(i, 0)))
+        .collect();
     let identity = |mean: Vec<f64>| Pilot {
         mean,
         whitening: Dense::identity(n),
         inverse: Dense::identity(n),
+        steady: steady.clone(),
     };
     if len == 0 {
         return identity(vec![0.0; n]);
@@ -250,7 +245,18 @@ pub fn pilot(x: &Samples<'_, f64>) -> Pilot {
         mean,
         whitening,
         inverse,
+        steady,
     }
+}
+
+/// The constant channels of `x`: those steady over the pilot chunk whose remaining samples all
+/// equal the first (a scan of those channels only, so the accumulation kernels need not track
+/// every channel's range).
+pub fn constant_channels(x: &Samples<'_, f64>, pilot: &Pilot) -> Vec<usize> {
+    let start = x.len().min(CHUNK);
+    (0..x.channels())
+        .filter(|&i| pilot.steady[i] && (start..x.len()).all(|t| x.get(i, t) == x.get(i, 0)))
+        .collect()
 }
 
 /// The central fourth-order moment tensor of the data in the pilot basis, ready to contract.
@@ -314,14 +320,17 @@ pub fn tensor_moments(x: &Samples<'_, f64>) -> Result<(Moments<f64>, TensorMomen
     let index = Monomials::new(n);
     let pilot = pilot(x);
     let sums = raw_sums(x, &index, &pilot)?;
-    from_raw_sums(&index, &pilot, &sums)
+    let constant = constant_channels(x, &pilot);
+    from_raw_sums(&index, &pilot, &sums, constant)
 }
 
-/// Re-centres raw pilot-basis sums on the sample mean and maps the first two moments to x-space.
+/// Re-centres raw pilot-basis sums on the sample mean and maps the first two moments to x-space
+/// (`constant`: the constant channels, from [`constant_channels`]).
 pub fn from_raw_sums(
     index: &Monomials,
     pilot: &Pilot,
     sums: &RawSums,
+    constant: Vec<usize>,
 ) -> Result<(Moments<f64>, TensorMoments)> {
     let n = index.n;
     let inv = 1.0 / sums.count as f64;
@@ -374,7 +383,7 @@ pub fn from_raw_sums(
             mean,
             pcov: cov.clone(),
             cov,
-            constant: (0..n).filter(|&i| sums.lo[i] == sums.hi[i]).collect(),
+            constant,
         },
         TensorMoments {
             n,
@@ -514,8 +523,6 @@ mod tests {
             let z = p.whitening.mul_vec(&d);
             for i in 0..n {
                 naive.s1[i] += z[i];
-                naive.lo[i] = naive.lo[i].min(x[i * len + t]);
-                naive.hi[i] = naive.hi[i].max(x[i * len + t]);
             }
             for (q, &[i, j]) in index.pairs.iter().enumerate() {
                 naive.s2[q] += z[i] * z[j];
@@ -529,7 +536,6 @@ mod tests {
             }
         }
         assert_eq!(sums.count, naive.count);
-        assert_eq!((&sums.lo, &sums.hi), (&naive.lo, &naive.hi), "n = {n}");
         for (a, b) in [
             (&sums.s1, &naive.s1),
             (&sums.s2, &naive.s2),
@@ -540,6 +546,30 @@ mod tests {
                 assert!(
                     (u - w).abs() <= 1e-9 * (1.0 + w.abs()),
                     "n = {n}: {u} vs {w}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn constant_channels_are_exactly_those_with_one_value() {
+        // Steady over the pilot chunk but varying later (by one ulp, late in the record), steady
+        // throughout, and a short record (pilot chunk = whole record); 3 channels use the
+        // fixed-channel kernel, 6 the tiled one.
+        for n in [3, 6] {
+            for len in [CHUNK / 2, 3 * CHUNK + 77] {
+                let mut x = data(n, len);
+                x[len..2 * len].fill(2.5);
+                x[2 * len..3 * len].fill(-1.0);
+                x[2 * len + len - 3] = f64::from_bits((-1.0f64).to_bits() + 1);
+                let view = Samples::new(MatRef::from_row_major_slice(&x, n, len));
+                let (mom, _) = tensor_moments(&view).unwrap();
+                assert_eq!(mom.constant, vec![1], "n = {n}, len = {len}");
+                let p = pilot(&view);
+                // channel 2 differs in sample len - 3: within the pilot chunk only if len < CHUNK
+                assert_eq!(
+                    p.steady,
+                    [false, true, len > CHUNK, false, false, false][..n]
                 );
             }
         }
