@@ -477,12 +477,15 @@ const fn fixed_monomials<const N: usize, const NP: usize, const NM: usize>() -> 
     out
 }
 
-/// One register sweep (number `S`) over `groups` 8-sample vectors of a chunk: recomputes the
-/// centred values, pilot coordinates and pair products of every vector and accumulates the
-/// monomials `S · NM / sweeps ..` of this sweep. Sweep 0 also prefetches ahead.
+/// One register sweep (number `S`) over `groups` 8-sample vectors of a chunk, accumulating the
+/// monomials `S · NM / sweeps ..` of this sweep. Sweep 0 centres every vector, maps it to pilot
+/// coordinates `z` and, when later sweeps follow, leaves `z` in `zbuf` (it also prefetches
+/// ahead); later sweeps load `z` from there (3 loads instead of 3 loads, 3 subtractions and 9
+/// fused multiply-adds for 3 channels). Every sweep forms the pair products itself.
 ///
 /// # Safety
-/// The instruction set of `V` is available; each `src[j]` addresses `groups · 8` values.
+/// The instruction set of `V` is available; each `src[j]` addresses `groups · 8` values; `zbuf`
+/// has room for `groups · N · 8` values, written by sweep 0 before later sweeps read them.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 unsafe fn fixed_sweep<
@@ -497,6 +500,7 @@ unsafe fn fixed_sweep<
     mean: &[f64; N],
     pilot: &[[f64; N]; N],
     acc: &mut [[f64; LANES]],
+    zbuf: *mut f64,
     prefetch: bool,
 ) {
     let sweeps = NM.div_ceil(SWEEP);
@@ -524,27 +528,39 @@ unsafe fn fixed_sweep<
         }
         for g8 in 0..groups {
             let o = g8 * LANES;
-            if S == 0 && prefetch {
-                for j in 0..N {
-                    prefetch_line(src[j].wrapping_add(o + PREFETCH_AHEAD));
-                }
-            }
-            let mut x = [V::splat(0.0); N];
-            for j in 0..N {
-                x[j] = V::load(src[j].add(o));
-            }
-            for j in 0..N {
-                x[j] = x[j].sub(mv[j]);
-            }
-            // In channel order: ((0 + c_0 x_0) + c_1 x_1) + …, fused.
+            let zs = zbuf.add(g8 * N * LANES);
             // f = [z ‖ p]: the pilot coordinates, then the pair products.
             let mut f = [V::splat(0.0); 16];
-            for i in 0..N {
-                let mut t = V::splat(0.0);
-                for j in 0..N {
-                    t = pv[i][j].mul_add(x[j], t);
+            if S == 0 {
+                if prefetch {
+                    for j in 0..N {
+                        prefetch_line(src[j].wrapping_add(o + PREFETCH_AHEAD));
+                    }
                 }
-                f[i] = t;
+                let mut x = [V::splat(0.0); N];
+                for j in 0..N {
+                    x[j] = V::load(src[j].add(o));
+                }
+                for j in 0..N {
+                    x[j] = x[j].sub(mv[j]);
+                }
+                // In channel order: ((0 + c_0 x_0) + c_1 x_1) + …, fused.
+                for i in 0..N {
+                    let mut t = V::splat(0.0);
+                    for j in 0..N {
+                        t = pv[i][j].mul_add(x[j], t);
+                    }
+                    f[i] = t;
+                }
+                if sweeps > 1 {
+                    for i in 0..N {
+                        f[i].store(zs.add(i * LANES));
+                    }
+                }
+            } else {
+                for i in 0..N {
+                    f[i] = V::load(zs.add(i * LANES));
+                }
             }
             let pairs = &FixedTables::<N, NP, NM>::PAIRS;
             for q in 0..NP {
@@ -586,13 +602,16 @@ unsafe fn fixed_chunk<V: Lanes, const N: usize, const NP: usize, const NM: usize
     prefetch: bool,
 ) {
     assert!(acc.len() >= NM && NM.div_ceil(SWEEP) <= 5);
-    // SAFETY: forwarded.
+    // The pilot coordinates of the chunk (at most CHUNK · N values: in L2), left by sweep 0.
+    let mut zbuf: Vec<std::mem::MaybeUninit<f64>> = Vec::with_capacity(groups * N * LANES);
+    let z = zbuf.as_mut_ptr().cast::<f64>();
+    // SAFETY: forwarded; `zbuf` has room for groups · N · 8 values.
     unsafe {
-        fixed_sweep::<V, N, NP, NM, 0>(src, groups, mean, pilot, acc, prefetch);
-        fixed_sweep::<V, N, NP, NM, 1>(src, groups, mean, pilot, acc, prefetch);
-        fixed_sweep::<V, N, NP, NM, 2>(src, groups, mean, pilot, acc, prefetch);
-        fixed_sweep::<V, N, NP, NM, 3>(src, groups, mean, pilot, acc, prefetch);
-        fixed_sweep::<V, N, NP, NM, 4>(src, groups, mean, pilot, acc, prefetch);
+        fixed_sweep::<V, N, NP, NM, 0>(src, groups, mean, pilot, acc, z, prefetch);
+        fixed_sweep::<V, N, NP, NM, 1>(src, groups, mean, pilot, acc, z, prefetch);
+        fixed_sweep::<V, N, NP, NM, 2>(src, groups, mean, pilot, acc, z, prefetch);
+        fixed_sweep::<V, N, NP, NM, 3>(src, groups, mean, pilot, acc, z, prefetch);
+        fixed_sweep::<V, N, NP, NM, 4>(src, groups, mean, pilot, acc, z, prefetch);
     }
 }
 
@@ -787,5 +806,76 @@ impl ChunkKernel<f64> for TensorKernel<'_> {
             block_sums_dispatch(width, blk, &mut lanes);
         }
         self.finish(lanes, n, data, t0, t1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::moments::monomial_count;
+
+    /// The fixed-channel kernels give bit-identical sums with every instruction set this CPU
+    /// has, whatever the number of sweeps and the length of the tail (the portable lanes too
+    /// when this build has hardware FMA; without it their `mul_add` rounds twice).
+    #[test]
+    fn fixed_kernels_agree_bitwise_across_instruction_sets() {
+        let mut isas = Vec::new();
+        if cfg!(any(target_feature = "fma", target_arch = "aarch64")) {
+            isas.push(Isa::Portable);
+        }
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                isas.push(Isa::Avx2Fma);
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                isas.push(Isa::Avx512);
+            }
+        }
+        if isas.len() < 2 {
+            return; // nothing to compare on this machine
+        }
+        for n in 2..=4 {
+            for len in [5, 8, 1000, 4096, 4093] {
+                let x: Vec<f64> = (0..n * len)
+                    .map(|k| ((k * 7919) % 1013) as f64 / 101.0 - 4.0 + (k % n) as f64)
+                    .collect();
+                let src: Vec<*const f64> = (0..n).map(|i| x[i * len..].as_ptr()).collect();
+                let mean: Vec<f64> = (0..n).map(|i| 0.5 + i as f64).collect();
+                let pilot: Vec<f64> = (0..n * n)
+                    .map(|k| {
+                        if k % (n + 1) == 0 {
+                            1.5
+                        } else {
+                            0.1 * k as f64
+                        }
+                    })
+                    .collect();
+                let monomials = monomial_count(n, 1)
+                    + monomial_count(n, 2)
+                    + monomial_count(n, 3)
+                    + monomial_count(n, 4);
+                let run = |width: Isa| {
+                    let mut acc = vec![[0.0; LANES]; monomials];
+                    match n {
+                        2 => fixed_dispatch::<2, 3, 14>(width, &src, len, &mean, &pilot, &mut acc),
+                        3 => fixed_dispatch::<3, 6, 34>(width, &src, len, &mean, &pilot, &mut acc),
+                        _ => fixed_dispatch::<4, 10, 69>(width, &src, len, &mean, &pilot, &mut acc),
+                    }
+                    acc
+                };
+                let expected = run(isas[0]);
+                assert!(expected.iter().flatten().all(|v| v.is_finite()));
+                assert!(expected.iter().all(|lanes| lanes.iter().any(|v| *v != 0.0)));
+                for &width in &isas[1..] {
+                    let got = run(width);
+                    for (a, b) in got.iter().flatten().zip(expected.iter().flatten()) {
+                        assert_eq!(a.to_bits(), b.to_bits(), "n = {n}, len = {len}, {width:?}");
+                    }
+                }
+            }
+        }
     }
 }
