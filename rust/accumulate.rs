@@ -484,8 +484,8 @@ const fn fixed_monomials<const N: usize, const NP: usize, const NM: usize>() -> 
 /// fused multiply-adds for 3 channels). Every sweep forms the pair products itself.
 ///
 /// # Safety
-/// The instruction set of `V` is available; each `src[j]` addresses `groups · 8` values; `zbuf`
-/// has room for `groups · N · 8` values, written by sweep 0 before later sweeps read them.
+/// The instruction set of `V` is available; each `src[j]` addresses `groups · 8` values; with later
+/// sweeps, `zbuf` has room for `groups · N · 8` values (written by sweep 0 before they read them).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 unsafe fn fixed_sweep<
@@ -528,7 +528,8 @@ unsafe fn fixed_sweep<
         }
         for g8 in 0..groups {
             let o = g8 * LANES;
-            let zs = zbuf.add(g8 * N * LANES);
+            // Only dereferenced with later sweeps (when `zbuf` is a real buffer).
+            let zs = zbuf.wrapping_add(g8 * N * LANES);
             // f = [z ‖ p]: the pilot coordinates, then the pair products.
             let mut f = [V::splat(0.0); 16];
             if S == 0 {
@@ -599,13 +600,11 @@ unsafe fn fixed_chunk<V: Lanes, const N: usize, const NP: usize, const NM: usize
     mean: &[f64; N],
     pilot: &[[f64; N]; N],
     acc: &mut [[f64; LANES]],
+    z: *mut f64,
     prefetch: bool,
 ) {
     assert!(acc.len() >= NM && NM.div_ceil(SWEEP) <= 5);
-    // The pilot coordinates of the chunk (at most CHUNK · N values: in L2), left by sweep 0.
-    let mut zbuf: Vec<std::mem::MaybeUninit<f64>> = Vec::with_capacity(groups * N * LANES);
-    let z = zbuf.as_mut_ptr().cast::<f64>();
-    // SAFETY: forwarded; `zbuf` has room for groups · N · 8 values.
+    // SAFETY: forwarded.
     unsafe {
         fixed_sweep::<V, N, NP, NM, 0>(src, groups, mean, pilot, acc, z, prefetch);
         fixed_sweep::<V, N, NP, NM, 1>(src, groups, mean, pilot, acc, z, prefetch);
@@ -700,11 +699,20 @@ unsafe fn fixed_job<V: Lanes, const N: usize, const NP: usize, const NM: usize>(
         pilot,
         acc,
     } = job;
-    // SAFETY: forwarded from the caller.
+    // The pilot coordinates of a chunk (at most CHUNK · N values: in L2), left by sweep 0 for
+    // the later sweeps; none needed with a single sweep.
+    let room = if NM > SWEEP {
+        groups.max(1) * N * LANES
+    } else {
+        0
+    };
+    let mut zbuf: Vec<std::mem::MaybeUninit<f64>> = Vec::with_capacity(room);
+    let z = zbuf.as_mut_ptr().cast::<f64>();
+    // SAFETY: forwarded from the caller; `zbuf` has room for the larger of the two calls.
     unsafe {
-        fixed_chunk::<V, N, NP, NM>(src, groups, mean, pilot, acc, true);
+        fixed_chunk::<V, N, NP, NM>(src, groups, mean, pilot, acc, z, true);
         if rest > 0 {
-            fixed_chunk::<V, N, NP, NM>(tail, 1, mean, pilot, acc, false);
+            fixed_chunk::<V, N, NP, NM>(tail, 1, mean, pilot, acc, z, false);
         }
     }
 }
