@@ -4,9 +4,10 @@
 //! Two kernels, both vectorised across samples with explicit eight-lane vectors (`lanes`), lane
 //! sums carried over a whole chunk and reduced once at its end, in a fixed order (thread-count
 //! independent):
-//! - 2–4 channels: everything in registers. Each 8-sample vector is loaded once per register
-//!   sweep, centred, mapped to pilot coordinates and multiplied out into every monomial of degree
-//!   1–4 (34 for three channels, in two sweeps of 17 accumulators).
+//! - 2–4 channels: everything in registers. The monomials of degree 1–4 (34 for three
+//!   channels) are accumulated in register sweeps of 17 over blocks of 512 samples; the first
+//!   sweep loads and centres each 8-sample vector and maps it to pilot coordinates, which it
+//!   leaves in an L1-sized stack buffer for the later sweeps over the same block.
 //! - other channel counts: sub-blocks of `SUB` samples in cache; the pilot coordinates and pair
 //!   products are stored once per sub-block and the third- and fourth-order sums computed as
 //!   dense rectangles of dot products in 4 × 4 register tiles.
@@ -395,6 +396,13 @@ const ONE: usize = usize::MAX;
 /// coordinates and the pair products of one 8-sample vector, they fill AVX-512's 32 registers.
 const SWEEP: usize = 17;
 
+/// Vectors per block of the register sweeps: the pilot coordinates of a block (at most
+/// `Z_BLOCK · 4 · 8` values, 16 KiB) stay in L1 between the sweeps.
+const Z_BLOCK: usize = 64;
+
+/// Channel counts with register kernels.
+const MAX_FIXED: usize = 4;
+
 /// Compile-time monomial tables for `N` channels (`NP` pairs, `NM` monomials of degree 1–4), in
 /// the order of [`Monomials`] (`s1`, `s2`, `s3`, `s4` concatenated). Factor `k < N` is `z_k`,
 /// factor `N + q` the pair product `p_q`.
@@ -699,18 +707,23 @@ unsafe fn fixed_job<V: Lanes, const N: usize, const NP: usize, const NM: usize>(
         pilot,
         acc,
     } = job;
-    // The pilot coordinates of a chunk (at most CHUNK · N values: in L2), left by sweep 0 for
-    // the later sweeps; none needed with a single sweep.
-    let room = if NM > SWEEP {
-        groups.max(1) * N * LANES
-    } else {
-        0
-    };
-    let mut zbuf: Vec<std::mem::MaybeUninit<f64>> = Vec::with_capacity(room);
+    // The pilot coordinates of one block, left by sweep 0 for the later sweeps (on the stack and
+    // in L1: no allocation per chunk). The sweeps run block by block, their accumulators
+    // continuing across blocks, so every lane adds the same values in the same order as one
+    // sweep over the whole chunk would.
+    let mut zbuf = [std::mem::MaybeUninit::<f64>::uninit(); Z_BLOCK * MAX_FIXED * LANES];
     let z = zbuf.as_mut_ptr().cast::<f64>();
-    // SAFETY: forwarded from the caller; `zbuf` has room for the larger of the two calls.
+    assert!(N <= MAX_FIXED);
+    // SAFETY: forwarded from the caller; every call covers at most Z_BLOCK vectors, for which
+    // `zbuf` has room.
     unsafe {
-        fixed_chunk::<V, N, NP, NM>(src, groups, mean, pilot, acc, z, true);
+        let mut g0 = 0;
+        while g0 < groups {
+            let count = (groups - g0).min(Z_BLOCK);
+            let block: [*const f64; N] = std::array::from_fn(|j| src[j].add(g0 * LANES));
+            fixed_chunk::<V, N, NP, NM>(&block, count, mean, pilot, acc, z, true);
+            g0 += count;
+        }
         if rest > 0 {
             fixed_chunk::<V, N, NP, NM>(tail, 1, mean, pilot, acc, z, false);
         }
