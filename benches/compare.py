@@ -9,11 +9,13 @@ Run as a script (not a test), with the optional benchmark extra installed::
 Every method sees the same data in the same process. Times are medians over repetitions run in a
 shuffled order and are also given as "passes of X": the time of one read pass ``w @ X`` timed in
 the same shuffled schedule (so it meets X in the same cache state as the methods do), so ratios
-stay meaningful on a shared, noisy machine. Peak memory is measured in
-one extra, untimed call per method: the resident set high-water mark above the level before the
-call (Linux ``/proc/self/clear_refs``, after returning freed heap memory to the OS), which also
-sees allocations made by native code. The timed calls run without that reset, as in a program
-that calls the method repeatedly. Separation quality is the Amari index of the global matrix
+stay meaningful on a shared, noisy machine. Peak memory is measured in one extra call per method,
+outside the medians: the resident set high-water mark above the level before the call (Linux
+``/proc/self/clear_refs``, after returning freed heap memory to the OS), which also sees
+allocations made by native code. That call runs on fresh pages; its time is reported as "first
+call" (what a one-off call costs). The timed calls follow one more untimed call each and run
+without that reset, as in a program that calls the method repeatedly. Separation quality is the
+Amari index of the global matrix
 (estimated unmixing times true mixing).
 """
 
@@ -52,6 +54,7 @@ class Outcome:
     n_iter: int | None = None
     amari: float | None = None
     peak_mib: float | None = None
+    first_call_s: float | None = None
     error: str | None = None
 
 
@@ -225,8 +228,9 @@ def bench_case(case: Case, reps: int, seed: int) -> dict:
             except Exception as exc:  # reported below, like a failure of the timed calls
                 outcome.error = f"{type(exc).__name__}: {exc}"
 
-    # Peak memory and separation quality: one untimed call per method (resetting the resident
-    # set accounting perturbs the timing of the call that follows it).
+    # Peak memory and separation quality: one call per method, not part of the medians. Freed
+    # memory is returned to the OS before it, so it is also each method's first full-size call
+    # on fresh pages (what a one-off call costs): reported as "first call".
     for name, outcome in outcomes.items():
         if outcome.error is not None:
             continue
@@ -234,7 +238,9 @@ def bench_case(case: Case, reps: int, seed: int) -> dict:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
+                t0 = time.perf_counter()
                 est, n_iter = METHODS[name](x)
+                outcome.first_call_s = time.perf_counter() - t0
         except Exception as exc:  # a peer failing is a result to report, not a crash
             outcome.error = f"{type(exc).__name__}: {exc}"
             continue
@@ -244,6 +250,16 @@ def bench_case(case: Case, reps: int, seed: int) -> dict:
         outcome.n_iter = n_iter
         outcome.amari = amari_index(unmixing_from_sources(x, est) @ a)
         del est
+
+    # The measurement above handed every method's memory back to the OS (and emptied effprof's
+    # output-buffer cache): one more untimed full-size call each, so that the timed calls below
+    # all run in the steady state of a program that calls the method repeatedly, not the first
+    # of them on fresh pages again.
+    for name, outcome in outcomes.items():
+        if outcome.error is None:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                METHODS[name](x)
 
     # The read pass is timed inside the same shuffled schedule, so that it meets X in the same
     # cache state as the methods (after a peer's large allocations X is no longer cached).
@@ -290,6 +306,7 @@ def bench_case(case: Case, reps: int, seed: int) -> dict:
             "n_iter": o.n_iter,
             "amari": o.amari,
             "peak_mib": o.peak_mib,
+            "first_call_s": o.first_call_s,
             "error": o.error,
             "repetitions": len(o.times_s),
             "times_s": o.times_s,
@@ -320,7 +337,7 @@ def print_table(result: dict) -> None:
     base = result["methods"]["effprof.robustica"]["median_s"]
     header = (
         f"{'method':<20}{'median':>10}{'passes':>9}{'vs effprof':>12}{'iters':>7}"
-        f"{'Amari':>9}{'peak MiB':>10}"
+        f"{'Amari':>9}{'peak MiB':>10}{'first call':>12}"
     )
     print(header)
     print("-" * len(header))
@@ -329,10 +346,11 @@ def print_table(result: dict) -> None:
             print(f"{name:<20}  skipped: {r['error']}")
             continue
         ratio = r["median_s"] / base if base else None
+        first_ms = None if r["first_call_s"] is None else r["first_call_s"] * 1e3
         print(
             f"{name:<20}{fmt(r['median_s'] * 1e3, '9.1f')}ms{fmt(r['passes_of_x'], '9.1f')}"
             f"{fmt(ratio, '11.1f')}×{fmt(r['n_iter'], '7d')}{fmt(r['amari'], '9.4f')}"
-            f"{fmt(r['peak_mib'], '10.1f')}"
+            f"{fmt(r['peak_mib'], '10.1f')}{fmt(first_ms, '10.1f')}ms"
         )
 
 
