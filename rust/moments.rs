@@ -17,7 +17,7 @@
 
 use crate::accumulate::{TensorKernel, TilePlan};
 use crate::error::{CoreError, Result};
-use crate::passes::{map_chunks, Pass2Sums, Samples, CHUNK};
+use crate::passes::{fold_chunks, Pass2Sums, Samples, CHUNK};
 use crate::scalar::{Dense, Scalar};
 use crate::whiten::{hermitian_eigen_desc, Moments};
 
@@ -270,8 +270,9 @@ pub struct TensorMoments {
     pub inverse: Dense<f64>,
 }
 
-/// Chunks whose results are held at once before merging (bounds the memory of the chunk sums
-/// to `GROUP_CHUNKS · C(n+3, 4)` values, whatever the length of the record).
+/// Chunks per parallel pass of [`raw_sums`]: bounds the chunk sums that can wait for merging
+/// (normally one or two, when a thread is descheduled more) to `GROUP_CHUNKS · C(n+3, 4)`
+/// values, whatever the length of the record.
 const GROUP_CHUNKS: usize = 64;
 
 /// Exact raw sums of a whole record (one pass, chunk-parallel, merged in chunk order).
@@ -288,12 +289,13 @@ pub fn raw_sums(x: &Samples<'_, f64>, index: &Monomials, pilot: &Pilot) -> Resul
     for start in (0..x.len()).step_by(group) {
         // Groups start on chunk boundaries: the same chunks, merged in the same order.
         let part = x.columns(start, (start + group).min(x.len()));
-        for mut c in map_chunks(&part, &kernel) {
+        // Merged as they come in: only chunk sums finished ahead of an earlier chunk wait.
+        fold_chunks(&part, &kernel, |mut c: RawSums| {
             if let Some((_, sample)) = c.bad.as_mut() {
                 *sample += start; // positions are relative to the group
             }
             total.merge(&c);
-        }
+        });
     }
     if let Some((channel, sample)) = total.bad {
         return Err(if channel == usize::MAX {

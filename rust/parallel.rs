@@ -9,17 +9,19 @@
 //! (rayon workers) join whenever they get a core: the pass is never slower than running it on
 //! the calling thread alone, and waits only for chunks a helper has already started.
 //!
-//! Every chunk's result lands in its own slot, so the output (in index order) does not depend on
-//! which thread computed what.
+//! Every chunk's result lands in its own slot and is taken from there in index order (by
+//! [`map_indexed`] into a vector, by [`fold_indexed`] into the caller's fold as soon as every
+//! earlier result has been folded), so the output does not depend on which thread computed what.
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 
-/// Work shared between the caller and its helpers for one call of [`map_indexed`].
+/// Work shared between the caller and its helpers for one call of [`fold_indexed`].
 struct Shared {
     next: AtomicUsize,
-    done: AtomicUsize,
-    panicked: AtomicBool,
+    /// `ready[i]`: chunk `i` has finished (its slot holds its result, or nothing if it
+    /// panicked); set once, with Release, after the slot was written.
+    ready: Box<[AtomicBool]>,
     n: usize,
     /// `run(i)` computes chunk `i` and stores its result. The pointee lives on the caller's
     /// stack: it is only dereferenced for a claimed index below `n`, and the caller does not
@@ -32,35 +34,56 @@ unsafe impl Send for Shared {}
 unsafe impl Sync for Shared {}
 
 impl Shared {
+    /// Claims and runs one chunk; false when none is left.
+    fn work_one(&self) -> bool {
+        let i = self.next.fetch_add(1, Ordering::Relaxed);
+        if i >= self.n {
+            return false;
+        }
+        // SAFETY: i < n was claimed by this thread alone and has not finished, so the caller
+        // is still waiting and the closure is alive.
+        let run = unsafe { &*self.run };
+        // A panic leaves the slot empty; the caller re-raises it once every chunk finished.
+        let _ = catch_unwind(AssertUnwindSafe(|| run(i)));
+        self.ready[i].store(true, Ordering::Release);
+        true
+    }
+
     /// Claims and runs chunks until none is left.
     fn work(&self) {
-        loop {
-            let i = self.next.fetch_add(1, Ordering::Relaxed);
-            if i >= self.n {
-                return;
-            }
-            // SAFETY: i < n was claimed by this thread alone and has not finished, so the
-            // caller is still waiting and the closure is alive.
-            let run = unsafe { &*self.run };
-            if catch_unwind(AssertUnwindSafe(|| run(i))).is_err() {
-                self.panicked.store(true, Ordering::Relaxed);
-            }
-            self.done.fetch_add(1, Ordering::Release);
-        }
+        while self.work_one() {}
     }
 }
 
 /// The slot array written through a raw pointer, one index per thread.
 struct Slots<O>(*mut Option<O>);
-// SAFETY: each slot is written by exactly one thread (the one that claimed its index) and read
-// by the caller only after all writes have finished (Release/Acquire on `done`).
+// SAFETY: each slot is written by exactly one thread (the one that claimed its index) and taken
+// by the caller only after that write finished (Release/Acquire on `ready`).
 unsafe impl<O: Send> Send for Slots<O> {}
 unsafe impl<O: Send> Sync for Slots<O> {}
 
 /// `(0..n).map(f)` computed by the calling thread and up to `helpers` rayon workers.
 pub fn map_indexed<O: Send, F: Fn(usize) -> O + Sync>(n: usize, helpers: usize, f: F) -> Vec<O> {
+    let mut out = Vec::with_capacity(n);
+    fold_indexed(n, helpers, f, |o| out.push(o));
+    out
+}
+
+/// `fold(f(0)); fold(f(1)); …`, with the `f(i)` computed by the calling thread and up to
+/// `helpers` rayon workers and folded, in index order, on the calling thread as they come in:
+/// a result waits in its slot only until every earlier one has been folded (typically one or
+/// two at a time, instead of all `n`).
+pub fn fold_indexed<O: Send, F: Fn(usize) -> O + Sync, G: FnMut(O)>(
+    n: usize,
+    helpers: usize,
+    f: F,
+    mut fold: G,
+) {
     if helpers == 0 || n < 2 {
-        return (0..n).map(f).collect();
+        for i in 0..n {
+            fold(f(i));
+        }
+        return;
     }
     let mut slots: Vec<Option<O>> = (0..n).map(|_| None).collect();
     let base = Slots(slots.as_mut_ptr());
@@ -75,8 +98,7 @@ pub fn map_indexed<O: Send, F: Fn(usize) -> O + Sync>(n: usize, helpers: usize, 
     let run: *const (dyn Fn(usize) + Sync + 'static) = unsafe { std::mem::transmute(run) };
     let shared = Arc::new(Shared {
         next: AtomicUsize::new(0),
-        done: AtomicUsize::new(0),
-        panicked: AtomicBool::new(false),
+        ready: (0..n).map(|_| AtomicBool::new(false)).collect(),
         n,
         run,
     });
@@ -84,11 +106,40 @@ pub fn map_indexed<O: Send, F: Fn(usize) -> O + Sync>(n: usize, helpers: usize, 
         let shared = Arc::clone(&shared);
         rayon::spawn(move || shared.work());
     }
-    shared.work();
+    // Results folded so far; a panic (in a chunk or in `fold`) is re-raised only once no helper
+    // can touch this stack frame any more, i.e. after every chunk finished.
+    let mut folded = 0;
+    let mut panicked = false;
+    let mut drain = |folded: &mut usize, panicked: &mut bool| {
+        let mut progressed = false;
+        while *folded < n && shared.ready[*folded].load(Ordering::Acquire) {
+            // SAFETY: the slot's single write happened before `ready` was set (Acquire above);
+            // nobody writes it again.
+            let result = unsafe { (*base.0.add(*folded)).take() };
+            match result {
+                Some(o) if !*panicked => {
+                    if catch_unwind(AssertUnwindSafe(|| fold(o))).is_err() {
+                        *panicked = true;
+                    }
+                }
+                Some(_) => {}
+                None => *panicked = true,
+            }
+            *folded += 1;
+            progressed = true;
+        }
+        progressed
+    };
+    while shared.work_one() {
+        drain(&mut folded, &mut panicked);
+    }
     // Only chunks already started by a helper remain: wait for them (briefly spinning, as they
     // are short, then leaving the core to whoever holds one).
     let mut spins = 0u32;
-    while shared.done.load(Ordering::Acquire) < n {
+    while folded < n {
+        if drain(&mut folded, &mut panicked) {
+            continue;
+        }
         if spins < 1 << 12 {
             std::hint::spin_loop();
             spins += 1;
@@ -96,13 +147,10 @@ pub fn map_indexed<O: Send, F: Fn(usize) -> O + Sync>(n: usize, helpers: usize, 
             std::thread::yield_now();
         }
     }
-    if shared.panicked.load(Ordering::Relaxed) {
+    drop(slots);
+    if panicked {
         resume_unwind(Box::new("a chunk kernel panicked"));
     }
-    slots
-        .into_iter()
-        .map(|s| s.expect("every chunk was computed"))
-        .collect()
 }
 
 /// Helper jobs for a parallel pass: one fewer than rayon's threads, the caller being the other.
@@ -144,6 +192,51 @@ mod tests {
         }));
         assert!(result.is_err());
         assert_eq!(finished.load(Ordering::Relaxed), 63);
+    }
+
+    #[test]
+    fn fold_sees_results_in_index_order_as_they_come_in() {
+        for helpers in [0, 1, 3] {
+            let mut seen = Vec::new();
+            fold_indexed(
+                400,
+                helpers,
+                |i| {
+                    if i % 97 == 0 {
+                        std::thread::sleep(std::time::Duration::from_millis(2));
+                        // a straggler
+                    }
+                    i * 3
+                },
+                |v| seen.push(v),
+            );
+            assert_eq!(seen, (0..400).map(|i| i * 3).collect::<Vec<_>>());
+        }
+    }
+
+    #[test]
+    fn a_panicking_fold_panics_the_caller_after_all_chunks_finished() {
+        let computed = AtomicUsize::new(0);
+        let mut folded = 0;
+        let result = catch_unwind(AssertUnwindSafe(|| {
+            fold_indexed(
+                64,
+                2,
+                |i| {
+                    computed.fetch_add(1, Ordering::Relaxed);
+                    i
+                },
+                |i| {
+                    if i == 5 {
+                        panic!("fold 5");
+                    }
+                    folded += 1;
+                },
+            )
+        }));
+        assert!(result.is_err());
+        assert_eq!(computed.load(Ordering::Relaxed), 64);
+        assert_eq!(folded, 5); // nothing is folded after the panic
     }
 
     #[test]

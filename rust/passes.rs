@@ -299,42 +299,57 @@ pub trait ChunkKernel<T: Scalar>: Sync {
 /// Runs `kernel` over all chunks (in parallel for long records) and returns the chunk results
 /// in chunk order.
 pub fn map_chunks<T: Scalar, K: ChunkKernel<T>>(x: &Samples<'_, T>, kernel: &K) -> Vec<K::Out> {
+    let mut out = Vec::with_capacity(x.len.div_ceil(CHUNK));
+    fold_chunks(x, kernel, |o| out.push(o));
+    out
+}
+
+/// Runs `kernel` over all chunks (in parallel for long records) and hands the chunk results to
+/// `fold` in chunk order, on the calling thread, as they come in (so that only the few results
+/// that finished ahead of an earlier one are held at a time).
+pub fn fold_chunks<T: Scalar, K: ChunkKernel<T>, G: FnMut(K::Out)>(
+    x: &Samples<'_, T>,
+    kernel: &K,
+    fold: G,
+) {
     macro_rules! fixed {
         ($($n:literal)*) => {
             match x.n {
-                $($n => with_buf::<T, K, [T; $n]>(x, kernel),)*
-                _ => with_buf::<T, K, Vec<T>>(x, kernel),
+                $($n => with_buf::<T, K, [T; $n], G>(x, kernel, fold),)*
+                _ => with_buf::<T, K, Vec<T>, G>(x, kernel, fold),
             }
         };
     }
     fixed!(1 2 3 4 5 6 7 8)
 }
 
-fn with_buf<T: Scalar, K: ChunkKernel<T>, B: Buf<T>>(
+fn with_buf<T: Scalar, K: ChunkKernel<T>, B: Buf<T>, G: FnMut(K::Out)>(
     x: &Samples<'_, T>,
     kernel: &K,
-) -> Vec<K::Out> {
+    fold: G,
+) {
     if x.col_stride == 1 {
         let data = UnitColStride {
             ptr: x.ptr,
             row_stride: x.row_stride,
         };
-        run_chunks::<T, K, B, _>(x, kernel, data)
+        run_chunks::<T, K, B, _, G>(x, kernel, data, fold)
     } else {
         let data = Strided {
             ptr: x.ptr,
             row_stride: x.row_stride,
             col_stride: x.col_stride,
         };
-        run_chunks::<T, K, B, _>(x, kernel, data)
+        run_chunks::<T, K, B, _, G>(x, kernel, data, fold)
     }
 }
 
-fn run_chunks<T: Scalar, K: ChunkKernel<T>, B: Buf<T>, L: Loader<T>>(
+fn run_chunks<T: Scalar, K: ChunkKernel<T>, B: Buf<T>, L: Loader<T>, G: FnMut(K::Out)>(
     x: &Samples<'_, T>,
     kernel: &K,
     data: L,
-) -> Vec<K::Out> {
+    fold: G,
+) {
     let n = x.n;
     let len = x.len;
     let n_chunks = len.div_ceil(CHUNK);
@@ -357,7 +372,7 @@ fn run_chunks<T: Scalar, K: ChunkKernel<T>, B: Buf<T>, L: Loader<T>>(
     } else {
         0
     };
-    parallel::map_indexed(n_chunks, helpers, one)
+    parallel::fold_indexed(n_chunks, helpers, one, fold)
 }
 
 /// Vector instruction set of the chunk kernels' instantiation.
