@@ -774,7 +774,7 @@ impl ChunkKernel<f64> for TensorKernel<'_> {
         let index = self.index;
         let mut lanes = LaneSums::zeros(index);
         let width = isa();
-        if (2..=4).contains(&n) {
+        if (2..=MAX_FIXED).contains(&n) {
             // Whole chunk at once, from the data in place or from a copy of the chunk.
             let len = t1 - t0;
             let mut copy = Vec::new();
@@ -858,7 +858,7 @@ mod tests {
         if isas.len() < 2 {
             return; // nothing to compare on this machine
         }
-        for n in 2..=4 {
+        for n in 2..=MAX_FIXED {
             for len in [5, 8, 1000, 4096, 4093] {
                 let x: Vec<f64> = (0..n * len)
                     .map(|k| ((k * 7919) % 1013) as f64 / 101.0 - 4.0 + (k % n) as f64)
