@@ -22,6 +22,8 @@ from hypothesis import strategies as st
 from strategies import LAYOUTS, make_mixture, mixtures, robustica_options, with_layout
 from test_core_vs_reference import (
     fixed_by_deflation,
+    noise_driven_prefix,
+    report,
     rounding_level_gradients,
     run_quietly,
     source_errors,
@@ -51,7 +53,7 @@ def compare_modes(x: np.ndarray, options: dict, tolerance: float, iteration_slac
         counted &= ~rounding_level_gradients(x, options)[:compared]
     for mode, result in runs.items():
         errors = source_errors(result, expected)[:compared]
-        note(f"{mode}: errors {errors}, n_iter {result.n_iter} vs {expected.n_iter}")
+        report(f"{mode}: errors {errors}, n_iter {result.n_iter} vs {expected.n_iter}")
         assert np.all(errors < tolerance), mode
         slack = np.abs(result.n_iter - expected.n_iter)[:compared][counted]
         assert np.all(slack <= iteration_slack), mode
@@ -70,6 +72,29 @@ def test_fixed_trajectories_agree_in_every_mode(mixture, data, max_iter, early_s
     options.update(tol=-1.0, max_iter=max_iter, stop_on_small_gradient=early_stop)
     note(repr(mixture))
     compare_modes(mixture.x, options, FIXED_TOLERANCE, iteration_slack=0)
+
+
+def test_an_update_cancelled_by_the_projector_is_not_compared():
+    """A five-sample record hypothesis found: the second source starts on a stationary point,
+    the line search along the rounding-noise gradient heads back to the first source, and
+    P (w + μ g) cancels to ~1e-14. Every implementation then normalises a different random
+    vector, so that source is excluded; the first must still agree."""
+    x = np.array([
+        [1.055003681825197, -0.1695032596696474, 2.5718593803663032, 1.4481217566311595,
+         -4.905481559153012],
+        [3.7167817891163173, -0.6016926056995392, 1.2609976355848798, -4.757553773954127,
+         0.3814669549524692],
+        [0.5951401187838226, -5.458684336807727, 0.4100339527636712, 0.610120424212807,
+         3.8433898410474265],
+    ])  # fmt: skip
+    options = {"n_sources": 2, "prewhiten": True, "deflation": "orthogonalization",
+               "dimred": False, "kurtsign": None, "tol": -1.0, "max_iter": 4,
+               "stop_on_small_gradient": False}  # fmt: skip
+    assert noise_driven_prefix(x, options) == 1
+    datapass = run_quietly(ica.robustica, x, mode="datapass", **options)
+    expected = run_quietly(reference.robustica, x, **options)
+    assert source_errors(datapass, expected)[1] > 1e-3  # the excluded source really is noise
+    assert compare_modes(x, options, FIXED_TOLERANCE, iteration_slack=0) == 1
 
 
 @settings(max_examples=40, deadline=None)

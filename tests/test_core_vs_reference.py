@@ -15,7 +15,9 @@ contrast). A near-tie between two step candidates flips with the last bit, too.
 Such sources are identified with the reference alone, by re-running it on data perturbed well
 above rounding level (relative 1e-13): a source whose reference result moves by more than 1e-10
 is ill-conditioned, and it and every source deflated after it are excluded from the comparison
-(``event`` reports how often). The sources that remain must agree to 1e-9 relative. With
+(``event`` reports how often). One case is also identified directly, because a few perturbations
+can land the same way by chance: an update that the deflation projector cancelled to rounding
+level (``noise_driven_prefix``). The sources that remain must agree to 1e-9 relative. With
 ``stop_on_small_gradient=True`` there are no noise steps and well-posed problems compare in full.
 """
 
@@ -36,6 +38,7 @@ from effprof._validation import check_options
 PERTURBATION = 1e-13
 ILL_CONDITIONED = 1e-10
 FIXED_TOLERANCE = 1e-9
+CANCELLED = 1e-8  # an update that shrank this much under the projection is rounding noise
 
 
 def row_errors(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -78,7 +81,8 @@ def well_conditioned_prefix(x: np.ndarray, expected: ica.RobustICAResult, option
         stable &= source_errors(moved, expected) < ILL_CONDITIONED
         same_count = (moved.n_iter == expected.n_iter) & (moved.converged == expected.converged)
         stable &= same_count | fixed_by_deflation(expected, options)
-    return int(np.argmin(stable)) if not stable.all() else stable.size
+    prefix = int(np.argmin(stable)) if not stable.all() else stable.size
+    return min(prefix, noise_driven_prefix(values, options))
 
 
 def fixed_by_deflation(result: ica.RobustICAResult, options: dict) -> np.ndarray:
@@ -95,6 +99,20 @@ def fixed_by_deflation(result: ica.RobustICAResult, options: dict) -> np.ndarray
     return remaining == 1
 
 
+def reference_trace(x: np.ndarray, options: dict) -> list[list[tuple[float, float]]]:
+    """(gradient norm, share of the update that survives the projection) of every reference
+    iteration, per source."""
+    values = x.astype(np.complex128 if np.iscomplexobj(x) else np.float64)
+    defaults = {"n_sources": None, "kurtsign": None, "tol": 1e-3, "max_iter": 1000,
+                "prewhiten": True, "deflation": "orthogonalization", "dimred": False,
+                "w_init": None, "stop_on_small_gradient": False}  # fmt: skip
+    checked = check_options(values, **{**defaults, **options})
+    trace: list[tuple[int, float, float, float]] = []
+    run_quietly(lambda v, **o: reference._robustica(v, checked, trace), values)
+    k = checked["n_sources"]
+    return [[(g, kept) for source, g, _, kept in trace if source == j] for j in range(k)]
+
+
 def rounding_level_gradients(x: np.ndarray, options: dict) -> np.ndarray:
     """Sources whose projected gradient reached rounding level (1e-10 of its largest value).
 
@@ -102,16 +120,27 @@ def rounding_level_gradients(x: np.ndarray, options: dict) -> np.ndarray:
     exactly negligible (a zero step stops the loop and counts as converged) is a coin flip, so
     the iteration counts and flags of these sources are not comparable in fixed-trajectory runs.
     """
-    values = x.astype(np.complex128 if np.iscomplexobj(x) else np.float64)
-    defaults = {"n_sources": None, "kurtsign": None, "tol": 1e-3, "max_iter": 1000,
-                "prewhiten": True, "deflation": "orthogonalization", "dimred": False,
-                "w_init": None, "stop_on_small_gradient": False}  # fmt: skip
-    checked = check_options(values, **{**defaults, **options})
-    trace: list[tuple[int, float, float]] = []
-    run_quietly(lambda v, **o: reference._robustica(v, checked, trace), values)
-    k = checked["n_sources"]
-    norms = [[g for source, g, _ in trace if source == j] for j in range(k)]
+    norms = [[g for g, _ in source] for source in reference_trace(x, options)]
     return np.array([min(g) <= 1e-10 * max(g) or max(g) < 1e-12 for g in norms])
+
+
+def noise_driven_prefix(x: np.ndarray, options: dict) -> int:
+    """Number of leading sources before the first one whose update the projection cancelled.
+
+    At a stationary point the kurtosis gradient is parallel to an already extracted vector (it
+    is orthogonal to ``w``, the contrast being scale-invariant), so ``P g`` is the rounding error
+    of ``P`` itself: a random direction, not in the range of ``P``. The line search along it can
+    then pick the step that heads back to the extracted source, and ``P (w + μ g)`` cancels to
+    rounding level (e.g. ‖·‖ ≈ 1e-14 in a five-sample record): normalised, that is a random
+    vector, different in every implementation. That source and every one deflated after it are
+    not comparable, even one that the deflation otherwise fixes up to sign. (The perturbation
+    test usually finds these too, but is fooled when a few perturbations land the same way.)
+    """
+    trace = reference_trace(x, options)
+    for j, source in enumerate(trace):
+        if any(kept < CANCELLED for _, kept in source):
+            return j
+    return len(trace)
 
 
 def compare(x: np.ndarray, options: dict, tolerance: float, iteration_slack: int) -> int:

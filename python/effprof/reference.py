@@ -226,10 +226,13 @@ def robustica(
 
 
 def _robustica(
-    x: np.ndarray, options: dict[str, Any], trace: list[tuple[int, float, float]] | None = None
+    x: np.ndarray,
+    options: dict[str, Any],
+    trace: list[tuple[int, float, float, float]] | None = None,
 ) -> RobustICAResult:
-    """RobustICA on validated data and options; appends ``(source, norm_g, step)`` of every
-    iteration to ``trace`` when given (a diagnostic for the tests)."""
+    """RobustICA on validated data and options; appends ``(source, norm_g, step, kept)`` of
+    every iteration to ``trace`` when given (a diagnostic for the tests; ``kept`` is
+    ``‖P (w + step g)‖ / (‖w‖ + |step|)``, how much of the update survives the projection)."""
     n_out = options["n_sources"]
     signs = options["kurtsign"]
     tol = options["tol"]
@@ -278,17 +281,17 @@ def _robustica(
             if stop_early and norm_g < tol_s:
                 converged[k] = True
                 if trace is not None:
-                    trace.append((k, norm_g, 0.0))
+                    trace.append((k, norm_g, 0.0, 1.0))
                 break
             if norm_g < EPS:
                 step = 0.0
             else:
                 gradient = gradient / norm_g
                 step = _optimal_step(w, gradient, z, signs[k])
-            if trace is not None:
-                trace.append((k, norm_g, step))
             w_new = projector @ (w + step * gradient)
             norm_new = np.linalg.norm(w_new)
+            if trace is not None:
+                trace.append((k, norm_g, step, norm_new / (np.linalg.norm(w) + abs(step))))
             if not norm_new > 0:
                 raise ValueError(
                     f"the extracting vector of source {k} vanished: column {k} of w_init lies in "
