@@ -15,8 +15,7 @@ outside the medians: the resident set high-water mark above the level before the
 allocations made by native code. That call runs on fresh pages; its time is reported as "first
 call" (what a one-off call costs). The timed calls follow one more untimed call each and run
 without that reset, as in a program that calls the method repeatedly. Separation quality is the
-Amari index of the global matrix
-(estimated unmixing times true mixing).
+Amari index of the global matrix (estimated unmixing times true mixing).
 """
 
 from __future__ import annotations

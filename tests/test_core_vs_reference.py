@@ -127,14 +127,15 @@ def rounding_level_gradients(x: np.ndarray, options: dict) -> np.ndarray:
 def noise_driven_prefix(x: np.ndarray, options: dict) -> int:
     """Number of leading sources before the first one whose update the projection cancelled.
 
-    At a stationary point the kurtosis gradient is parallel to an already extracted vector (it
-    is orthogonal to ``w``, the contrast being scale-invariant), so ``P g`` is the rounding error
-    of ``P`` itself: a random direction, not in the range of ``P``. The line search along it can
-    then pick the step that heads back to the extracted source, and ``P (w + μ g)`` cancels to
-    rounding level (e.g. ‖·‖ ≈ 1e-14 in a five-sample record): normalised, that is a random
-    vector, different in every implementation. That source and every one deflated after it are
-    not comparable, even one that the deflation otherwise fixes up to sign. (The perturbation
-    test usually finds these too, but is fooled when a few perturbations land the same way.)
+    At a stationary point the kurtosis gradient lies in the span of the vectors already
+    extracted (it is orthogonal to ``w``, the contrast being scale-invariant), so ``P g`` is the
+    rounding error of ``P`` itself: a random direction, not in the range of ``P``. The line
+    search along it can then pick the step that heads back to the extracted source, and
+    ``P (w + μ g)`` cancels to rounding level (e.g. ‖·‖ ≈ 1e-14 in a five-sample record):
+    normalised, that is a random vector, different in every implementation. That source and
+    every one deflated after it are not comparable, even one that the deflation otherwise fixes
+    up to sign. (The perturbation test usually finds these too, but is fooled when a few
+    perturbations land the same way.)
     """
     trace = reference_trace(x, options)
     for j, source in enumerate(trace):
