@@ -11,6 +11,7 @@ import pytest
 from test_pipeline import make_run
 
 from effprof import pipeline, report
+from effprof._atomic import MARKER
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +37,12 @@ def test_to_jsonable():
 def test_write_outputs_files(tmp_path, estimate):
     out = tmp_path / "OUT"
     written = report.write_outputs(estimate, out, figures=False)
-    assert sorted(p.name for p in out.iterdir()) == ["profiles.csv", "profiles.npz", "report.json"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        MARKER,
+        "profiles.csv",
+        "profiles.npz",
+        "report.json",
+    ]
     lines = (out / "profiles.csv").read_text().splitlines()
     assert lines[0] == "distance_m,left_m,right_m"
     data = np.loadtxt(out / "profiles.csv", delimiter=",", skiprows=1)
@@ -57,8 +63,9 @@ def test_write_outputs_files(tmp_path, estimate):
 
 def test_existing_output_untouched_on_failure(tmp_path, estimate, monkeypatch):
     out = tmp_path / "OUT"
-    out.mkdir()
-    (out / "old.txt").write_text("previous result")
+    report.write_outputs(estimate, out, figures=False)
+    (out / "report.json").write_text("previous result")
+    before = sorted(p.name for p in out.iterdir())
 
     def boom(*args, **kwargs):
         raise RuntimeError("disk full (simulated)")
@@ -66,17 +73,17 @@ def test_existing_output_untouched_on_failure(tmp_path, estimate, monkeypatch):
     monkeypatch.setattr(report, "_write_profiles_npz", boom)
     with pytest.raises(RuntimeError, match="simulated"):
         report.write_outputs(estimate, out, figures=False)
-    assert [p.name for p in out.iterdir()] == ["old.txt"]
-    assert (out / "old.txt").read_text() == "previous result"
+    assert sorted(p.name for p in out.iterdir()) == before
+    assert (out / "report.json").read_text() == "previous result"
     assert [p.name for p in tmp_path.iterdir()] == ["OUT"]
 
 
 def test_existing_output_replaced_when_complete(tmp_path, estimate):
     out = tmp_path / "OUT"
-    out.mkdir()
-    (out / "old.txt").write_text("previous result")
     report.write_outputs(estimate, out, figures=False)
-    assert not (out / "old.txt").exists()
+    (out / "profiles.csv").write_text("previous result")
+    report.write_outputs(estimate, out, figures=False)
+    assert (out / "profiles.csv").read_text().startswith("distance_m")
     assert (out / "report.json").exists()
     assert [p.name for p in tmp_path.iterdir()] == ["OUT"]
 
@@ -121,7 +128,7 @@ def test_figures_listed_relative(tmp_path, estimate, monkeypatch):
 def test_output_path_is_a_file(tmp_path, estimate):
     f = tmp_path / "file"
     f.write_text("x")
-    with pytest.raises(ValueError, match="not a directory"):
+    with pytest.raises(ValueError, match="not a folder"):
         report.write_outputs(estimate, f, figures=False)
 
 

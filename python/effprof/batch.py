@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from effprof._atomic import atomic_file
+from effprof._atomic import atomic_file, check_output_file
 from effprof.io import Run, RunError, read_run
 
 __all__ = [
@@ -261,13 +261,24 @@ def format_table1(rows: Sequence[dict]) -> str:
 
 
 def write_rows_csv(
-    rows: Sequence[dict], path: str | os.PathLike, columns: Sequence[str] | None = None
+    rows: Sequence[dict],
+    path: str | os.PathLike,
+    columns: Sequence[str] | None = None,
+    *,
+    inputs: Iterable[str | os.PathLike] = (),
 ) -> Path:
-    """Write rows (dicts) to a CSV file atomically (temporary file, then rename)."""
+    """Write rows (dicts) to a CSV file atomically (temporary file, then rename).
+
+    An existing file is replaced only when it starts with the same header line (an earlier
+    table of this kind), never when it is one of ``inputs``: otherwise
+    :class:`effprof._atomic.OutputRefused` (a ValueError).
+    """
     path = Path(path)
     columns = list(columns or (rows[0].keys() if rows else TABLE1_COLUMNS))
+    header = (",".join(columns) + "\r\n").encode()
+    check_output_file(path, inputs=inputs, signature=header)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_file(path) as out:
+    with atomic_file(path, inputs=inputs, signature=header) as out:
         writer = csv.DictWriter(out, fieldnames=columns, extrasaction="ignore")
         writer.writeheader()
         for row in rows:

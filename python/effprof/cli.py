@@ -448,6 +448,15 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def _input_files(args: argparse.Namespace, run: Any = None, paths: Sequence[str] = ()) -> list:
+    """Every file a command reads (outputs may never be, contain or replace one of them)."""
+    found = [*paths, getattr(args, "run", None), getattr(args, "run__file", None)]
+    found += list(getattr(args, "runs", None) or ())
+    if run is not None:
+        found += [run.meta.get("file"), run.meta.get("toml")]
+    return [p for p in found if p]
+
+
 def _read(args: argparse.Namespace, path: str) -> Any:
     from effprof.io import read_run
 
@@ -617,10 +626,16 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
 
     config = _make_config(args)
     run = _read(args, args.run)
+    inputs = _input_files(args, run)
+    report_mod.check_output(args.out, inputs)  # refuse before the work, not after
     estimate = _estimate(args, run, config)
     try:
         report = report_mod.write_outputs(
-            estimate, args.out, figures=not args.no_figures, formats=tuple(args.formats)
+            estimate,
+            args.out,
+            figures=not args.no_figures,
+            formats=tuple(args.formats),
+            inputs=inputs,
         )
     except OSError as exc:
         raise _OutputError(f"cannot write the output directory {args.out}: {exc}") from exc
@@ -735,9 +750,17 @@ def _original_to_effective(estimate: Any) -> list[str]:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    from effprof._atomic import check_output_file
     from effprof.batch import TABLE1_COLUMNS, format_table1, run_batch, table1_rows, write_rows_csv
 
     config = _make_config(args)
+    inputs = _input_files(args)
+    if args.csv:  # refused before the work, not after
+        header = (",".join(TABLE1_COLUMNS) + "\r\n").encode()
+        check_output_file(args.csv, inputs=inputs, signature=header)
+    if args.figure:
+        for fmt in ("png", "svg"):
+            check_output_file(f"{args.figure}.{fmt}", inputs=inputs, signature=b"effprof")
     results = run_batch(
         args.runs,
         config,
@@ -749,7 +772,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     rows = table1_rows(results)
     failed = [r for r in results if not r.ok]
     if args.csv and rows:
-        write_rows_csv(rows, args.csv, TABLE1_COLUMNS)
+        write_rows_csv(rows, args.csv, TABLE1_COLUMNS, inputs=inputs)
     figure_paths = []
     if args.figure and rows:
         from effprof.plots import validation_figure
@@ -758,6 +781,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             [r for r in rows if r["against"] == "reference"] or rows,
             args.figure,
             formats=("png", "svg"),
+            inputs=inputs,
         )
     if args.json:
         _emit_json(
@@ -796,10 +820,12 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 def _cmd_batch(args: argparse.Namespace) -> int:
     from effprof import report as report_mod
+    from effprof._atomic import prepare_output_folder
     from effprof.batch import format_table, run_batch, write_rows_csv
 
     config = _make_config(args)
-    out = Path(args.out)
+    inputs = _input_files(args)
+    out = prepare_output_folder(args.out, inputs=inputs, kind="batch")
     used_names: set[str] = set()
     summary: list[dict] = []
 
@@ -812,7 +838,12 @@ def _cmd_batch(args: argparse.Namespace) -> int:
             name, k = f"{base}-{k}", k + 1
         used_names.add(name)
         try:
-            report_mod.write_outputs(result.estimate, out / name, figures=not args.no_figures)
+            report_mod.write_outputs(
+                result.estimate,
+                out / name,
+                figures=not args.no_figures,
+                inputs=[*inputs, *report_mod.input_files(result.estimate)],
+            )
         except (OSError, ValueError) as exc:
             result.error = f"writing {out / name}: {exc}"
             return
@@ -828,7 +859,7 @@ def _cmd_batch(args: argparse.Namespace) -> int:
     )
     failed = [r for r in results if not r.ok]
     if summary:
-        write_rows_csv(summary, out / "summary.csv")
+        write_rows_csv(summary, out / "summary.csv", inputs=inputs)
     if args.json:
         _emit_json(
             {"out": str(out), "runs": summary, "errors": {str(r.path): r.error for r in failed}}

@@ -76,7 +76,7 @@ def run_demo(
         raise ValueError(f"length_m must be a positive number of metres, got {length_m!r}")
     started = time.perf_counter()
     target = Path(out_dir).resolve()
-    with atomic_directory(target) as staging:
+    with atomic_directory(target, kind="demo") as staging:
         bar = _progress(3 * len(runs) + 1, progress)
         run_dir = staging / "runs"
         descriptions = []

@@ -76,22 +76,34 @@ def _check_formats(formats: Iterable[str]) -> tuple[str, ...]:
     return out
 
 
-def _save(fig: Any, fig_dir: Path, stem: str, formats: Sequence[str], dpi: int) -> list[Path]:
-    paths = []
-    for fmt in formats:
-        path = fig_dir / f"{stem}.{fmt}"
-        fig.savefig(path, format=fmt, dpi=dpi, metadata=_metadata(fmt))
-        paths.append(path)
+#: found in every figure file effprof writes (its metadata): marks files effprof may replace
+FIGURE_SIGNATURE = b"effprof"
+
+
+def _save(
+    fig: Any, fig_dir: Path, stem: str, formats: Sequence[str], dpi: int, inputs: Any = ()
+) -> list[Path]:
+    from effprof._atomic import atomic_file, check_output_file
+
+    paths = [fig_dir / f"{stem}.{fmt}" for fmt in formats]
+    for path in paths:  # all refused before any is written
+        check_output_file(path, inputs=inputs, signature=FIGURE_SIGNATURE)
+    for fmt, path in zip(formats, paths, strict=True):
+        with atomic_file(path, binary=True, inputs=inputs, signature=FIGURE_SIGNATURE) as fh:
+            fig.savefig(fh, format=fmt, dpi=dpi, metadata=_metadata(fmt))
     return paths
 
 
-def _metadata(fmt: str) -> dict | None:
-    # reproducible files: no creation date in SVG/PDF
+def _metadata(fmt: str) -> dict:
+    # reproducible files: no creation date in SVG/PDF; the creator names effprof
+    from effprof import __version__
+
+    creator = f"effprof {__version__} (matplotlib)"
     if fmt == "svg":
-        return {"Date": None}
+        return {"Date": None, "Creator": creator}
     if fmt == "pdf":
-        return {"CreationDate": None}
-    return None
+        return {"CreationDate": None, "Creator": creator}
+    return {"Software": creator}
 
 
 def write_figures(
@@ -446,12 +458,14 @@ def validation_figure(
     formats: Iterable[str] = ("png",),
     *,
     dpi: int = 150,
+    inputs: Iterable[str | os.PathLike] = (),
 ) -> list[Path]:
     """Bar chart of RMSE (mm) and E_f (%) per run and track, from Table-1 rows.
 
     ``rows`` are dicts with keys ``run``, ``speed_kmh``, ``track``, ``rmse_mm`` and
     ``ef_percent`` (as built by :func:`effprof.batch.table1_rows`). ``path`` is the file path
-    without extension; one file per format is written.
+    without extension; one file per format is written. An existing file is replaced only when
+    effprof wrote it (its metadata names effprof) and never when it is one of ``inputs``.
     """
     formats = _check_formats(formats)
     Figure = _figure_class()
@@ -483,7 +497,7 @@ def validation_figure(
     fig.suptitle("validation against the profiler", fontsize=11)
     base = Path(path)
     base.parent.mkdir(parents=True, exist_ok=True)
-    return _save(fig, base.parent, base.name, formats, dpi)
+    return _save(fig, base.parent, base.name, formats, dpi, inputs)
 
 
 def _group_label(row: dict) -> str:

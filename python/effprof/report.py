@@ -2,7 +2,9 @@
 
 The directory is built under a temporary sibling name and renamed into place only when complete;
 an existing output directory is replaced only after the new one is finished, so a failure
-mid-write leaves the previous output untouched.
+mid-write leaves the previous output untouched. The output-folder contract of
+:mod:`effprof._atomic` applies: an existing folder is replaced only when it is empty or an earlier
+effprof output, never when it holds the run's input files.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from effprof._atomic import atomic_directory
+from effprof._atomic import atomic_directory, check_output_folder
 
 
 def to_jsonable(value: Any) -> Any:
@@ -78,14 +80,19 @@ def write_outputs(
     *,
     figures: bool = True,
     formats: tuple[str, ...] = ("png", "svg"),
+    inputs: tuple[str | os.PathLike, ...] | None = None,
 ) -> dict:
     """Write OUT/profiles.csv, OUT/profiles.npz, OUT/report.json and OUT/figures/*.
 
     Returns the report dict that was written (with the ``figures`` entry filled in: a list of
-    paths relative to OUT, or ``{"skipped": reason}``). Raises ValueError when ``out_dir`` exists
-    and is not a directory.
+    paths relative to OUT, or ``{"skipped": reason}``). Raises
+    :class:`effprof._atomic.OutputRefused` (a ValueError) when ``out_dir`` exists and is neither
+    empty nor an earlier effprof output, is a file, or holds one of ``inputs`` (default: the
+    run's data file and description, see :func:`input_files`).
     """
-    with atomic_directory(out_dir) as tmp:
+    if inputs is None:
+        inputs = input_files(estimate)
+    with atomic_directory(out_dir, inputs=inputs, kind="estimate") as tmp:
         _write_profiles_csv(tmp / "profiles.csv", estimate)
         _write_profiles_npz(tmp / "profiles.npz", estimate)
         report = dict(estimate.report)
@@ -98,6 +105,20 @@ def write_outputs(
             fh.write("\n")
     estimate.report["figures"] = report["figures"]
     return report
+
+
+def input_files(estimate: Any) -> tuple[str, ...]:
+    """The files an estimate was read from (data file, run description), as far as known."""
+    meta = getattr(getattr(estimate, "run", None), "meta", None) or {}
+    if meta.get("format") == "memory":  # arrays given in memory: no file behind "file"
+        return (meta["toml"],) if meta.get("toml") else ()
+    found = [meta.get("file"), meta.get("toml"), (estimate.report.get("run") or {}).get("file")]
+    return tuple(dict.fromkeys(str(p) for p in found if p))
+
+
+def check_output(out_dir: str | os.PathLike, inputs: Any = ()) -> None:
+    """Refuse early (before estimating) an ``out_dir`` that :func:`write_outputs` would refuse."""
+    check_output_folder(out_dir, inputs=inputs)
 
 
 def _write_figures(estimate: Any, fig_dir: Path, formats: tuple[str, ...], root: Path) -> Any:
