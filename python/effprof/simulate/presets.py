@@ -13,9 +13,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from effprof.simulate.terrain import TerrainSpec
-from effprof.simulate.tyre import RIGID_GROUND, SoilParameters
+from effprof.simulate.tractor import TractorParameters
+from effprof.simulate.tyre import RIGID_GROUND, PatchAverageSoil, SoilParameters
 
-__all__ = ["Preset", "PRESETS", "get_preset"]
+__all__ = ["Preset", "PRESETS", "get_preset", "VEHICLES", "get_vehicle"]
 
 
 @dataclass(frozen=True)
@@ -25,7 +26,7 @@ class Preset:
     name: str
     description: str
     terrain: TerrainSpec
-    soil: SoilParameters
+    soil: SoilParameters | PatchAverageSoil
 
 
 PRESETS: dict[str, Preset] = {
@@ -99,3 +100,55 @@ def get_preset(preset: str | Preset) -> Preset:
     if key not in PRESETS:
         raise ValueError(f"unknown terrain preset {preset!r}; choose one of {sorted(PRESETS)}")
     return PRESETS[key]
+
+
+#: vehicle families: the default mid-size tractor and two that differ the way real ones do
+#: (modes of the 4-DOF model: bounce / axle roll)
+VEHICLES: dict[str, TractorParameters] = {
+    # 4.8 t body, 0.5 t axle: bounce 3.1 Hz, pitch 2.5 Hz, axle roll 6.4 Hz
+    "midsize": TractorParameters(),
+    # small tractor, light front axle on stiff, narrow tyres: bounce 3.8 Hz, axle roll 10.5 Hz
+    "light_stiff": TractorParameters(
+        body_mass_kg=3200.0,
+        front_axle_mass_kg=300.0,
+        front_axle_roll_inertia_kgm2=160.0,
+        front_tyre_stiffness_n_per_m=430e3,
+        rear_tyre_stiffness_n_per_m=700e3,
+        front_tyre_damping_ns_per_m=1800.0,
+        body_pitch_inertia_kgm2=4200.0,
+        body_roll_inertia_kgm2=1200.0,
+        front_tyre_radius_m=0.5,
+        front_tyre_width_m=0.3,
+    ),
+    # large tractor on soft, wide tyres: bounce/pitch 1.7-2.0 Hz, axle roll 4.8 Hz
+    "heavy_soft": TractorParameters(
+        body_mass_kg=8500.0,
+        front_axle_mass_kg=800.0,
+        front_axle_roll_inertia_kgm2=420.0,
+        front_tyre_stiffness_n_per_m=240e3,
+        rear_tyre_stiffness_n_per_m=400e3,
+        front_tyre_damping_ns_per_m=2500.0,
+        rear_tyre_damping_ns_per_m=3500.0,
+        body_pitch_inertia_kgm2=16000.0,
+        body_roll_inertia_kgm2=4500.0,
+        wheelbase_m=2.9,
+        front_tyre_radius_m=0.7,
+        rear_tyre_radius_m=0.9,
+        front_tyre_width_m=0.48,
+        rear_tyre_width_m=0.62,
+    ),
+}
+
+
+def get_vehicle(vehicle: str | TractorParameters) -> TractorParameters:
+    """Vehicle parameters by family name (see :data:`VEHICLES`), or pass parameters through."""
+    if isinstance(vehicle, TractorParameters):
+        return vehicle
+    if not isinstance(vehicle, str):
+        raise TypeError(
+            f"vehicle must be a name or TractorParameters, got {type(vehicle).__name__}"
+        )
+    key = vehicle.strip().lower().replace("-", "_").replace(" ", "_")
+    if key not in VEHICLES:
+        raise ValueError(f"unknown vehicle {vehicle!r}; choose one of {sorted(VEHICLES)}")
+    return VEHICLES[key]

@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 from scipy import integrate, signal
 
-from effprof.simulate.presets import Preset, get_preset
+from effprof.simulate.measured import as_measured_terrain
+from effprof.simulate.presets import Preset, get_preset, get_vehicle
 from effprof.simulate.terrain import (
     TerrainProfiles,
     TerrainSpec,
@@ -20,6 +21,7 @@ from effprof.simulate.terrain import (
 )
 from effprof.simulate.tractor import TractorModel, TractorParameters
 from effprof.simulate.tyre import (
+    PatchAverageSoil,
     SoilParameters,
     TyreParameters,
     effective_profile,
@@ -78,7 +80,7 @@ class SimulatedRun:
     terrain: TerrainProfiles
     effective_front_grid: np.ndarray  # (2, N) on terrain.x_m
     effective_rear_grid: np.ndarray  # (2, N) on terrain.x_m
-    soil: SoilParameters
+    soil: SoilParameters | PatchAverageSoil
     contact_lost: bool
     solver: str
     options: dict[str, Any] = field(default_factory=dict)
@@ -212,12 +214,12 @@ def simulate_run(
     preset: str | Preset = "hard_field_road",
     *,
     speed_kmh: float = 3.58,
-    length_m: float = 200.0,
+    length_m: float | None = None,
     seed: Any = 0,
     fs_hz: float = 1000.0,
-    vehicle: TractorParameters | None = None,
-    terrain: TerrainSpec | None = None,
-    soil: SoilParameters | None = None,
+    vehicle: TractorParameters | str | None = None,
+    terrain: Any = None,
+    soil: SoilParameters | PatchAverageSoil | None = None,
     dx_m: float = 0.01,
     speed_variation: float = 0.0,
     speed_corner_hz: float = 0.05,
@@ -234,9 +236,16 @@ def simulate_run(
     """Simulate one run of the tractor over a preset terrain.
 
     ``preset`` names an entry of :data:`effprof.simulate.PRESETS` (terrain spectrum + soil);
-    ``terrain``/``soil`` override its parts. The front axle drives ``length_m`` metres from
-    x = 0 at ``speed_kmh`` (constant, or varying by ``speed_variation`` relative RMS with a
-    smooth random process whose corner is ``speed_corner_hz``; then a speed column is written).
+    ``terrain``/``soil`` override its parts. ``terrain`` may also be a *measured* profile: a
+    :class:`~effprof.simulate.measured.MeasuredTerrain`, an array (N, 2|3) of distance,
+    height[, height_right] in metres, or a CSV/NPZ file of those
+    (:func:`~effprof.simulate.measured.load_measured_terrain`; one track drives both wheels).
+    The tractor then starts a wheelbase plus a margin into the profile and ``length_m``
+    defaults to as far as the profile reaches. ``vehicle``: parameters or a family name of
+    :data:`~effprof.simulate.presets.VEHICLES`. The front axle drives ``length_m`` metres
+    (default 200 on synthetic terrain) from x = 0 at ``speed_kmh`` (constant, or varying by
+    ``speed_variation`` relative RMS with a smooth random process whose corner is
+    ``speed_corner_hz``; then a speed column is written).
     Engine noise: firing harmonics at multiples of ``engine_firing_hz`` (±1 % slow rpm
     wander), fundamental amplitude ``engine_amplitude_mps2`` at the axle midpoint, scaled per
     sensor by ``engine_sensor_gains`` (left, right, midpoint: the pivot bracket sits on the
@@ -249,19 +258,46 @@ def simulate_run(
     timings: dict[str, float] = {}
     start = time.perf_counter()
     chosen = get_preset(preset)
+    measured = as_measured_terrain(terrain)
     spec = terrain if terrain is not None else chosen.terrain
     ground = soil if soil is not None else chosen.soil
-    if not isinstance(spec, TerrainSpec):
-        raise TypeError(f"terrain must be a TerrainSpec, got {type(spec).__name__}")
-    if not isinstance(ground, SoilParameters):
-        raise TypeError(f"soil must be SoilParameters, got {type(ground).__name__}")
-    params = vehicle if vehicle is not None else TractorParameters()
-    if not isinstance(params, TractorParameters):
-        raise TypeError(f"vehicle must be TractorParameters, got {type(params).__name__}")
+    if measured is None and not isinstance(spec, TerrainSpec):
+        raise TypeError(
+            "terrain must be a TerrainSpec, a MeasuredTerrain, an array of distance/height or "
+            f"a CSV/NPZ path, got {type(spec).__name__}"
+        )
+    if not isinstance(ground, (SoilParameters, PatchAverageSoil)):
+        raise TypeError(
+            f"soil must be SoilParameters or PatchAverageSoil, got {type(ground).__name__}"
+        )
+    params = get_vehicle(vehicle) if vehicle is not None else TractorParameters()
     speed_kmh = _check_number(speed_kmh, "speed_kmh", 0.5, 40.0)
+    margin = 2.0 + max(params.front_tyre_radius_m, params.rear_tyre_radius_m)
+    dx_m = _check_number(dx_m, "dx_m", 0.0, 0.05, lo_open=True)
+    measured_grid = None
+    if measured is not None:
+        grid_x, grid_tracks = measured.on_grid(dx_m)
+        start = grid_x[0] + params.wheelbase_m + margin
+        available = float(grid_x[-1] - start - margin)
+        if available < 5.0:
+            raise ValueError(
+                f"the measured profile ({measured.length_m:.1f} m) is too short: the run starts "
+                f"{params.wheelbase_m + margin:.1f} m in (wheelbase + margin) and needs that "
+                "margin at the end too, leaving less than 5 m to drive"
+            )
+        if length_m is None:
+            length_m = available
+        elif _check_number(length_m, "length_m", 5.0, 1e5) > available:
+            raise ValueError(
+                f"length_m = {length_m:g} m exceeds what the measured profile allows "
+                f"({available:.1f} m of its {measured.length_m:.1f} m: the run starts a "
+                "wheelbase plus a margin in); pass length_m=None or a shorter length"
+            )
+        measured_grid = (grid_x - start, grid_tracks)
+    elif length_m is None:
+        length_m = 200.0
     length_m = _check_number(length_m, "length_m", 5.0, 1e5)
     fs_hz = _check_number(fs_hz, "fs_hz", 50.0, 1e5)
-    dx_m = _check_number(dx_m, "dx_m", 0.0, 0.05, lo_open=True)
     speed_variation = _check_number(speed_variation, "speed_variation", 0.0, 0.5)
     speed_corner_hz = _check_number(speed_corner_hz, "speed_corner_hz", 0.0, 1.0, lo_open=True)
     engine_firing_hz = _check_number(engine_firing_hz, "engine_firing_hz", 1.0, 0.45 * fs_hz)
@@ -281,7 +317,7 @@ def simulate_run(
     )
     if contact not in _CONTACT_MODES:
         raise ValueError(f"contact must be one of {_CONTACT_MODES}, got {contact!r}")
-    if params.track_width_m != spec.track_width_m:
+    if measured is None and params.track_width_m != spec.track_width_m:
         # the terrain's coherence is defined for the vehicle's track width
         spec = spec.with_changes(track_width_m=params.track_width_m)
     terrain_rng, speed_rng, engine_rng, noise_rng = _seed_streams(seed, 4)
@@ -297,12 +333,23 @@ def simulate_run(
     time_s = np.arange(n_samples) / fs_hz
 
     # --- terrain, with margins for the rear axle (a wheelbase behind) and the tyre windows
-    margin = 2.0 + max(params.front_tyre_radius_m, params.rear_tyre_radius_m)
-    x_start = -params.wheelbase_m - margin
-    ground_length = distance[-1] + params.wheelbase_m + 2 * margin
-    profiles = synthesize_terrain(
-        spec, ground_length, dx_m=dx_m, x_start_m=x_start, seed=terrain_rng
-    )
+    if measured_grid is not None:
+        grid_x, grid_tracks = measured_grid
+        profiles = TerrainProfiles(
+            x_m=grid_x,
+            left_m=grid_tracks[0],
+            right_m=grid_tracks[1],
+            dx_m=dx_m,
+            spec=measured,  # type: ignore[arg-type]
+            seed=None,
+            meta={"n_points": int(grid_x.size), "measured": True},
+        )
+    else:
+        x_start = -params.wheelbase_m - margin
+        ground_length = distance[-1] + params.wheelbase_m + 2 * margin
+        profiles = synthesize_terrain(
+            spec, ground_length, dx_m=dx_m, x_start_m=x_start, seed=terrain_rng
+        )
     timings["terrain"] = time.perf_counter() - start
 
     # --- tyre/soil interaction: effective profiles under front and rear tyres
@@ -385,10 +432,13 @@ def simulate_run(
         "profiler_noise_m": profiler_noise_m,
         "contact": contact,
     }
-    label = name if name is not None else f"{chosen.name}-{speed_kmh:.2f}kmh-seed{seed}"
+    if measured is not None:
+        label = name if name is not None else f"{measured.name}-{speed_kmh:.2f}kmh"
+    else:
+        label = name if name is not None else f"{chosen.name}-{speed_kmh:.2f}kmh-seed{seed}"
     return SimulatedRun(
         name=str(label),
-        preset=chosen.name,
+        preset="measured" if measured is not None else chosen.name,
         seed=seed,
         fs_hz=fs_hz,
         time_s=time_s,

@@ -23,6 +23,8 @@ from scipy import fft as sp_fft
 from scipy import integrate, optimize, signal, special
 
 __all__ = [
+    "Stretch",
+    "apply_stretches",
     "ISO8608_CLASS_MEANS_M3",
     "ISO8608_N0_CPM",
     "TerrainSpec",
@@ -39,6 +41,94 @@ ISO8608_N0_CPM = 0.1
 ISO8608_CLASS_MEANS_M3 = {c: 16e-6 * 4.0**i for i, c in enumerate("ABCDEFGH")}
 
 _COHERENCE_MODELS = ("isotropic", "exponential", "none", "full")
+_STRETCH_KINDS = ("potholes", "tramline", "rough")
+
+
+@dataclass(frozen=True)
+class Stretch:
+    """A non-stationary, non-Gaussian stretch laid onto the synthesised tracks.
+
+    ``kind``:
+
+    * ``"potholes"``: cos²-shaped holes of length ``length_m`` and depth up to ``depth_m``
+      (uniform 0.5-1 × depth), about one every ``spacing_m`` metres (Poisson), each in one
+      track or, one time in four, across both; a heavy-tailed, one-sided height distribution.
+    * ``"tramline"``: both tracks lowered by ``depth_m`` (a rut left by earlier passes) with
+      cosine ramps of ``length_m`` at both ends, and their random roughness scaled by ``gain``
+      inside (compacted ruts are smoother: gain < 1).
+    * ``"rough"``: the random roughness scaled by ``gain`` inside (cosine ramps of
+      ``length_m``): a patch of rougher (gain > 1) or smoother ground.
+
+    ``start_m`` and ``end_m`` are positions along the track (the front axle starts at 0).
+    """
+
+    kind: str
+    start_m: float
+    end_m: float
+    depth_m: float = 0.03
+    length_m: float = 0.5
+    spacing_m: float = 8.0
+    gain: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in _STRETCH_KINDS:
+            raise ValueError(f"unknown stretch kind {self.kind!r}; use one of {_STRETCH_KINDS}")
+        for name in ("start_m", "end_m", "depth_m", "length_m", "spacing_m", "gain"):
+            if not math.isfinite(float(getattr(self, name))):
+                raise ValueError(f"stretch {name} must be finite, got {getattr(self, name)}")
+        if not self.end_m > self.start_m:
+            raise ValueError(f"stretch end_m must exceed start_m, got {self.start_m}..{self.end_m}")
+        if not (0.0 <= self.depth_m <= 0.5):
+            raise ValueError(f"stretch depth_m must lie in [0, 0.5] m, got {self.depth_m}")
+        if not (self.length_m > 0 and self.spacing_m > 0 and self.gain >= 0):
+            raise ValueError("stretch length_m and spacing_m must be positive, gain >= 0")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-type description."""
+        return {
+            "kind": self.kind,
+            "start_m": self.start_m,
+            "end_m": self.end_m,
+            "depth_m": self.depth_m,
+            "length_m": self.length_m,
+            "spacing_m": self.spacing_m,
+            "gain": self.gain,
+        }
+
+
+def _ramp_window(x: np.ndarray, start: float, end: float, ramp: float) -> np.ndarray:
+    """1 inside [start, end], 0 outside, raised-cosine ramps of ``ramp`` metres inside the ends."""
+    ramp = min(ramp, 0.5 * (end - start))
+    up = np.clip((x - start) / ramp, 0.0, 1.0)
+    down = np.clip((end - x) / ramp, 0.0, 1.0)
+    return np.sin(0.5 * np.pi * np.minimum(up, down)) ** 2
+
+
+def apply_stretches(
+    x_m: np.ndarray, tracks: np.ndarray, stretches: tuple[Stretch, ...], rng: np.random.Generator
+) -> np.ndarray:
+    """Tracks (2, N) on the grid ``x_m`` with every stretch laid on (a new array)."""
+    out = np.array(tracks, dtype=float, copy=True)
+    for st in stretches:
+        window = _ramp_window(x_m, st.start_m, st.end_m, st.length_m)
+        if st.kind in ("tramline", "rough"):
+            out *= 1.0 + (st.gain - 1.0) * window
+        if st.kind == "tramline":
+            out -= st.depth_m * window
+        elif st.kind == "potholes":
+            span = st.end_m - st.start_m
+            count = int(rng.poisson(span / st.spacing_m))
+            centres = rng.uniform(st.start_m, st.end_m, count)
+            depths = st.depth_m * rng.uniform(0.5, 1.0, count)
+            sides = rng.choice(3, size=count, p=[0.375, 0.375, 0.25])  # left, right, both
+            half = 0.5 * st.length_m
+            for c, d, side in zip(centres, depths, sides, strict=True):
+                sel = np.abs(x_m - c) < half
+                shape = d * np.cos(np.pi * (x_m[sel] - c) / st.length_m) ** 2
+                rows = (0, 1) if side == 2 else (int(side),)
+                for row in rows:
+                    out[row, sel] -= shape
+    return out
 
 
 def _pair(value: float | tuple[float, float] | list[float], what: str) -> tuple[float, float]:
@@ -77,8 +167,13 @@ class TerrainSpec:
     coherence_cutoff_cpm: float = 0.1
     track_width_m: float = 1.8
     name: str = "custom"
+    stretches: tuple[Stretch, ...] = ()
 
     def __post_init__(self) -> None:
+        if not isinstance(self.stretches, tuple) or not all(
+            isinstance(st, Stretch) for st in self.stretches
+        ):
+            raise TypeError("stretches must be a tuple of Stretch")
         c_left, c_right = _pair(self.C_m3, "C_m3")
         w_left, w_right = _pair(self.W, "W")
         for label, value in (("C_m3", c_left), ("C_m3", c_right)):
@@ -178,6 +273,7 @@ class TerrainSpec:
             "coherence": self.coherence,
             "coherence_cutoff_cpm": self.coherence_cutoff_cpm,
             "track_width_m": self.track_width_m,
+            "stretches": {f"stretch{i}": st.to_dict() for i, st in enumerate(self.stretches)},
         }
 
     def with_changes(self, **changes: Any) -> TerrainSpec:
@@ -251,7 +347,7 @@ class TerrainProfiles:
     left_m: np.ndarray
     right_m: np.ndarray
     dx_m: float
-    spec: TerrainSpec
+    spec: Any  # TerrainSpec, or the MeasuredTerrain the tracks were resampled from
     seed: Any
     meta: dict[str, Any] = field(default_factory=dict)
 
@@ -303,7 +399,8 @@ def synthesize_terrain(
     """Synthesise left and right track profiles over ``length_m`` metres from ``x_start_m``.
 
     The profiles are periodic with the record length (the synthesis is an inverse FFT), which
-    also makes any later circular filtering (tyre enveloping) free of edge effects. The same
+    also makes any later circular filtering (tyre enveloping) free of edge effects. The
+    spec's :class:`Stretch` es (potholes, tramlines, rough patches) are laid on afterwards. The same
     spec, length, step and seed always give the same profiles.
     """
     if not isinstance(spec, TerrainSpec):
@@ -366,6 +463,8 @@ def synthesize_terrain(
         tracks = adjusted
 
     x = float(x_start_m) + dx_m * np.arange(n_points)
+    if spec.stretches:
+        tracks = list(apply_stretches(x, np.vstack(tracks), spec.stretches, rng))
     return TerrainProfiles(
         x_m=x,
         left_m=tracks[0],

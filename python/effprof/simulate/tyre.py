@@ -21,6 +21,12 @@ contact patch and bridges short troughs. On soft soil the patch grows and crests
 effective profile loses short-wave content (lower C, higher W) and its crests are flattened.
 Plastic history (a crest crushed by the front of the patch stays crushed) and rutting by the
 front tyres ahead of the rear ones are not modelled.
+
+A second, simpler family (:class:`PatchAverageSoil`) stands beside it so that results can be
+checked on a soil/tyre model the estimation was not tuned on: the tyre averages the original
+profile uniformly over its contact patch (a box filter, not the radial-spring envelope), and the
+soil then flattens crests by a fixed fraction of their height above the local mean level
+(troughs are left as they are). With no flattening it is exactly the patch average.
 """
 
 from __future__ import annotations
@@ -36,6 +42,8 @@ from numpy.typing import ArrayLike
 __all__ = [
     "TyreParameters",
     "SoilParameters",
+    "PatchAverageSoil",
+    "patch_average",
     "RIGID_GROUND",
     "effective_profile",
     "rigid_disc_envelope",
@@ -134,6 +142,89 @@ class SoilParameters:
 
 
 RIGID_GROUND = SoilParameters()
+
+
+@dataclass(frozen=True)
+class PatchAverageSoil:
+    """Contact-patch average plus crest flattening (the second soil/tyre model family).
+
+    The effective profile is the original profile averaged uniformly over ``patch_length_m``
+    (None: the tyre's flat-ground patch ``2 sqrt(2 R δ)``, δ its static deflection), after which
+    every crest loses ``crest_flattening`` of its height above the running mean over
+    ``crest_reference_m`` (0 = no flattening: the effective profile is the patch average).
+    """
+
+    patch_length_m: float | None = None
+    crest_flattening: float = 0.3
+    crest_reference_m: float = 1.5
+    name: str = "patch average"
+
+    def __post_init__(self) -> None:
+        if self.patch_length_m is not None:
+            _positive(self.patch_length_m, "soil patch_length_m")
+        if not (0.0 <= float(self.crest_flattening) < 1.0):
+            raise ValueError(
+                f"soil crest_flattening must lie in [0, 1), got {self.crest_flattening}"
+            )
+        _positive(self.crest_reference_m, "soil crest_reference_m")
+
+    @property
+    def is_rigid(self) -> bool:
+        """The patch model always smooths: never rigid ground in the elasto-plastic sense."""
+        return False
+
+    def patch_length_for(self, tyre: TyreParameters) -> float:
+        """Length (m) of the averaging patch under ``tyre``."""
+        if self.patch_length_m is not None:
+            return float(self.patch_length_m)
+        return 2.0 * math.sqrt(2.0 * tyre.radius_m * tyre.static_deflection_m)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-type description (``model`` names the family)."""
+        return {
+            "model": "patch_average",
+            "name": self.name,
+            "patch_length_m": (
+                "tyre contact patch" if self.patch_length_m is None else self.patch_length_m
+            ),
+            "crest_flattening": self.crest_flattening,
+            "crest_reference_m": self.crest_reference_m,
+        }
+
+
+def patch_average(profile: ArrayLike, dx_m: float, length_m: float) -> np.ndarray:
+    """Uniform (box) average of a periodic profile over ``length_m`` centred on each point.
+
+    The window holds the odd number of grid points nearest to ``length_m / dx_m``.
+    """
+    z, dx_m = _check_profile(profile, dx_m)
+    length_m = _positive(length_m, "length_m")
+    z2 = np.atleast_2d(z)
+    half = max(0, int(round(0.5 * length_m / dx_m - 0.5)))
+    half = min(half, z2.shape[1] // 2 - 1)
+    if half == 0:
+        return z.copy()
+    padded = np.concatenate([z2[:, -half:], z2, z2[:, :half]], axis=1)
+    csum = np.concatenate([np.zeros((z2.shape[0], 1)), np.cumsum(padded, axis=1)], axis=1)
+    width = 2 * half + 1
+    out = (csum[:, width:] - csum[:, :-width]) / width
+    return out.reshape(z.shape)
+
+
+def _patch_effective(
+    z: np.ndarray, dx_m: float, tyre: TyreParameters, soil: PatchAverageSoil
+) -> tuple[np.ndarray, dict[str, float]]:
+    patch = soil.patch_length_for(tyre)
+    enveloped = patch_average(z, dx_m, patch)
+    out = enveloped
+    if soil.crest_flattening > 0:
+        reference = patch_average(enveloped, dx_m, soil.crest_reference_m)
+        out = enveloped - soil.crest_flattening * np.maximum(enveloped - reference, 0.0)
+    return out, {
+        "flat_sinkage_m": tyre.static_deflection_m,
+        "soil_sinkage_m": 0.0,
+        "flat_patch_length_m": patch,
+    }
 
 
 def _check_profile(z: ArrayLike, dx_m: float) -> tuple[np.ndarray, float]:
@@ -275,12 +366,14 @@ def effective_profile(
     profile: ArrayLike,
     dx_m: float,
     tyre: TyreParameters,
-    soil: SoilParameters = RIGID_GROUND,
+    soil: SoilParameters | PatchAverageSoil = RIGID_GROUND,
     *,
     return_info: bool = False,
 ) -> np.ndarray | tuple[np.ndarray, dict[str, float]]:
     """Effective profile seen by ``tyre`` rolling over ``profile`` (periodic, grid step ``dx_m``).
 
+    ``soil`` is an elasto-plastic :class:`SoilParameters` (radial-spring tyre) or a
+    :class:`PatchAverageSoil` (patch average plus crest flattening).
     ``profile`` is (N,) or (tracks, N) in metres. Returns the same shape: the height of the
     tyre's contact circle relative to its height on flat ground of the same soil. With
     ``return_info`` also a dict with the flat-ground sinkage (tyre deflection + soil sinkage,
@@ -289,8 +382,13 @@ def effective_profile(
     z, dx_m = _check_profile(profile, dx_m)
     if not isinstance(tyre, TyreParameters):
         raise TypeError(f"tyre must be TyreParameters, got {type(tyre).__name__}")
+    if isinstance(soil, PatchAverageSoil):
+        out, info = _patch_effective(z, dx_m, tyre, soil)
+        return (out, info) if return_info else out
     if not isinstance(soil, SoilParameters):
-        raise TypeError(f"soil must be SoilParameters, got {type(soil).__name__}")
+        raise TypeError(
+            f"soil must be SoilParameters or PatchAverageSoil, got {type(soil).__name__}"
+        )
     model = _ContactModel(tyre, soil, dx_m)
     z2 = soil.compacted(np.atleast_2d(z), dx_m)
     if z2.shape[1] <= 2 * model.half + 1:
