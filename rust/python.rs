@@ -249,6 +249,16 @@ fn clear_buffer_cache(py: Python<'_>) -> usize {
     py.detach(recycle::clear_all)
 }
 
+/// Instruction set the lane kernels use on this CPU (chosen at run time): for `--version`.
+#[pyfunction]
+fn simd_path() -> &'static str {
+    match crate::lanes::isa() {
+        crate::lanes::Isa::Avx512 => "avx512",
+        crate::lanes::Isa::Avx2Fma => "avx2+fma",
+        crate::lanes::Isa::Portable => "portable",
+    }
+}
+
 /// A caller's `out` array for `k × len` sources: exactly that shape and the data's dtype,
 /// C-contiguous, writeable and not overlapping `x`.
 fn out_array<'py, T: Element>(
@@ -409,5 +419,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(whiten, m)?)?;
     m.add_function(wrap_pyfunction!(robustica, m)?)?;
     m.add_function(wrap_pyfunction!(clear_buffer_cache, m)?)?;
+    m.add_function(wrap_pyfunction!(simd_path, m)?)?;
     Ok(())
 }

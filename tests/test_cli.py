@@ -135,7 +135,15 @@ def test_every_command_has_help_with_examples(capsys, command):
 
 def test_version(capsys):
     code, out, _ = run_cli(capsys, "--version")
-    assert code == 0 and out.strip() == f"effprof {__version__}"
+    assert code == 0 and out.startswith(f"effprof {__version__} ")
+    import numpy
+    import scipy
+
+    from effprof import _core
+
+    assert f"numpy {numpy.__version__}" in out and f"scipy {scipy.__version__}" in out
+    assert _core.simd_path() in ("avx512", "avx2+fma", "portable")
+    assert f"SIMD path: {_core.simd_path()}" in out
 
 
 def test_run_options_cover_every_toml_field():

@@ -72,3 +72,6 @@ def robustica(
 
 def clear_buffer_cache() -> int:
     """Release the idle output buffer kept for the next call; returns its size in bytes."""
+
+def simd_path() -> Literal["avx512", "avx2+fma", "portable"]:
+    """Instruction set the lane kernels chose at run time on this CPU."""

@@ -309,10 +309,35 @@ def _add_run_options(parser: argparse.ArgumentParser) -> set[str]:
     return {flag for flag, *_ in _RUN_OPTIONS}
 
 
+def _version_text(version: str) -> str:
+    """effprof's version, the instruction set its core chose here, and NumPy/SciPy versions."""
+    import numpy
+    import scipy
+
+    from effprof import _core
+
+    simd = getattr(_core, "simd_path", lambda: "unknown (core built without simd_path)")()
+    return (
+        f"{PROG} {version} (Rust core SIMD path: {simd}; numpy {numpy.__version__}, "
+        f"scipy {scipy.__version__}; Python {sys.version.split()[0]})"
+    )
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: the text is built only when asked for (it imports SciPy)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, *args: Any, **kwargs: Any) -> None:
+        from effprof import __version__
+
+        print(_version_text(__version__))  # stdout, like argparse's own version action
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argparse parser of the ``effprof`` command."""
-    from effprof import __version__
-
     parser = argparse.ArgumentParser(
         prog=PROG,
         formatter_class=_Formatter,
@@ -331,7 +356,11 @@ def build_parser() -> argparse.ArgumentParser:
         "exit codes: 0 success, 1 error in the data or run description, 2 wrong usage.\n"
         "'effprof COMMAND --help' shows the options of each command.",
     )
-    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    parser.add_argument(
+        "--version",
+        action=_VersionAction,
+        help="show effprof's version, the SIMD path of its core, NumPy and SciPy versions",
+    )
     _add_common(parser, top=True)
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
 
