@@ -19,6 +19,7 @@ _EXPORTS = {
     "whiten": "effprof.ica",
     "Whitening": "effprof.ica",
     "ConvergenceWarning": "effprof.ica",
+    "NotFittedError": "effprof.ica",
     "clear_buffer_cache": "effprof.ica",
     "Run": "effprof.io",
     "read_run": "effprof.io",

@@ -13,6 +13,7 @@ the same errors.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,6 +31,7 @@ from effprof._validation import (
 
 __all__ = [
     "ConvergenceWarning",
+    "NotFittedError",
     "RobustICA",
     "RobustICAResult",
     "Whitening",
@@ -263,41 +265,70 @@ def clear_buffer_cache() -> int:
     return int(_core.clear_buffer_cache())
 
 
-class RobustICA:
-    """RobustICA as a scikit-learn style estimator (input ``samples × features``).
+class NotFittedError(ValueError, AttributeError):
+    """An estimator was used before ``fit`` (raised as scikit-learn's class when installed)."""
 
-    Follows scikit-learn's conventions without depending on it: the constructor only stores its
-    arguments, :meth:`get_params`/:meth:`set_params` expose them (so ``sklearn.base.clone`` and
-    ``Pipeline`` work), fitted attributes end with an underscore.
+
+#: ``whiten`` values: scikit-learn's FastICA spellings next to booleans
+_WHITEN_VALUES = (True, False, "unit-variance", "arbitrary-variance")
+_OUTPUTS = ("default", "pandas", "polars")
+
+
+class RobustICA:
+    """RobustICA as a scikit-learn estimator (input ``samples × features``).
+
+    Follows scikit-learn's estimator contract without importing it (it passes
+    ``sklearn.utils.estimator_checks.check_estimator`` except ``check_complex_data``: complex
+    input is supported on purpose, RobustICA is defined for complex signals): the constructor
+    only stores its arguments, :meth:`get_params`/:meth:`set_params` expose them (so
+    ``sklearn.base.clone``, ``Pipeline`` and grid searches work), parameters are validated in
+    :meth:`fit`, fitted attributes end with an underscore, inputs are checked as
+    ``sklearn.utils.check_array`` would (dense only, NaN/inf rejected, numbers stored as
+    ``object`` accepted, ``n_features_in_``/``feature_names_in_``), an unfitted estimator
+    raises ``NotFittedError``, and :meth:`set_output` returns pandas (or polars) tables.
 
     Args:
-        n_components: number of sources to extract (default: number of features).
+        n_components: number of sources to extract (default: number of features); a float in
+            ``(0, 1]`` keeps the fewest principal components whose cumulative explained
+            variance reaches that fraction (as in MNE-Python's ICA).
         kurtsign, tol, max_iter, deflation, dimred: as in :func:`robustica`.
-        whiten: prewhiten the data before separation.
-        w_init: initial extracting vectors, shape ``(dim, n_components)``.
+        whiten: prewhiten the data before separation: ``True``, ``"unit-variance"`` or
+            ``"arbitrary-variance"`` (scikit-learn's FastICA spellings; the sources have unit
+            variance either way), or ``False``.
+        w_init: initial un-mixing vectors in scikit-learn's orientation: shape
+            ``(n_components, dim)``, one row per source, acting on the whitened data
+            (``dim = n_components`` with whitening, ``n_features`` without), like FastICA's
+            ``w_init``. (:func:`robustica` takes the transpose, one column per source.)
         random_state: seed or ``numpy.random.Generator``; when given (and ``w_init`` is None)
-            the initial extracting vectors are drawn at random (standard normal) instead of
-            the identity.
+            the initial vectors are drawn at random (standard normal) instead of the identity.
 
     Fitted attributes:
         components_: unmixing matrix, shape ``(k, n_features)``: sources = ``components_ @
             (x - mean_)`` for each sample ``x``.
         mixing_: mixing matrix, shape ``(n_features, k)``.
         mean_: feature means, shape ``(n_features,)``.
-        n_iter_: iterations per source, shape ``(k,)``.
+        n_components_: number ``k`` of sources extracted.
+        n_iter_: the largest number of iterations any source took (scikit-learn's FastICA
+            convention for deflation); per source in ``result_.n_iter``.
         converged_: per-source convergence flags.
         kurtosis_: normalised kurtosis of each extracted source.
+        n_features_in_, feature_names_in_: as in scikit-learn (the latter only for tables with
+            string column names).
         result_: the full :class:`RobustICAResult`.
+
+    A source reaching ``max_iter`` warns :class:`ConvergenceWarning`, a ``UserWarning`` like
+    scikit-learn's ``ConvergenceWarning`` (same base class, so a ``UserWarning`` filter
+    catches both).
     """
 
     def __init__(
         self,
-        n_components: int | None = None,
+        n_components: int | float | None = None,
         *,
         kurtsign: Any = None,
         tol: float = 1e-3,
         max_iter: int = 1000,
-        whiten: bool = True,
+        whiten: bool | str = True,
         deflation: str = "orthogonalization",
         dimred: bool = False,
         w_init: Any = None,
@@ -342,13 +373,17 @@ class RobustICA:
 
     def __sklearn_tags__(self) -> Any:
         """Estimator tags for scikit-learn >= 1.6 (only called by scikit-learn itself)."""
-        from sklearn.utils import Tags, TargetTags, TransformerTags
+        from sklearn.utils import InputTags, Tags, TargetTags, TransformerTags
 
         return Tags(
             estimator_type=None,
             target_tags=TargetTags(required=False),
             transformer_tags=TransformerTags(preserves_dtype=["float64"]),
+            input_tags=InputTags(allow_nan=False, sparse=False, two_d_array=True),
         )
+
+    def __sklearn_is_fitted__(self) -> bool:
+        return hasattr(self, "components_")
 
     def __repr__(self) -> str:
         defaults = RobustICA().get_params()
@@ -359,55 +394,154 @@ class RobustICA:
         ]
         return f"RobustICA({', '.join(changed)})"
 
-    def _samples_by_features(self, X: Any) -> np.ndarray:
-        array = np.asarray(X) if not isinstance(X, np.ndarray) else X
+    # ------------------------------------------------------------------ input validation
+
+    def _validate_data(self, X: Any, *, reset: bool) -> np.ndarray:
+        """``X`` as a 2-D numeric array (samples × features), checked like ``check_array``."""
+        if _is_sparse(X):
+            raise TypeError(
+                "sparse input is not supported by RobustICA: a sparse matrix was passed, but "
+                "dense data is required. Use X.toarray() to convert it to a dense array."
+            )
+        names = _feature_names(X)
+        array = X if isinstance(X, np.ndarray) else np.asarray(X)
+        if array.dtype == object:
+            array = _numbers_from_objects(array)
         if array.ndim != 2:
             raise ValueError(
-                f"X has shape {np.shape(array)}; RobustICA expects a 2-D array of shape "
-                "(samples, features)"
+                f"Expected a 2D array of shape (samples, features), got a {array.ndim}D array "
+                f"of shape {array.shape} instead. Reshape your data either using "
+                "array.reshape(-1, 1) if your data has a single feature or "
+                "array.reshape(1, -1) if it contains a single sample."
+            )
+        if array.dtype.kind not in "biufc":
+            raise TypeError(f"X has dtype {array.dtype}; RobustICA needs real or complex numbers")
+        if array.shape[0] < 1:
+            raise ValueError(
+                f"Found array with 0 sample(s) (shape={array.shape}) while a minimum of 1 is "
+                "required by RobustICA."
+            )
+        if array.shape[1] < 1:
+            raise ValueError(
+                f"Found array with 0 feature(s) (shape={array.shape}) while a minimum of 1 is "
+                "required by RobustICA."
+            )
+        if reset:
+            self.n_features_in_ = int(array.shape[1])
+            if names is not None:
+                self.feature_names_in_ = names
+            elif hasattr(self, "feature_names_in_"):
+                del self.feature_names_in_
+            return array
+        if array.shape[1] != self.n_features_in_:
+            raise ValueError(
+                f"X has {array.shape[1]} features, but RobustICA is expecting "
+                f"{self.n_features_in_} features as input."
+            )
+        fitted_names = getattr(self, "feature_names_in_", None)
+        if names is not None and fitted_names is not None and list(names) != list(fitted_names):
+            raise ValueError(
+                "The feature names should match those that were passed during fit: got "
+                f"{list(names)}, fitted with {list(fitted_names)}."
             )
         return array
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "components_"):
+            raise _not_fitted_error(
+                "This RobustICA instance is not fitted yet. Call 'fit' with appropriate "
+                "arguments before using this estimator."
+            )
+
+    def _whiten_flag(self) -> bool:
+        value = self.whiten
+        if isinstance(value, (bool, np.bool_)):
+            return bool(value)
+        if isinstance(value, str) and value in _WHITEN_VALUES:
+            return True
+        raise ValueError(
+            f"whiten must be True, False, 'unit-variance' or 'arbitrary-variance'; got {value!r}"
+        )
+
+    def _n_sources(self, x: np.ndarray) -> int:
+        n_features = x.shape[0]
+        value = self.n_components
+        if isinstance(value, (float, np.floating)) and not isinstance(value, bool):
+            fraction = float(value)
+            if not 0.0 < fraction <= 1.0:
+                raise ValueError(
+                    f"n_components={value!r}: a float is a fraction of the explained variance "
+                    "and must lie in (0, 1]; give an integer for a number of components"
+                )
+            # all eigenvalues come back whatever is kept; keeping one never fails on the
+            # rank-deficient data a variance fraction is meant for
+            eigenvalues = np.clip(whiten(x, n_components=1).eigenvalues, 0.0, None)
+            cumulative = np.cumsum(eigenvalues) / np.sum(eigenvalues)
+            # the fewest components reaching the fraction (rounding: 1.0 keeps them all)
+            return int(min(np.searchsorted(cumulative, fraction - 1e-12) + 1, n_features))
+        return check_n_components(value, n_features)
+
+    def _initial_vectors(self, x: np.ndarray, k: int, whitened: bool) -> Any:
+        """w_init in robustica()'s orientation (dim × k) from scikit-learn's (k × dim)."""
+        dim = k if whitened else x.shape[0]
+        if self.w_init is not None:
+            values = np.asarray(self.w_init)
+            if values.ndim != 2 or values.shape != (k, dim):
+                hint = (
+                    " (that is the transpose: w_init takes one row per source, as in "
+                    "scikit-learn's FastICA)"
+                    if values.ndim == 2 and values.shape == (dim, k) and k != dim
+                    else ""
+                )
+                raise ValueError(
+                    f"w_init must have shape (n_components, dim) = ({k}, {dim}), one row per "
+                    f"source acting on the {'whitened' if whitened else 'centred'} data; got "
+                    f"shape {values.shape}{hint}"
+                )
+            return values.conj().T
+        if self.random_state is None:
+            return None
+        rng = np.random.default_rng(self.random_state)
+        vectors = rng.standard_normal((dim, k))
+        if np.iscomplexobj(x):
+            vectors = vectors + 1j * rng.standard_normal((dim, k))
+        return vectors
+
+    # ----------------------------------------------------------------------- fit/transform
 
     def fit(self, X: Any, y: Any = None) -> RobustICA:
         """Fit on ``X`` of shape ``(n_samples, n_features)``; ``y`` is ignored."""
         self._fit(X)
         return self
 
-    def fit_transform(self, X: Any, y: Any = None) -> np.ndarray:
+    def fit_transform(self, X: Any, y: Any = None) -> Any:
         """Fit on ``X`` and return the sources, shape ``(n_samples, k)``."""
-        return self._fit(X).sources.T
+        return self._wrap_output(self._fit(X).sources.T, X)
 
     def _fit(self, X: Any) -> RobustICAResult:
-        data = self._samples_by_features(X).T  # a view: channels × samples
+        data = self._validate_data(X, reset=True).T  # a view: channels × samples
         x = as_data_matrix(data)
-        n_features = x.shape[0]
-        k = check_n_components(self.n_components, n_features)
-        w_init = self.w_init
-        if w_init is None and self.random_state is not None:
-            rng = np.random.default_rng(self.random_state)
-            dim = k if self.whiten else n_features
-            w_init = rng.standard_normal((dim, k))
-            if np.iscomplexobj(x):
-                w_init = w_init + 1j * rng.standard_normal((dim, k))
+        whitened = self._whiten_flag()
+        k = self._n_sources(x)
         result = robustica(
             x,
             n_sources=k,
             kurtsign=self.kurtsign,
             tol=self.tol,
             max_iter=self.max_iter,
-            prewhiten=self.whiten,
+            prewhiten=whitened,
             deflation=self.deflation,
             dimred=self.dimred,
-            w_init=w_init,
+            w_init=self._initial_vectors(x, k, whitened),
         )
         self.result_ = result
         self.mean_ = result.mean
         self.mixing_ = result.mixing
         self.components_ = self._unmixing(result, x)
-        self.n_iter_ = result.n_iter
+        self.n_components_ = int(result.sources.shape[0])
+        self.n_iter_ = int(np.max(result.n_iter)) if result.n_iter.size else 0
         self.converged_ = result.converged
         self.kurtosis_ = result.kurtosis
-        self.n_features_in_ = n_features
         return result
 
     def _unmixing(self, result: RobustICAResult, x: np.ndarray) -> np.ndarray:
@@ -421,30 +555,126 @@ class RobustICA:
         xc = x - result.mean[:, np.newaxis]
         return result.sources @ xc.conj().T @ np.linalg.pinv(xc @ xc.conj().T)
 
-    def _check_fitted(self) -> None:
-        if not hasattr(self, "components_"):
-            raise ValueError("this RobustICA instance is not fitted yet; call fit(X) first")
-
-    def transform(self, X: Any) -> np.ndarray:
+    def transform(self, X: Any) -> Any:
         """Sources of ``X`` (``n_samples × n_features``), shape ``(n_samples, k)``."""
         self._check_fitted()
-        array = self._samples_by_features(X)
-        if array.shape[1] != self.n_features_in_:
-            raise ValueError(
-                f"X has {array.shape[1]} features, but RobustICA was fitted with "
-                f"{self.n_features_in_}"
-            )
-        return (array - self.mean_) @ self.components_.T
+        array = self._validate_data(X, reset=False)
+        _check_finite(array)
+        return self._wrap_output((array - self.mean_) @ self.components_.T, X)
 
     def inverse_transform(self, X: Any) -> np.ndarray:
         """Data reconstructed from sources ``X`` (``n_samples × k``): ``X mixing_^T + mean_``."""
         self._check_fitted()
-        array = self._samples_by_features(X)
+        array = X if isinstance(X, np.ndarray) else np.asarray(X)
+        if array.dtype == object:
+            array = _numbers_from_objects(array)
+        if array.ndim != 2:
+            raise ValueError(
+                f"X has shape {array.shape}; inverse_transform expects a 2-D array of shape "
+                "(samples, sources). Reshape your data."
+            )
         if array.shape[1] != self.mixing_.shape[1]:
             raise ValueError(
                 f"X has {array.shape[1]} columns, but the model has {self.mixing_.shape[1]} sources"
             )
+        _check_finite(array)
         return array @ self.mixing_.T + self.mean_
+
+    # ----------------------------------------------------------------- feature names, output
+
+    def get_feature_names_out(self, input_features: Any = None) -> np.ndarray:
+        """Output names ``robustica0, robustica1, ...`` (one per source), as scikit-learn names
+        the outputs of its decompositions; ``input_features`` is checked against the input."""
+        self._check_fitted()
+        if input_features is not None:
+            given = [str(f) for f in input_features]
+            fitted = getattr(self, "feature_names_in_", None)
+            if len(given) != self.n_features_in_:
+                raise ValueError(
+                    f"input_features should have length equal to the number of features "
+                    f"({self.n_features_in_}), got {len(given)}"
+                )
+            if fitted is not None and given != list(fitted):
+                raise ValueError("input_features is not equal to feature_names_in_")
+        return np.asarray([f"robustica{i}" for i in range(self.n_components_)], dtype=object)
+
+    def set_output(self, *, transform: str | None = None) -> RobustICA:
+        """Output container of :meth:`transform`/:meth:`fit_transform`: ``"default"`` (NumPy),
+        ``"pandas"`` or ``"polars"`` (columns from :meth:`get_feature_names_out`); None keeps
+        the current choice. Without a choice, scikit-learn's global ``transform_output`` applies
+        when scikit-learn is in use."""
+        if transform is None:
+            return self
+        if transform not in _OUTPUTS:
+            raise ValueError(
+                f"transform must be one of {', '.join(map(repr, _OUTPUTS))} or None; "
+                f"got {transform!r}"
+            )
+        self._sklearn_output_config = {"transform": transform}
+        return self
+
+    def _wrap_output(self, sources: np.ndarray, original: Any) -> Any:
+        container = getattr(self, "_sklearn_output_config", {}).get("transform")
+        if container is None:
+            sklearn = sys.modules.get("sklearn")  # only when the caller uses scikit-learn
+            container = sklearn.get_config().get("transform_output", "default") if sklearn else None
+        if container in (None, "default"):
+            return sources
+        columns = list(self.get_feature_names_out())
+        if container == "pandas":
+            import pandas as pd
+
+            index = getattr(original, "index", None) if _is_dataframe(original) else None
+            return pd.DataFrame(sources, columns=columns, index=index)
+        import polars as pl
+
+        return pl.DataFrame(sources, schema=columns, orient="row")
+
+
+def _not_fitted_error(message: str) -> Exception:
+    try:
+        from sklearn.exceptions import NotFittedError as SklearnNotFittedError
+    except ImportError:
+        return NotFittedError(message)
+    return SklearnNotFittedError(message)
+
+
+def _is_sparse(X: Any) -> bool:
+    module = type(X).__module__ or ""
+    return module.startswith("scipy.sparse") or (
+        hasattr(X, "tocsr") and hasattr(X, "nnz") and hasattr(X, "format")
+    )
+
+
+def _is_dataframe(X: Any) -> bool:
+    return hasattr(X, "columns") and hasattr(X, "index") and hasattr(X, "iloc")
+
+
+def _feature_names(X: Any) -> np.ndarray | None:
+    columns = getattr(X, "columns", None)
+    if columns is None or not hasattr(X, "shape"):
+        return None
+    names = list(columns)
+    if names and all(isinstance(name, str) for name in names):
+        return np.asarray(names, dtype=object)
+    return None
+
+
+def _numbers_from_objects(array: np.ndarray) -> np.ndarray:
+    """Numbers stored as Python objects -> float64 (complex128 when any is complex)."""
+    try:
+        return array.astype(np.float64)
+    except TypeError as float_error:
+        try:
+            return array.astype(np.complex128)
+        except (TypeError, ValueError):
+            raise float_error from None
+
+
+def _check_finite(array: np.ndarray) -> None:
+    if array.dtype.kind in "fc" and not np.all(np.isfinite(array)):
+        what = "NaN" if np.any(np.isnan(array)) else "infinity"
+        raise ValueError(f"Input X contains {what}; RobustICA needs finite values (NaN or inf).")
 
 
 def _same_value(a: Any, b: Any) -> bool:
