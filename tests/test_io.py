@@ -655,9 +655,9 @@ def test_bare_file_and_file_option_conflict(csv_run: Path):
 
 
 def test_large_csv_progress_bar(tmp_path: Path, capsys, monkeypatch):
-    import effprof.io as io_module
+    import effprof.io.progress as progress_module
 
-    monkeypatch.setattr(io_module, "_PROGRESS_MIN_BYTES", 1000)
+    monkeypatch.setattr(progress_module, "PROGRESS_MIN_BYTES", 1000)
     path = write_csv(tmp_path / "run.csv", signals())
     read_table(path, progress=True)
     assert "reading run.csv" in capsys.readouterr().err
@@ -666,12 +666,12 @@ def test_large_csv_progress_bar(tmp_path: Path, capsys, monkeypatch):
 
 
 def test_fast_and_careful_csv_parsers_agree(tmp_path: Path):
-    import effprof.io as io_module
+    from effprof.io.readers import csv as csv_reader
 
     data = signals()
     path = write_csv(tmp_path / "run.csv", data, {"t": "s", "acc_left": "g"})
-    fast = io_module._read_csv(path, False)
-    careful = io_module._read_csv_slowly(path, False)
+    fast = csv_reader.read_csv(path, False)
+    careful = csv_reader.read_csv_slowly(path, False)
     assert fast.units == careful.units == {"t": "s", "acc_left": "g"}
     assert fast.first_data_line == careful.first_data_line == 3
     for name in data:

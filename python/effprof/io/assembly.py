@@ -1,0 +1,427 @@
+"""A run assembled from its description and its table: roles, units, sampling, speed, vehicle.
+
+:func:`read_run` reads in steps, each a function of :class:`_Assembly` below: the description
+(TOML plus overrides), the data table, the accelerations, the profiles (reference and truth),
+the sampling clock, the speed, the vehicle parameters and the provenance.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from effprof.io.errors import RunError, RunWarning
+from effprof.io.readers import open_table
+from effprof.io.run import Run
+from effprof.io.schema import apply_overrides, check_description, load_toml
+from effprof.io.table import Table
+from effprof.io.units import ACCEL_UNITS, PROFILE_UNITS, SPEED_UNITS, TIME_UNITS, resolve_unit
+
+__all__ = ["read_run"]
+
+# above this a constant speed is implausible for a tractor on agricultural terrain
+_PLAUSIBLE_SPEED_KMH = 60.0
+# time stamps may deviate this much (relative to the median step) before a column counts as
+# non-uniform; CSV exports round time stamps, hence not much tighter
+_TIME_STEP_RTOL = 0.02
+# files larger than this get a progress bar while reading (when progress is on/auto)
+
+
+def read_run(path: str | os.PathLike, *, progress: bool | None = None, **overrides: Any) -> Run:
+    """Read a run from a TOML description or from a bare data file plus overrides.
+
+    Args:
+        path: a ``.toml`` run description (data path relative to it), or a data file
+            (``.csv``/``.mat``/``.npz``/``.tdms``/``.h5``) described by the overrides.
+        progress: progress bar on stderr while reading large files (None: only on a terminal).
+        **overrides: any TOML field, replacing the TOML value (None values are ignored):
+            ``file, sample_rate_hz, time_column, speed_kmh, speed_column, name, left, right,
+            noise, units, reference_left, reference_right, reference_units, truth_left,
+            truth_right, truth_units``. Giving ``sample_rate_hz`` drops a TOML ``time_column``
+            (and vice versa); the same for ``speed_kmh``/``speed_column``.
+
+    Returns:
+        The :class:`Run`, in SI units.
+
+    Raises:
+        RunError: the file or description is wrong; the message says what to change.
+    """
+    desc, source, toml_path, overrides = _description(path, overrides)
+    data_path = _data_path(desc, source, toml_path, overrides)
+    run = _Assembly(desc, source, toml_path, open_table(data_path, progress=progress))
+    roles, accel, channel_units = run.accelerations()
+    reference, reference_names, reference_units = run.profiles("reference", "reference profile")
+    truth, truth_names, truth_units = run.profiles("truth", "true profile")
+    n, time_values, speed_values = run.sampled_columns(roles, reference_names, truth_names)
+    fs_hz, time_s = run.clock(n, time_values)
+    speed_mps, speed_text = run.speed(n, speed_values)
+    vehicle = run.vehicle()
+
+    name = run.run_section.get("name") or data_path.stem
+    table = run.table
+    meta = {
+        "file": str(table.path.resolve()),
+        "format": table.format,
+        "toml": str(toml_path.resolve()) if toml_path else None,
+        "channels": dict(roles),
+        "units": dict(channel_units),
+        "reference_channels": reference_names or None,
+        "reference_units": reference_units or None,
+        "truth_channels": truth_names or None,
+        "truth_units": truth_units or None,
+        "time_column": run.time_column or None,
+        "speed": speed_text,
+        "speed_column": run.speed_column or None,
+        "simulation": desc.get("simulation", {}),
+        "warnings": run.warns,
+    }
+    for message in run.warns:
+        warnings.warn(f"{name}: {message}", RunWarning, stacklevel=2)
+    return Run(
+        name=str(name),
+        fs_hz=float(fs_hz),
+        time_s=np.asarray(time_s, dtype=np.float64),
+        accel=accel,
+        speed_mps=np.asarray(speed_mps, dtype=np.float64),
+        reference=reference,
+        truth=truth,
+        vehicle=vehicle,
+        meta=meta,
+    )
+
+
+def _description(
+    path: str | os.PathLike, overrides: dict[str, Any]
+) -> tuple[dict, str, Path | None, dict[str, Any]]:
+    """The description with the overrides applied, where it came from (for messages), the TOML
+    path (None for a bare data file) and the overrides (a bare file's path added as 'file')."""
+    path = Path(os.path.expanduser(os.fspath(path)))
+    toml_path: Path | None = None
+    if path.suffix.lower() == ".toml":
+        if not path.exists():
+            raise RunError(f"run description {str(path)!r} does not exist.")
+        if path.is_dir():
+            raise RunError(f"{str(path)!r} is a directory, not a run description.")
+        toml_path = path
+        desc = load_toml(path)
+        source = path.name
+        check_description(desc, source)
+        desc = {k: dict(v) for k, v in desc.items()}
+    else:
+        desc = {}
+        source = "options"
+        if overrides.get("file") is not None:
+            raise RunError(
+                "give the data file either as the run argument or as the 'file' option, not both."
+            )
+        overrides = {**overrides, "file": os.fspath(path)}
+    apply_overrides(desc, overrides)
+    return desc, source, toml_path, overrides
+
+
+def _data_path(desc: dict, source: str, toml_path: Path | None, overrides: dict[str, Any]) -> Path:
+    """The data file: relative to the TOML unless it came from an override (then: as typed)."""
+    file_value = desc.get("run", {}).get("file")
+    if not file_value:
+        raise RunError(
+            f'{source}: no data file: set file = "run.csv" in [run] (relative to the TOML), '
+            "or give --file PATH."
+        )
+    data_path = Path(os.path.expanduser(file_value))
+    from_toml_file = toml_path is not None and overrides.get("file") is None
+    if from_toml_file and not data_path.is_absolute():
+        assert toml_path is not None
+        data_path = toml_path.parent / data_path
+    return data_path
+
+
+class _Assembly:
+    """The steps of :func:`read_run` on one description and its table; collects warnings."""
+
+    def __init__(self, desc: dict, source: str, toml_path: Path | None, table: Table) -> None:
+        self.desc = desc
+        self.source = source
+        self.toml_path = toml_path
+        self.table = table
+        self.warns: list[str] = []
+        self.run_section: dict[str, Any] = desc.get("run", {})
+        self.where = f"[run] in {source}" if toml_path else "options"
+        self.time_column: str | None = self.run_section.get("time_column")
+        self.speed_column: str | None = self.run_section.get("speed_column")
+
+    def used(self, column: str, what: str) -> np.ndarray:
+        """A column the run uses: it must exist and be complete."""
+        table = self.table
+        values = table.column(column, what)
+        finite = np.isfinite(values)
+        if not finite.all():
+            bad = int(np.argmin(finite))
+            kind = "a gap (empty cell or NaN)" if np.isnan(values[bad]) else "an infinite value"
+            raise RunError(
+                f"{table.path.name}: column {column!r} ({what}) has {kind} at "
+                f"{table.where(bad)}; fill or cut the gap (all used columns must be complete)."
+            )
+        return values
+
+    def accelerations(self) -> tuple[dict[str, str], dict[str, np.ndarray], dict[str, str]]:
+        """Columns by role, accelerations in m/s² by role and the unit each was given in."""
+        source, table = self.source, self.table
+        channels = self.desc.get("channels", {})
+        roles = {}
+        for role, option in (("left", "--left"), ("right", "--right")):
+            if not channels.get(role):
+                raise RunError(
+                    f'{source}: no {role}-wheel acceleration channel: set {role} = "COLUMN" in '
+                    f"[channels], or give {option} COLUMN. Available columns: "
+                    + ", ".join(repr(c) for c in table.columns)
+                    + "."
+                )
+            roles[role] = channels[role]
+        if channels.get("noise"):
+            roles["noise"] = channels["noise"]
+        _check_distinct(roles, "channels", source)
+        accel_unit_declared = channels.get("units")
+        accel: dict[str, np.ndarray] = {}
+        channel_units: dict[str, str] = {}
+        for role, column in roles.items():
+            values = self.used(column, f"{role} acceleration")
+            unit = resolve_unit(
+                accel_unit_declared,
+                table.units.get(column),
+                ACCEL_UNITS,
+                "m/s2",
+                f"column {column!r}",
+                "[channels] units" if self.toml_path else "--units",
+                self.warns,
+            )
+            channel_units[role] = unit
+            accel[role] = values * ACCEL_UNITS[unit]
+        return roles, accel, channel_units
+
+    def profiles(self, section: str, label: str) -> tuple[dict[str, np.ndarray] | None, dict, dict]:
+        """Profiles of [reference] or [truth] in metres, their columns and units (None, {}, {}
+        when the section names no columns)."""
+        source = self.source
+        content = self.desc.get(section, {})
+        names = {role: content[role] for role in ("left", "right") if content.get(role)}
+        if not names:
+            if content.get("units"):
+                self.warns.append(f"[{section}] gives units but no columns; ignored")
+            return None, {}, {}
+        missing = [r for r in ("left", "right") if r not in names]
+        if missing:
+            option = f"--{section}-{missing[0]}"
+            raise RunError(
+                f"{source}: [{section}] names only the {', '.join(names)} {label}; give both "
+                f'left and right ({missing[0]} = "COLUMN" in [{section}], or {option} COLUMN).'
+            )
+        _check_distinct(names, section, source)
+        out: dict[str, np.ndarray] = {}
+        units_out: dict[str, str] = {}
+        for role, column in names.items():
+            values = self.used(column, f"{role} {label}")
+            unit = resolve_unit(
+                content.get("units"),
+                self.table.units.get(column),
+                PROFILE_UNITS,
+                "m",
+                f"column {column!r}",
+                f"[{section}] units" if self.toml_path else f"--{section}-units",
+                self.warns,
+            )
+            units_out[role] = unit
+            out[role] = values * PROFILE_UNITS[unit]
+        return out, names, units_out
+
+    def sampled_columns(
+        self, roles: dict[str, str], reference_names: dict, truth_names: dict
+    ) -> tuple[int, np.ndarray | None, np.ndarray | None]:
+        """The sample count, the time and speed columns when used; every used column must have
+        the same length."""
+        table, where = self.table, self.where
+        n = len(table.columns[roles["left"]])
+        lengths = {column: len(table.columns[column]) for column in roles.values()}
+        for names in (reference_names, truth_names):
+            lengths.update({column: len(table.columns[column]) for column in names.values()})
+        fs_value = self.run_section.get("sample_rate_hz")
+        time_column = self.time_column
+        speed_kmh = self.run_section.get("speed_kmh")
+        speed_column = self.speed_column
+        if fs_value is not None and time_column:
+            raise RunError(
+                f"{where}: give either sample_rate_hz or time_column, not both "
+                "(the time column defines the sampling rate)."
+            )
+        if speed_kmh is not None and speed_column:
+            raise RunError(f"{where}: give either speed_kmh or speed_column, not both.")
+        time_values = None
+        if time_column:
+            time_values = self.used(time_column, "time")
+            lengths[time_column] = len(time_values)
+        speed_values = None
+        if speed_column:
+            speed_values = self.used(speed_column, "speed")
+            lengths[speed_column] = len(speed_values)
+        if len(set(lengths.values())) > 1:
+            detail = ", ".join(f"{c!r}: {m}" for c, m in lengths.items())
+            raise RunError(
+                f"{table.path.name}: the used columns have different lengths ({detail}); every "
+                "channel must hold the same samples."
+            )
+        if n < 2:
+            raise RunError(f"{table.path.name}: only {n} sample(s); a run needs many more.")
+        return n, time_values, speed_values
+
+    def clock(self, n: int, time_values: np.ndarray | None) -> tuple[float, np.ndarray]:
+        """Sampling rate and uniform sample times: from the time column, the stated rate or
+        the TDMS waveform increment."""
+        table, where, source = self.table, self.where, self.source
+        fs_value = self.run_section.get("sample_rate_hz")
+        time_column = self.time_column
+        if time_values is not None:
+            assert time_column is not None
+            time_unit = resolve_unit(
+                None,
+                table.units.get(time_column),
+                TIME_UNITS,
+                "s",
+                f"time column {time_column!r}",
+                where,
+                self.warns,
+            )
+            t = time_values * TIME_UNITS[time_unit]
+            fs_hz = _fs_from_time(t, time_column, table)
+            time_s = t[0] + np.arange(n) / fs_hz
+        elif fs_value is not None:
+            fs_hz = float(fs_value)
+            if not math.isfinite(fs_hz) or fs_hz <= 0:
+                raise RunError(
+                    f"{where}: sample_rate_hz must be a positive number, got {fs_value!r}."
+                )
+            time_s = np.arange(n) / fs_hz
+        elif table.sample_interval_s:
+            fs_hz = 1.0 / table.sample_interval_s
+            self.warns.append(f"sampling rate {fs_hz:g} Hz taken from the TDMS waveform properties")
+            time_s = np.arange(n) / fs_hz
+        else:
+            raise RunError(
+                f"{source}: no sampling rate: set sample_rate_hz or time_column in [run], or "
+                "give --fs HZ or --time-column COLUMN."
+            )
+        return fs_hz, time_s
+
+    def speed(self, n: int, speed_values: np.ndarray | None) -> tuple[np.ndarray, str]:
+        """Forward speed in m/s per sample (a constant broadcast) and how it was given."""
+        table, where, source = self.table, self.where, self.source
+        speed_kmh = self.run_section.get("speed_kmh")
+        speed_column = self.speed_column
+        if speed_values is not None:
+            assert speed_column is not None
+            speed_unit = resolve_unit(
+                None,
+                table.units.get(speed_column),
+                SPEED_UNITS,
+                "m/s",
+                f"speed column {speed_column!r}",
+                where,
+                self.warns,
+            )
+            speed_mps = speed_values * SPEED_UNITS[speed_unit]
+            negative = speed_mps < 0
+            if negative.any():
+                bad = int(np.argmax(negative))
+                raise RunError(
+                    f"{table.path.name}: speed column {speed_column!r} is negative "
+                    f"({speed_values[bad]:g}) at {table.where(bad)}; effprof needs forward "
+                    "travel (speed >= 0)."
+                )
+            if not np.mean(speed_mps) > 0:
+                raise RunError(
+                    f"{table.path.name}: speed column {speed_column!r} is zero throughout; the "
+                    "vehicle must move to measure a profile."
+                )
+            stopped = float(np.mean(speed_mps == 0))
+            if stopped > 0.1:
+                self.warns.append(
+                    f"the vehicle stands still for {100 * stopped:.0f} % of the samples; those "
+                    "samples add no distance"
+                )
+            if np.max(speed_mps) * 3.6 > _PLAUSIBLE_SPEED_KMH:
+                self.warns.append(
+                    f"speed column {speed_column!r} reaches {np.max(speed_mps) * 3.6:.0f} km/h; "
+                    "the column must be in m/s (is it in km/h? then say so in the units row)"
+                )
+            return speed_mps, f"column {speed_column!r} ({speed_unit})"
+        if speed_kmh is not None:
+            value = float(speed_kmh)
+            if not math.isfinite(value) or value <= 0:
+                raise RunError(
+                    f"{where}: speed_kmh must be a positive number of km/h, got {speed_kmh!r}."
+                )
+            if value > _PLAUSIBLE_SPEED_KMH:
+                self.warns.append(
+                    f"speed {value:g} km/h is implausible for a tractor on agricultural terrain "
+                    f"(above {_PLAUSIBLE_SPEED_KMH:g} km/h); is the unit right (km/h, not m/h)?"
+                )
+            return np.full(n, value / 3.6), f"{value:g} km/h (constant)"
+        raise RunError(
+            f"{source}: no speed: set speed_kmh or speed_column in [run], or give --speed-kmh "
+            "KMH or --speed-column COLUMN (m/s)."
+        )
+
+    def vehicle(self) -> dict[str, float]:
+        """The numeric [vehicle] parameters (SI)."""
+        source = self.source
+        vehicle: dict[str, float] = {}
+        for key, value in self.desc.get("vehicle", {}).items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise RunError(
+                    f"{source}: [vehicle] {key} must be a number (SI units), got {value!r}."
+                )
+            if not math.isfinite(value):
+                raise RunError(f"{source}: [vehicle] {key} must be finite, got {value!r}.")
+            vehicle[key] = float(value)
+        return vehicle
+
+
+def _check_distinct(names: dict[str, str], section: str, source: str) -> None:
+    seen: dict[str, str] = {}
+    for role, column in names.items():
+        if column in seen:
+            raise RunError(
+                f"{source}: [{section}] {seen[column]} and {role} both name column {column!r}; "
+                "each role needs its own channel."
+            )
+        seen[column] = role
+
+
+def _fs_from_time(t: np.ndarray, column: str, table: Table) -> float:
+    """Sampling rate from a time column that must be strictly increasing and uniform."""
+    steps = np.diff(t)
+    not_increasing = steps <= 0
+    if not_increasing.any():
+        bad = int(np.argmax(not_increasing)) + 1
+        raise RunError(
+            f"{table.path.name}: time column {column!r} is not strictly increasing: "
+            f"{t[bad]:g} s at {table.where(bad)} follows {t[bad - 1]:g} s; sort the rows or "
+            "remove duplicates."
+        )
+    median = float(np.median(steps))
+    deviation = np.abs(steps - median) / median
+    if deviation.max() > _TIME_STEP_RTOL:
+        bad = int(np.argmax(deviation)) + 1
+        raise RunError(
+            f"{table.path.name}: time column {column!r} is not uniformly sampled: the step to "
+            f"{table.where(bad)} is {steps[bad - 1]:g} s but the median step is {median:g} s "
+            "(missing samples?). Resample to a uniform rate first (e.g. numpy.interp or "
+            "scipy.signal.resample_poly) and give the rate with --fs."
+        )
+    # least-squares slope: robust to rounding of individual time stamps
+    index = np.arange(t.size)
+    slope = float(np.polyfit(index, t, 1)[0])
+    return 1.0 / slope

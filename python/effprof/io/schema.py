@@ -1,0 +1,142 @@
+"""The run-description schema: TOML sections and keys, keyword overrides, loading and checking.
+
+See docs/run-description.md for the reference of every section and key.
+"""
+
+from __future__ import annotations
+
+import difflib
+import os
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from effprof.io.cli_names import CLI_OPTION
+from effprof.io.errors import RunError
+
+# roles of the [channels]/[reference]/[truth] sections and the keys each TOML section accepts
+SECTIONS: dict[str, tuple[str, ...]] = {
+    "run": ("file", "sample_rate_hz", "time_column", "speed_kmh", "speed_column", "name"),
+    "channels": ("left", "right", "noise", "units"),
+    "reference": ("left", "right", "units"),
+    "truth": ("left", "right", "units"),
+}
+FREE_SECTIONS = ("vehicle", "simulation")
+
+# override keyword -> (TOML section, key)
+OVERRIDE_TARGET: dict[str, tuple[str, str]] = {
+    "file": ("run", "file"),
+    "sample_rate_hz": ("run", "sample_rate_hz"),
+    "time_column": ("run", "time_column"),
+    "speed_kmh": ("run", "speed_kmh"),
+    "speed_column": ("run", "speed_column"),
+    "name": ("run", "name"),
+    "left": ("channels", "left"),
+    "right": ("channels", "right"),
+    "noise": ("channels", "noise"),
+    "units": ("channels", "units"),
+    "reference_left": ("reference", "left"),
+    "reference_right": ("reference", "right"),
+    "reference_units": ("reference", "units"),
+    "truth_left": ("truth", "left"),
+    "truth_right": ("truth", "right"),
+    "truth_units": ("truth", "units"),
+}
+OVERRIDE_KEYS: tuple[str, ...] = tuple(OVERRIDE_TARGET)
+
+
+# keys that exclude each other: an override of one removes the other from the TOML description
+EXCLUSIVE = {
+    "sample_rate_hz": "time_column",
+    "time_column": "sample_rate_hz",
+    "speed_kmh": "speed_column",
+    "speed_column": "speed_kmh",
+}
+
+NUMERIC_KEYS = {("run", "sample_rate_hz"), ("run", "speed_kmh")}
+
+
+def load_toml(path: Path) -> dict:
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover - exercised on Python 3.10 only
+        import tomli as tomllib
+    try:
+        with open(path, "rb") as handle:
+            return tomllib.load(handle)
+    except tomllib.TOMLDecodeError as exc:
+        raise RunError(f"{path.name} is not valid TOML: {exc}.") from exc
+    except OSError as exc:
+        raise RunError(f"cannot read {str(path)!r}: {exc.strerror or exc}.") from exc
+
+
+def check_description(desc: dict, source: str) -> None:
+    """Typo protection: unknown sections/keys, wrong types."""
+    for section, content in desc.items():
+        if section in FREE_SECTIONS:
+            if not isinstance(content, dict):
+                raise RunError(f"{source}: [{section}] must be a table.")
+            continue
+        if section not in SECTIONS:
+            valid = list(SECTIONS) + list(FREE_SECTIONS)
+            close = difflib.get_close_matches(section, valid, n=1)
+            hint = f" Did you mean [{close[0]}]?" if close else ""
+            raise RunError(
+                f"{source}: unknown section [{section}].{hint} Valid sections: "
+                + ", ".join(f"[{s}]" for s in valid)
+                + "."
+            )
+        if not isinstance(content, dict):
+            raise RunError(f"{source}: {section!r} must be a table ([{section}]), not a value.")
+        allowed = SECTIONS[section]
+        for key, value in content.items():
+            if key not in allowed:
+                close = difflib.get_close_matches(key, allowed, n=1)
+                hint = f" Did you mean {close[0]!r}?" if close else ""
+                raise RunError(
+                    f"{source}: unknown key {key!r} in [{section}].{hint} Valid keys: "
+                    + ", ".join(allowed)
+                    + "."
+                )
+            if (section, key) in NUMERIC_KEYS:
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise RunError(
+                        f"{source}: [{section}] {key} must be a number, got "
+                        f"{type(value).__name__} {value!r}."
+                    )
+            elif not isinstance(value, str):
+                raise RunError(
+                    f"{source}: [{section}] {key} must be a string (a column name, unit or "
+                    f"path), got {type(value).__name__} {value!r}."
+                )
+
+
+def apply_overrides(desc: dict, overrides: Mapping[str, Any]) -> None:
+    for key, value in overrides.items():
+        if key not in OVERRIDE_TARGET:
+            close = difflib.get_close_matches(key, OVERRIDE_KEYS, n=1)
+            hint = f" Did you mean {close[0]!r}?" if close else ""
+            raise RunError(
+                f"unknown run option {key!r}.{hint} Valid options: {', '.join(OVERRIDE_KEYS)}."
+            )
+        if value is None:
+            continue
+        section, target = OVERRIDE_TARGET[key]
+        if isinstance(value, os.PathLike):
+            value = os.fspath(value)
+        if (section, target) in NUMERIC_KEYS:
+            if isinstance(value, bool) or not isinstance(
+                value, (int, float, np.integer, np.floating)
+            ):
+                raise RunError(f"option {CLI_OPTION[key]} ({key}) must be a number, got {value!r}.")
+            value = float(value)
+        elif not isinstance(value, str):
+            raise RunError(f"option {CLI_OPTION[key]} ({key}) must be a string, got {value!r}.")
+        table = desc.setdefault(section, {})
+        table[target] = value
+        other = EXCLUSIVE.get(key)
+        if other is not None:
+            table.pop(other, None)
