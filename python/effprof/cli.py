@@ -92,6 +92,7 @@ examples:
       --speed-kmh 3.58 -o out/
   effprof estimate run.toml -o out/ --method integrate --band 0.05 2 --dx 0.02
   effprof estimate run.toml -o out/ --json > report.json
+  effprof estimate run.toml -o out/ --export crg,mat,psd,parquet
 
 writes OUT/profiles.csv (distance_m,left_m,right_m), OUT/profiles.npz, OUT/report.json and
 OUT/figures/; OUT appears complete or not at all.""",
@@ -394,6 +395,15 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["png", "svg", "pdf"],
         help="figure formats (png svg)",
     )
+    sub.add_argument(
+        "--export",
+        metavar="LIST",
+        default=None,
+        help="also write, inside OUT, any of: crg (OpenCRG road surface profile.crg, the two "
+        "tracks at +-track/2: needs [vehicle] track_width_m), mat (MATLAB profiles.mat), psd "
+        "(psd.csv: n, G(n) and fit per track; psd_fit.csv: C, W, R2, ISO class), parquet "
+        "(profiles.parquet, needs pyarrow: effprof[parquet]); comma separated, e.g. crg,mat",
+    )
     _add_config_options(sub, _add_run_options(sub))
     sub.set_defaults(handler=_cmd_estimate)
 
@@ -651,12 +661,18 @@ def _estimate_warnings(estimate: Any, run: Any) -> list[str]:
 
 
 def _cmd_estimate(args: argparse.Namespace) -> int:
+    from effprof import export
     from effprof import report as report_mod
 
     config = _make_config(args)
+    try:
+        exports = export.parse_exports(args.export)
+    except ValueError as exc:
+        raise _Usage(f"--export: {exc}") from exc
     run = _read(args, args.run)
     inputs = _input_files(args, run)
     report_mod.check_output(args.out, inputs)  # refuse before the work, not after
+    export.check_exports(run, exports)
     estimate = _estimate(args, run, config)
     try:
         report = report_mod.write_outputs(
@@ -665,6 +681,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
             figures=not args.no_figures,
             formats=tuple(args.formats),
             inputs=inputs,
+            exports=exports,
         )
     except OSError as exc:
         raise _OutputError(f"cannot write the output directory {args.out}: {exc}") from exc
@@ -696,6 +713,8 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
 def _written_text(report: dict) -> str:
     """What write_outputs wrote (it returns the report, with the figures entry filled in)."""
     text = "profiles.csv, profiles.npz, report.json"
+    if report.get("exports"):
+        text += ", " + ", ".join(report["exports"])
     figures = report.get("figures")
     if isinstance(figures, list) and figures:
         text += f" and {len(figures)} figure files in figures/"

@@ -190,6 +190,41 @@ class Estimate:
     def dx_m(self) -> float:
         return self.config.dx_m
 
+    def to_dataframe(self) -> Any:
+        """The profiles as a pandas DataFrame over ``distance_m`` (:mod:`effprof.export`)."""
+        from effprof.export import to_dataframe
+
+        return to_dataframe(self)
+
+    def to_xarray(self) -> Any:
+        """Profiles and PSDs as an xarray Dataset with units (:mod:`effprof.export`)."""
+        from effprof.export import to_xarray
+
+        return to_xarray(self)
+
+    def save(self, path: Any, **options: Any) -> Any:
+        """Write to ``path`` in the format its extension names (.csv, .npz, .mat, .crg,
+        .parquet, .nc, .json; see :func:`effprof.export.save`); returns the path."""
+        from effprof.export import save
+
+        return save(self, path, **options)
+
+    def summary(self) -> str:
+        """A few lines: method, band, record, roughness per profile, validation errors."""
+        from effprof.summary import estimate_summary
+
+        return estimate_summary(self)
+
+    def __repr__(self) -> str:
+        from effprof.summary import estimate_repr
+
+        return estimate_repr(self)
+
+    def _repr_html_(self) -> str:
+        from effprof.summary import estimate_html
+
+        return estimate_html(self)
+
 
 class _Progress:
     """Adapter for a callable(stage) or a tqdm-like object (set_description/update)."""

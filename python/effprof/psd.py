@@ -213,6 +213,22 @@ class Roughness:
     warnings: list[str] = field(default_factory=list)
     extra: dict = field(default_factory=dict)
 
+    def summary(self) -> str:
+        """RMS, fit C/W/R², ISO 8608 class in three lines (:mod:`effprof.summary`)."""
+        from effprof.summary import roughness_summary
+
+        return roughness_summary(self)
+
+    def __repr__(self) -> str:
+        from effprof.summary import roughness_repr
+
+        return roughness_repr(self)
+
+    def _repr_html_(self) -> str:
+        from effprof.summary import roughness_html
+
+        return roughness_html(self)
+
     def to_dict(self, include_spectrum: bool = True) -> dict:
         """JSON-friendly dict (floats and lists)."""
         out = {

@@ -81,8 +81,10 @@ def write_outputs(
     figures: bool = True,
     formats: tuple[str, ...] = ("png", "svg"),
     inputs: tuple[str | os.PathLike, ...] | None = None,
+    exports: tuple[str, ...] = (),
 ) -> dict:
-    """Write OUT/profiles.csv, OUT/profiles.npz, OUT/report.json and OUT/figures/*.
+    """Write OUT/profiles.csv, OUT/profiles.npz, OUT/report.json and OUT/figures/*, plus the
+    ``exports`` named (see :data:`effprof.export.EXPORTS`: ``crg``, ``mat``, ``psd``, ``parquet``).
 
     Returns the report dict that was written (with the ``figures`` entry filled in: a list of
     paths relative to OUT, or ``{"skipped": reason}``). Raises
@@ -96,6 +98,10 @@ def write_outputs(
         _write_profiles_csv(tmp / "profiles.csv", estimate)
         _write_profiles_npz(tmp / "profiles.npz", estimate)
         report = dict(estimate.report)
+        if exports:  # OpenCRG, MATLAB, PSD table, Parquet (effprof.export)
+            from effprof.export import write_exports
+
+            report["exports"] = write_exports(estimate, tmp, exports)
         if figures:
             report["figures"] = _write_figures(estimate, tmp / "figures", tuple(formats), tmp)
         else:
