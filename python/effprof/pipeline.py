@@ -320,11 +320,30 @@ def _kinematic_profiles(
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     """Method "kinematic": noise levels, consistency check, GLS projection, Wiener shrinkage;
     plain integration (with a warning saying why) when the kinematics cannot be used."""
+    levels, note = _kinematic_noise_levels(accel, names, fs, speed, cfg)
+    return _kinematic_from_levels(disp, names, levels, note, speed, cfg, warnings)
+
+
+def _kinematic_noise_levels(
+    accel: np.ndarray, names: list[str], fs: float, speed: np.ndarray, cfg: EstimateConfig
+) -> tuple[np.ndarray | None, str]:
+    """Sensor noise levels for the kinematic method (None and the reason when unknown)."""
     min_hz = max(10.0, 4.0 * float(np.max(speed)) * cfg.band_cpm[1])
     if "noise" in names:
-        levels, note = profile_mod.sensor_noise_levels(accel, names, fs, min_hz=min_hz)
-    else:
-        levels, note = None, "no axle-midpoint ('noise') channel to check kinematics against"
+        return profile_mod.sensor_noise_levels(accel, names, fs, min_hz=min_hz)
+    return None, "no axle-midpoint ('noise') channel to check kinematics against"
+
+
+def _kinematic_from_levels(
+    disp: np.ndarray,
+    names: list[str],
+    levels: np.ndarray | None,
+    note: str,
+    speed: np.ndarray,
+    cfg: EstimateConfig,
+    warnings: list[str],
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """The kinematic method given the sensor noise levels (shared by batch and stream)."""
     consistency = None
     if levels is not None:
         v_mean = float(np.mean(speed))
@@ -430,12 +449,17 @@ def _apply_inverse_filter(
     speed: np.ndarray,
     fs: float,
     warnings: list[str],
+    modes_origin: tuple[list, str] | None = None,
 ) -> tuple[dict, np.ndarray, np.ndarray]:
+    """The inverse tyre/axle filter where ``cfg.inverse_filter`` asks for it; ``modes_origin``
+    (modes, where from) when already known (a stream), else found by :func:`_inverse_modes`."""
     info: dict = {"kind": cfg.inverse_filter, "applied": False}
     if cfg.inverse_filter == "none":
         return info, left, right
     v_mean = float(np.mean(speed))
-    modes, origin = _inverse_modes(run, cfg.inverse_filter, fs, warnings)
+    if modes_origin is None:
+        modes_origin = _inverse_modes(run, cfg.inverse_filter, fs, warnings)
+    modes, origin = modes_origin
     info["modes_from"] = origin
     info["modes"] = [m.to_dict() for m in modes]
     top_hz = cfg.band_cpm[1] * v_mean

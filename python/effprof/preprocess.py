@@ -12,6 +12,7 @@ at the record ends, so neither is done here.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass
 
@@ -93,8 +94,14 @@ def butter_sos(kind: str, cutoff, fs: float, order: int = 4) -> np.ndarray:
         )
     if kind == "bandpass" and not edges[0] < edges[1]:
         raise ValueError(f"band-pass edges must be increasing, got {cutoff!r}")
-    wn = edges if kind == "bandpass" else float(edges[0])
-    return signal.butter(int(order), wn, btype=kind, fs=fs, output="sos")
+    wn = (float(edges[0]), float(edges[1])) if kind == "bandpass" else float(edges[0])
+    return _butter_sos(kind, wn, fs, int(order)).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _butter_sos(kind: str, wn: float | tuple[float, float], fs: float, order: int) -> np.ndarray:
+    # designs repeat for every block of a stream (effprof.streaming); cached, returned as copies
+    return signal.butter(order, wn, btype=kind, fs=fs, output="sos")
 
 
 def _padlen(n: int, fs: float, lowest_hz: float, pad_periods: float) -> int:
@@ -238,6 +245,7 @@ def resample_to_distance(
     antialias: bool = True,
     antialias_fraction: float = DEFAULT_ANTIALIAS_FRACTION,
     filter_order: int = 4,
+    origin_m: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, ResampleInfo]:
     """Resample time-sampled ``signals`` (n, T) or (T,) onto a uniform distance grid of step dx.
 
@@ -246,6 +254,10 @@ def resample_to_distance(
     target grid's Nyquist wavenumber (so a varying speed is handled), then interpolated onto the
     target grid ``0, dx, 2 dx, ...``. Samples where the vehicle does not advance are dropped.
     Returns ``(grid, resampled, info)``.
+
+    ``origin_m`` (a block of a longer stream): the grid is instead the absolute distances
+    ``origin_m + k dx`` (k integer) inside the samples' distance range, so blocks of one stream
+    share one grid.
     """
     arr = _as_signal(signals, "signals", min_samples=2)
     x = _as_signal(distance_m, "distance_m", min_samples=2)
@@ -277,9 +289,15 @@ def resample_to_distance(
         cutoff = antialias_fraction * 0.5 / dx_m
         fine_sig = lowpass(fine_sig, 1.0 / native, cutoff, filter_order)
         x0, flat = fine, fine_sig
-    n_grid = int(math.floor(x0[-1] / dx_m + 1e-9)) + 1
-    grid = np.arange(n_grid) * dx_m
-    out = np.vstack([np.interp(grid, x0, row) for row in flat])
+    if origin_m is None:
+        n_grid = int(math.floor(x0[-1] / dx_m + 1e-9)) + 1
+        grid = np.arange(n_grid) * dx_m
+        out = np.vstack([np.interp(grid, x0, row) for row in flat])
+    else:
+        first = int(math.ceil((x[0] - origin_m) / dx_m - 1e-9))
+        last = int(math.floor((x[0] + x0[-1] - origin_m) / dx_m + 1e-9))
+        grid = origin_m + np.arange(first, last + 1) * dx_m
+        out = np.vstack([np.interp(grid - x[0], x0, row) for row in flat])
     if arr.ndim == 1:
         out = out[0]
     info = ResampleInfo(

@@ -35,6 +35,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy import optimize, signal
 
+from effprof.preprocess import butter_sos
+
 METHODS = ("sources", "subspace", "kinematic", "integrate")
 #: relative kinematic residual above which a source is called noise (see kinematic_residuals)
 DEFAULT_KINEMATIC_THRESHOLD = 0.45
@@ -630,7 +632,7 @@ def wiener_shrink(
     Y = np.fft.rfft(y, n_fft)
     n = np.fft.rfftfreq(n_fft, dx_m)
     periodogram = 2.0 * np.abs(Y) ** 2 * dx_m / N
-    sos = signal.butter(filter_order, band_cpm, btype="bandpass", fs=1.0 / dx_m, output="sos")
+    sos = butter_sos("bandpass", band_cpm, 1.0 / dx_m, filter_order)
     _, h = signal.sosfreqz(sos, worN=n, fs=1.0 / dx_m)
     n_safe = np.where(n > 0, n, 1.0)
     noise = np.where(

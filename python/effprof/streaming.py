@@ -1,0 +1,806 @@
+"""Effective profiles of a stream, block by block, with a fixed latency (``effprof stream``).
+
+:class:`StreamEstimator` runs the batch stages of :func:`effprof.pipeline.estimate` (the
+kinematic method) on overlapping blocks of the stream (overlap-save): every ``hop`` samples, at
+fixed absolute sample positions, the block of the last samples (``context_m`` metres of
+history before the first point still to be emitted, up to the newest sample) goes through the
+same functions as a whole record does — double integration and detrending
+(:func:`~effprof.preprocess.integrate_twice`), time → distance resampling with the sampled speed
+(:func:`~effprof.preprocess.resample_to_distance`, on the stream's one absolute grid), the
+zero-phase band-pass (:func:`~effprof.preprocess.bandpass`), the noise-weighted rigid-axle
+projection with Wiener shrinkage and the inverse tyre/axle filter where the batch pipeline would
+apply it — and only the stretch the vehicle passed at least ``lookahead`` seconds ago is kept.
+Each grid point is therefore final (never revised) at most ``latency_s`` after the front axle
+passed it, and the output does not depend on how the stream was cut into chunks.
+
+The sensor noise levels that weight the projection are a running mean over fixed blocks of
+``NOISE_BLOCK_PERIODS`` Welch segments (each sample used once), as the batch pipeline estimates
+them over the whole record. Roughness statistics (Welch PSD of the final profile, C, W, ISO 8608
+class, RMS) are updated from the emitted stretches with fixed segments of ``psd_segment_m``.
+
+Memory is bounded: the buffers hold at most ``max_window_s`` seconds of samples, whatever the
+stream's length. ``benches/stream_profiles.py`` measures the agreement with the batch estimate by
+latency (``DEFAULT_LATENCY_S`` was chosen there), ``benches/stream_throughput.py`` the speed and
+peak memory of ``effprof stream``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+from scipy import integrate
+
+from effprof import pipeline, preprocess, psd
+from effprof import profile as profile_mod
+from effprof.pipeline import EstimateConfig
+
+__all__ = ["DEFAULT_LATENCY_S", "ProfileBlock", "RunningRoughness", "StreamEstimator"]
+
+#: default latency (s): the smallest latency at which every run of benches/stream_profiles.py
+#: (three presets, 2-10 km/h) met correlation >= 0.99 and RMS difference <= 10 % vs batch
+DEFAULT_LATENCY_S = 30.0
+#: share of the latency between two block computations (the rest is the block's lookahead)
+HOP_FRACTION = 0.25
+#: history kept before the first point still to be emitted, in longest band wavelengths
+CONTEXT_WAVELENGTHS = 3.0
+#: noise levels are estimated over blocks of this many Welch segments of the batch estimator
+NOISE_BLOCK_PERIODS = 16
+#: most distinct warning texts kept (later ones are counted only)
+MAX_WARNINGS = 20
+#: resonances are identified over blocks of this many seconds (the batch's 20-s Welch segments, 4)
+MODE_BLOCK_S = 80.0
+#: grid points this many grid steps (over the anti-alias fraction) behind the newest sample are
+#: final after the resampling's zero-phase low-pass
+RESAMPLE_MARGIN_PERIODS = 20.0
+#: fastest speed the grid buffer is sized for (faster driving shortens the history kept)
+MAX_SPEED_MPS = 40.0 / 3.6
+STREAM_METHODS = ("kinematic", "integrate")
+
+
+@dataclass(frozen=True)
+class ProfileBlock:
+    """A newly final stretch of the effective profiles on the uniform distance grid (metres)."""
+
+    distance_m: np.ndarray
+    left_m: np.ndarray
+    right_m: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.distance_m.size)
+
+
+def _empty_block() -> ProfileBlock:
+    empty = np.empty(0)
+    return ProfileBlock(empty, empty.copy(), empty.copy())
+
+
+class RunningRoughness:
+    """Welch PSD, C/W fit, ISO 8608 class and RMS of a profile that arrives in pieces.
+
+    Hann segments of ``nperseg`` points with 50 % overlap (as :func:`effprof.psd.welch_psd`),
+    averaged as they complete; only the last segment's points are kept.
+    """
+
+    def __init__(self, dx_m: float, nperseg: int, config: EstimateConfig) -> None:
+        self.dx_m = float(dx_m)
+        self.nperseg = int(nperseg)
+        self.config = config
+        self._tail = np.empty(self.nperseg)
+        self._n_tail = 0
+        self._psd_sum: np.ndarray | None = None
+        self._n_cpm: np.ndarray | None = None
+        self.n_segments = 0
+        self._sum_sq = 0.0
+        self.n_points = 0
+
+    def update(self, y: np.ndarray) -> None:
+        step = self.nperseg - self.nperseg // 2
+        self._sum_sq += float(np.dot(y, y))
+        self.n_points += int(y.size)
+        pos = 0
+        while pos < y.size:
+            take = min(self.nperseg - self._n_tail, y.size - pos)
+            self._tail[self._n_tail : self._n_tail + take] = y[pos : pos + take]
+            self._n_tail += take
+            pos += take
+            if self._n_tail == self.nperseg:
+                n, g = psd.welch_psd(self._tail, self.dx_m, nperseg=self.nperseg)
+                if self._psd_sum is None:
+                    self._psd_sum, self._n_cpm = g.copy(), n
+                else:
+                    self._psd_sum += g
+                self.n_segments += 1
+                self._tail[: self.nperseg - step] = self._tail[step:]
+                self._n_tail = self.nperseg - step
+
+    def result(self) -> psd.Roughness | None:
+        """The statistics so far (None before the first complete segment)."""
+        if self._psd_sum is None or self._n_cpm is None:
+            return None
+        cfg = self.config
+        n, G = self._n_cpm, self._psd_sum / self.n_segments
+        try:
+            C, W, r2 = psd.fit_power_law(
+                n, G, cfg.psd_band_cpm, bins_per_decade=cfg.psd_bins_per_decade
+            )
+            fit_n, fit_g = psd.log_band_average(n, G, cfg.psd_band_cpm, cfg.psd_bins_per_decade)
+            gd_fixed = psd.gd_n0_fixed_w(
+                n, G, cfg.psd_band_cpm, bins_per_decade=cfg.psd_bins_per_decade
+            )
+        except ValueError:
+            return None
+        gd_free = C * psd.ISO_N0_CPM ** (-W)
+        warnings = []
+        if self.n_segments < cfg.psd_min_segments:
+            warnings.append(
+                f"only {self.n_segments} Welch segments so far (fewer than psd_min_segments = "
+                f"{cfg.psd_min_segments}): the spectrum is still uncertain"
+            )
+        return psd.Roughness(
+            n_cpm=n,
+            psd_m3=G,
+            band_cpm=cfg.psd_band_cpm,
+            C_m3=C,
+            W=W,
+            r2=r2,
+            Gd_n0_m3=gd_fixed,
+            iso_class=psd.iso8608_class(gd_fixed),
+            Gd_n0_free_w_m3=gd_free,
+            iso_class_free_w=psd.iso8608_class(gd_free),
+            rms_m=math.sqrt(self._sum_sq / max(self.n_points, 1)),
+            fit_n_cpm=fit_n,
+            fit_psd_m3=fit_g,
+            rms_band_cpm=cfg.band_cpm,
+            segment_length_m=self.nperseg * self.dx_m,
+            n_segments=self.n_segments,
+            warnings=warnings,
+            extra={"streamed": True, "rms_note": "RMS of the emitted (band-limited) profile"},
+        )
+
+
+def _positive(value: Any, name: str) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a positive number, got {value!r}") from None
+    if not (math.isfinite(out) and out > 0):
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return out
+
+
+@dataclass
+class _Counters:
+    blocks: int = 0
+    kinematic_blocks: int = 0
+    integrate_blocks: int = 0
+    inverse_applied_blocks: int = 0
+    noise_blocks: int = 0
+    noise_blocks_unresolved: int = 0
+    mode_blocks: int = 0
+    stationary_samples: int = 0
+    dropped_for_memory: int = 0
+    coarse_samples: bool = False
+    warnings: dict[str, int] = field(default_factory=dict)
+    extra_warnings: int = 0
+
+
+class _ModeMean:
+    """Running mean of the resonances found block by block (the batch finds them once)."""
+
+    def __init__(self) -> None:
+        self.sums: dict[str, list[float]] = {}
+        self.origin = ""
+
+    def add(self, modes: list[profile_mod.Mode], origin: str) -> None:
+        for m in modes:
+            acc = self.sums.setdefault(m.name, [0.0, 0.0, 0.0])
+            acc[0] += m.fn_hz
+            acc[1] += m.zeta
+            acc[2] += 1.0
+        self.origin = origin
+
+    def modes(self) -> list[profile_mod.Mode]:
+        return [
+            profile_mod.Mode(name, s[0] / s[2], s[1] / s[2], f"mean of {int(s[2])} blocks")
+            for name, s in self.sums.items()
+        ]
+
+
+class StreamEstimator:
+    """Left/right effective profiles of a stream of wheel accelerations, with fixed latency.
+
+    ``push(left, right, noise=None, speed=None)`` takes the next samples of each channel
+    (m/s², equal lengths, any length ≥ 1) and returns the :class:`ProfileBlock` that became
+    final; ``flush()`` (alias ``finish()``) ends the stream and returns the rest. The first chunk
+    decides whether there is an axle-midpoint (``noise``) channel. ``speed`` (m/s) is a number
+    for the chunk or one value per sample; without it the constructor's ``speed_kmh`` is used.
+
+    ``config`` is the :class:`~effprof.pipeline.EstimateConfig` of the batch estimate (method
+    ``kinematic``, the default, or ``integrate``). ``latency_s`` (default
+    :data:`DEFAULT_LATENCY_S`, chosen by ``benches/stream_profiles.py``) bounds the time between
+    the front axle passing a grid point and the point being emitted; shorter latencies agree less
+    with the batch estimate of the whole record (the first ``2 / band_cpm[0]`` metres of a
+    stream wait until that much has been driven). ``vehicle`` holds the run's ``[vehicle]``
+    parameters for the inverse tyre/axle filter. A bad chunk (lengths differ, NaN/inf, negative
+    speed, other channels than before) raises ValueError and leaves the state unchanged.
+    """
+
+    def __init__(
+        self,
+        config: EstimateConfig | None = None,
+        *,
+        sample_rate_hz: float,
+        speed_kmh: float | None = None,
+        latency_s: float = DEFAULT_LATENCY_S,
+        vehicle: dict | None = None,
+        context_m: float | None = None,
+        max_window_s: float = 120.0,
+    ) -> None:
+        cfg = EstimateConfig() if config is None else config
+        if not isinstance(cfg, EstimateConfig):
+            raise TypeError(f"config must be an EstimateConfig, got {type(cfg).__name__}")
+        if cfg.method not in STREAM_METHODS:
+            raise ValueError(
+                f"streamed estimation supports method {' or '.join(STREAM_METHODS)}, got "
+                f"{cfg.method!r}; estimate ICA-based methods on the whole record"
+            )
+        self.config = cfg
+        self.fs_hz = _positive(sample_rate_hz, "sample_rate_hz")
+        self.speed_mps = None if speed_kmh is None else _positive(speed_kmh, "speed_kmh") / 3.6
+        self.latency_s = _positive(latency_s, "latency_s")
+        self.vehicle = dict(vehicle or {})
+        if cfg.inverse_filter == "vehicle":
+            profile_mod.vehicle_modes(self.vehicle)  # the parameters' error now, not mid-stream
+        longest = 1.0 / cfg.band_cpm[0]
+        self.context_m = (
+            CONTEXT_WAVELENGTHS * longest
+            if context_m is None
+            else _positive(context_m, "context_m")
+        )
+        self.min_block_m = 2.0 * longest
+        dx = cfg.dx_m
+        # the anti-alias low-pass before the grid: zero-phase, so points this far behind the
+        # newest sample no longer change
+        self.resample_margin_m = max(RESAMPLE_MARGIN_PERIODS * dx / cfg.antialias_fraction, 4 * dx)
+        self.hop = max(1, int(round(HOP_FRACTION * self.latency_s * self.fs_hz)))
+        self.lookahead = max(0, int(round(self.latency_s * self.fs_hz)) - self.hop)
+        nperseg_noise = int(2 ** round(math.log2(max(self.fs_hz, 64.0))))
+        self.noise_block = NOISE_BLOCK_PERIODS * nperseg_noise
+        per_mode = int(math.ceil(MODE_BLOCK_S * self.fs_hz / self.noise_block))
+        self.mode_block = self.noise_block * max(1, per_mode)
+        window_s = _positive(max_window_s, "max_window_s")
+        self._s_cap = self.hop + int(window_s * self.fs_hz)
+        self._context_pts = int(math.ceil(self.context_m / dx))
+        reach_m = (self.latency_s + 2 * HOP_FRACTION * self.latency_s) * MAX_SPEED_MPS
+        self._g_cap = self._context_pts + int(math.ceil((reach_m + 2.0) / dx)) + 64
+        psd_points = int(2 ** math.ceil(math.log2(2.0 * longest / dx)))
+        self._rough = {t: RunningRoughness(dx, psd_points, cfg) for t in ("left", "right")}
+        self._names: list[str] | None = None
+        self._ring = np.empty(self.lookahead + 1)  # distance of the last samples (the lag)
+        self._total = 0
+        self._x_last = 0.0
+        self._v_last = 0.0
+        self._next_end = self.hop
+        self._count = _Counters()
+        self._finished = False
+        self._speed_min = math.inf
+        self._speed_max = 0.0
+        self._speed_sum = 0.0
+        # time-domain block (noise levels, resonances, the samples waiting for the bias)
+        self._t_fill = 0
+        self._levels_sum: np.ndarray | None = None
+        self._levels_count = 0
+        self._modes = _ModeMean()
+        self._early_modes: tuple[list, str] | None = None
+        # double integration
+        self._bias: np.ndarray | None = None
+        self._integrated = 0
+        # moving samples awaiting the distance grid; the grid
+        self._s_n = 0
+        self._s_kept_x = -math.inf
+        self._last_rk = -1  # last grid index resampled
+        self._g_k0 = 0  # grid index of grid buffer position 0
+        self._g_n = 0
+        self._last_k = -1  # last grid index emitted
+
+    def _allocate(self, n_channels: int) -> None:
+        self._t_acc = np.empty((n_channels, self.mode_block))
+        self._t_v = np.empty(self.mode_block)
+        self._t_x = np.empty(self.mode_block)
+        self._vel = np.zeros(n_channels)
+        self._dis = np.zeros(n_channels)
+        self._a_prev = np.zeros(n_channels)
+        self._s_dv = np.empty((n_channels + 1, self._s_cap))  # displacements, speed
+        self._s_x = np.empty(self._s_cap)
+        self._g = np.empty((n_channels + 1, self._g_cap))  # displacements, speed on the grid
+
+    # ------------------------------------------------------------------------------ properties
+
+    @property
+    def n_seen(self) -> int:
+        """Samples pushed so far."""
+        return self._total
+
+    @property
+    def channel_names(self) -> list[str] | None:
+        return None if self._names is None else list(self._names)
+
+    @property
+    def distance_m(self) -> float:
+        """Distance travelled by the front axle so far."""
+        return self._x_last
+
+    @property
+    def emitted_to_m(self) -> float | None:
+        """Distance of the last emitted grid point (None before the first)."""
+        return None if self._last_k < 0 else self._last_k * self.config.dx_m
+
+    @property
+    def finished(self) -> bool:
+        return self._finished
+
+    @property
+    def psd_segment_m(self) -> float:
+        """Length of the Welch segments of the running roughness statistics."""
+        return self._rough["left"].nperseg * self.config.dx_m
+
+    # ---------------------------------------------------------------------------------- input
+
+    def _validate(
+        self, left: Any, right: Any, noise: Any, speed: Any
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if self._finished:
+            raise ValueError("the stream was flushed (finished); start a new StreamEstimator")
+        rows = []
+        for name, value in (("left", left), ("right", right), ("noise", noise)):
+            if value is None:
+                if name != "noise":
+                    raise ValueError(f"push() needs the {name} channel")
+                continue
+            arr = np.asarray(value)
+            if arr.dtype.kind not in "biuf":
+                raise ValueError(f"channel {name!r} must be real numbers, got dtype {arr.dtype}")
+            if arr.ndim != 1:
+                raise ValueError(f"channel {name!r} must be 1-D (samples), got shape {arr.shape}")
+            rows.append((name, arr))
+        names = [n for n, _ in rows]
+        if self._names is not None and names != self._names:
+            raise ValueError(
+                f"this chunk has channels {names}, the stream has {self._names}: every chunk "
+                "needs the same channels"
+            )
+        size = rows[0][1].size
+        for name, arr in rows:
+            if arr.size != size:
+                raise ValueError(
+                    f"channel lengths differ in this chunk: left has {size} samples, {name} "
+                    f"{arr.size}"
+                )
+        if size == 0:
+            raise ValueError("empty chunk: push at least one sample per channel")
+        block = np.empty((len(rows), size))
+        for i, (name, arr) in enumerate(rows):
+            block[i] = arr
+            if not np.all(np.isfinite(block[i])):
+                j = int(np.argmax(~np.isfinite(block[i])))
+                raise ValueError(f"channel {name!r} has NaN or inf at chunk sample {j}")
+        if speed is None:
+            if self.speed_mps is None:
+                raise ValueError("no speed: give speed_kmh to the estimator or speed= to push()")
+            v = np.full(size, self.speed_mps)
+        else:
+            try:
+                v = np.asarray(speed, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"speed must be numbers (m/s), got {speed!r}") from None
+            if v.ndim == 0:
+                v = np.full(size, float(v))
+            elif v.shape != (size,):
+                raise ValueError(
+                    f"speed must be one number or one value per sample ({size}), got shape "
+                    f"{v.shape}"
+                )
+            if not np.all(np.isfinite(v)):
+                raise ValueError("speed contains NaN or inf")
+            if np.any(v < 0):
+                j = int(np.argmax(v < 0))
+                raise ValueError(
+                    f"speed is negative at chunk sample {j} ({v[j]:g} m/s): reversing is not "
+                    "supported"
+                )
+        return block, v
+
+    def push(self, left: Any, right: Any, noise: Any = None, speed: Any = None) -> ProfileBlock:
+        """Add the next samples; return the stretch of the profiles that became final."""
+        block, v = self._validate(left, right, noise, speed)
+        if self._names is None:
+            self._names = ["left", "right"] + (["noise"] if noise is not None else [])
+            self._allocate(len(self._names))
+        # distance of every new sample (trapezoidal, continuing from the previous sample)
+        t = np.arange(v.size + 1) / self.fs_hz
+        first = self._v_last if self._total else v[0]
+        x = self._x_last + preprocess.distance_from_speed(t, np.r_[first, v])[1:]
+        if self._total == 0:
+            x -= x[0]
+        self._speed_min = min(self._speed_min, float(v.min()))
+        self._speed_max = max(self._speed_max, float(v.max()))
+        self._speed_sum += float(v.sum())
+        out: list[ProfileBlock] = []
+        pos = 0
+        while pos < v.size:
+            next_noise = self._total - self._t_fill % self.noise_block + self.noise_block
+            take = min(v.size - pos, self._next_end - self._total, next_noise - self._total)
+            self._append(block[:, pos : pos + take], x[pos : pos + take], v[pos : pos + take])
+            pos += take
+            if self._t_fill % self.noise_block == 0:
+                self._time_block()
+            if self._total == self._next_end:
+                self._resample(final=False)
+                out.append(self._emit(final=False))
+                self._next_end += self.hop
+        return _concat(out)
+
+    def flush(self) -> ProfileBlock:
+        """End of the stream: emit every remaining grid point (as the batch estimate would)."""
+        if self._finished:
+            return _empty_block()
+        if self._total == 0:
+            raise ValueError("nothing was pushed: the stream has no samples")
+        if self._bias is None:
+            self._start_integration(self._t_fill)
+        self._resample(final=True)
+        out = self._emit(final=True)
+        self._finished = True
+        return out
+
+    finish = flush
+
+    # ------------------------------------------------------------------------------- internals
+
+    def _append(self, acc: np.ndarray, x: np.ndarray, v: np.ndarray) -> None:
+        m = v.size
+        sl = slice(self._t_fill, self._t_fill + m)
+        self._t_acc[:, sl] = acc
+        self._t_v[sl] = v
+        self._t_x[sl] = x
+        self._t_fill += m
+        idx = np.arange(self._total, self._total + m) % self._ring.size
+        self._ring[idx] = x
+        self._total += m
+        self._x_last, self._v_last = float(x[-1]), float(v[-1])
+        if self._bias is not None:
+            self._integrate(acc, x, v)
+
+    def _start_integration(self, n: int) -> None:
+        """The bias (mean acceleration of the first samples, as the batch removes the record's
+        mean) is known: integrate the samples that waited for it."""
+        self._bias = self._t_acc[:, :n].mean(axis=1)
+        self._a_prev = self._t_acc[:, 0] - self._bias
+        self._integrate(self._t_acc[:, :n], self._t_x[:n], self._t_v[:n])
+
+    def _integrate(self, acc: np.ndarray, x: np.ndarray, v: np.ndarray) -> None:
+        """Double integration continued from the previous sample (cumulative trapezoid)."""
+        assert self._bias is not None
+        dt = 1.0 / self.fs_hz
+        a = np.concatenate([self._a_prev[:, None], acc - self._bias[:, None]], axis=1)
+        vel = self._vel[:, None] + integrate.cumulative_trapezoid(a, dx=dt, axis=-1, initial=0.0)
+        dis = self._dis[:, None] + integrate.cumulative_trapezoid(vel, dx=dt, axis=-1, initial=0.0)
+        self._a_prev, self._vel, self._dis = a[:, -1].copy(), vel[:, -1].copy(), dis[:, -1].copy()
+        self._integrated += v.size
+        # samples where the vehicle does not advance are dropped (as the batch resampling does)
+        prev = np.concatenate([[self._s_kept_x], x[:-1]])
+        keep = x > prev
+        n_keep = int(np.count_nonzero(keep))
+        self._count.stationary_samples += v.size - n_keep
+        if n_keep == 0:
+            return
+        if self._s_n + n_keep > self._s_cap:
+            self._compact_samples(n_keep)
+        sl = slice(self._s_n, self._s_n + n_keep)
+        self._s_dv[:-1, sl] = dis[:, 1:][:, keep]
+        self._s_dv[-1, sl] = v[keep]
+        self._s_x[sl] = x[keep]
+        self._s_n += n_keep
+        self._s_kept_x = float(x[keep][-1])
+
+    def _compact_samples(self, incoming: int) -> None:
+        first_needed = (self._last_rk + 1) * self.config.dx_m - 2 * self.resample_margin_m
+        keep = int(np.searchsorted(self._s_x[: self._s_n], first_needed, side="left"))
+        must = self._s_n + incoming - self._s_cap
+        if keep < must:  # a very slow crawl: the oldest samples go
+            self._count.dropped_for_memory += must - keep
+            keep = must
+        if keep <= 0:
+            return
+        n_left = self._s_n - keep
+        self._s_dv[:, :n_left] = self._s_dv[:, keep : self._s_n]
+        self._s_x[:n_left] = self._s_x[keep : self._s_n]
+        self._s_n = n_left
+
+    def _time_block(self) -> None:
+        """A noise block completed: its sensor noise levels join the running mean; the first
+        one fixes the bias; a completed mode block adds its resonances."""
+        assert self._names is not None
+        end = self._t_fill
+        lo = end - self.noise_block
+        if self._bias is None:
+            self._start_integration(end)
+        if "noise" in self._names and self.config.method == "kinematic":
+            levels, _ = pipeline._kinematic_noise_levels(
+                self._t_acc[:, lo:end], self._names, self.fs_hz, self._t_v[lo:end], self.config
+            )
+            self._count.noise_blocks += 1
+            if levels is None:
+                self._count.noise_blocks_unresolved += 1
+            elif self._levels_sum is None:
+                self._levels_sum = levels.copy()
+                self._levels_count = 1
+            else:
+                self._levels_sum += levels
+                self._levels_count += 1
+        if self.config.inverse_filter == "none":
+            pass
+        elif end == self.mode_block:
+            modes, origin = self._find_modes(end)
+            self._modes.add(modes, origin)
+            self._count.mode_blocks += 1
+        elif not self._count.mode_blocks:
+            self._early_modes = self._find_modes(end)  # until the first mode block: so far
+        if end == self.mode_block:
+            self._t_fill = 0
+
+    def _find_modes(self, n: int) -> tuple[list, str]:
+        assert self._names is not None
+        block_run = SimpleNamespace(
+            accel={
+                "left": self._t_acc[self._names.index("left"), :n],
+                "right": self._t_acc[self._names.index("right"), :n],
+            },
+            vehicle=self.vehicle,
+        )
+        warnings: list[str] = []
+        try:
+            found = pipeline._inverse_modes(
+                block_run, self.config.inverse_filter, self.fs_hz, warnings
+            )
+        except ValueError as exc:  # "data": a block too short to identify resonances
+            self._warn([f"inverse filter: {exc}"])
+            return [], "none found"
+        self._warn(warnings)
+        return found
+
+    def _current_modes(self) -> tuple[list, str]:
+        if self._count.mode_blocks:
+            return self._modes.modes(), self._modes.origin + " (mean over blocks)"
+        if self._early_modes is None:  # the stream ends before its first noise block
+            self._early_modes = self._find_modes(self._t_fill)
+        return self._early_modes
+
+    def _levels(self) -> tuple[np.ndarray | None, str]:
+        if self._levels_sum is not None:
+            return self._levels_sum / self._levels_count, (
+                f"running mean of the sensor noise levels of {self._levels_count} blocks of "
+                f"{self.noise_block} samples"
+            )
+        assert self._names is not None
+        n = self._t_fill
+        return pipeline._kinematic_noise_levels(
+            self._t_acc[:, :n], self._names, self.fs_hz, self._t_v[:n], self.config
+        )
+
+    def _resample(self, *, final: bool) -> None:
+        """Moving samples -> the stream's distance grid, up to the points that no longer change."""
+        cfg = self.config
+        dx = cfg.dx_m
+        n = self._s_n
+        if n < 2:
+            return
+        x = self._s_x[:n]
+        upto = float(x[-1]) if final else float(x[-1]) - self.resample_margin_m
+        k_to = int(math.floor(upto / dx + 1e-9))
+        if k_to <= self._last_rk or x[-1] - x[0] <= 8 * dx:
+            return
+        grid, values, info = preprocess.resample_to_distance(
+            self._s_dv[:, :n],
+            x,
+            dx,
+            antialias_fraction=cfg.antialias_fraction,
+            filter_order=cfg.filter_order,
+            origin_m=0.0,
+        )
+        if info.native_dx_m > dx:
+            self._count.coarse_samples = True
+        k = np.rint(grid / dx).astype(np.int64)
+        sel = (k > self._last_rk) & (k <= k_to)
+        m = int(np.count_nonzero(sel))
+        if m == 0:
+            return
+        if self._g_n + m > self._g_cap:
+            self._compact_grid(m)
+        if self._g_n == 0:
+            self._g_k0 = int(k[sel][0])
+        self._g[:, self._g_n : self._g_n + m] = values[:, sel]
+        self._g_n += m
+        self._last_rk = int(k[sel][-1])
+
+    def _compact_grid(self, incoming: int) -> None:
+        keep = max(0, self._last_k + 1 - self._context_pts - self._g_k0)
+        must = self._g_n + incoming - self._g_cap
+        if keep < must:
+            self._count.dropped_for_memory += must - keep
+            keep = must
+        if keep <= 0:
+            return
+        n_left = self._g_n - keep
+        self._g[:, :n_left] = self._g[:, keep : self._g_n]
+        self._g_k0 += keep
+        self._g_n = n_left
+
+    def _warn(self, messages: list[str]) -> None:
+        for text in messages:
+            if text in self._count.warnings:
+                self._count.warnings[text] += 1
+            elif len(self._count.warnings) < MAX_WARNINGS:
+                self._count.warnings[text] = 1
+            else:
+                self._count.extra_warnings += 1
+
+    def _emit(self, *, final: bool) -> ProfileBlock:
+        """The block of the grid around the points due: the batch's grid stages; keep those."""
+        cfg = self.config
+        dx = cfg.dx_m
+        if final:
+            k_to = self._last_rk
+        else:
+            lag = self._total - 1 - self.lookahead
+            if lag < 0:
+                return _empty_block()
+            k_to = min(self._last_rk, int(math.floor(self._ring[lag % self._ring.size] / dx)))
+        if k_to <= self._last_k:
+            if final and self._last_k < 0:
+                raise ValueError(
+                    f"the stream covers only {self._x_last:.3g} m: too short to estimate a "
+                    f"profile on a {dx:g} m grid"
+                )
+            return _empty_block()
+        lo = max(0, self._last_k + 1 - self._context_pts - self._g_k0)
+        hi = self._g_n
+        if not final and (hi - lo) * dx < self.min_block_m:
+            return _empty_block()  # the stream's first metres wait for a long enough block
+        if hi - lo < 32:
+            raise ValueError(
+                f"the stream covers only {(hi - lo) * dx:.3g} m on the grid: too short to "
+                "estimate a profile"
+            )
+        assert self._names is not None
+        names = self._names
+        nch = len(names)
+        window = self._g[:, lo:hi]
+        speed = window[nch]
+        disp = preprocess.detrend(window[:nch], cfg.detrend_order)
+        disp = preprocess.bandpass(disp, 1.0 / dx, cfg.band_cpm, cfg.filter_order, cfg.pad_periods)
+        warnings: list[str] = []
+        if cfg.method == "kinematic":
+            levels, note = self._levels()
+            left, right, info = pipeline._kinematic_from_levels(
+                disp, names, levels, note, speed, cfg, warnings
+            )
+            if info.get("fallback"):
+                self._count.integrate_blocks += 1
+            else:
+                self._count.kinematic_blocks += 1
+        else:
+            left, right, _ = profile_mod.profiles_from_integration(disp, names)
+            self._count.integrate_blocks += 1
+        if cfg.inverse_filter != "none":
+            inverse, left, right = pipeline._apply_inverse_filter(
+                None, cfg, left, right, speed, self.fs_hz, warnings, self._current_modes()
+            )
+            self._count.inverse_applied_blocks += bool(inverse.get("applied"))
+        self._count.blocks += 1
+        self._warn(warnings)
+        k = self._g_k0 + np.arange(lo, hi)
+        sel = (k > self._last_k) & (k <= k_to)
+        out = ProfileBlock(k[sel] * dx, left[sel].copy(), right[sel].copy())
+        self._last_k = int(k[sel][-1])
+        self._rough["left"].update(out.left_m)
+        self._rough["right"].update(out.right_m)
+        return out
+
+    # -------------------------------------------------------------------------------- results
+
+    def roughness(self) -> dict[str, psd.Roughness | None]:
+        """Roughness statistics of the profiles emitted so far (None per track until a PSD
+        segment of ``psd_segment_m`` metres is complete)."""
+        return {t: r.result() for t, r in self._rough.items()}
+
+    def report(self) -> dict:
+        """A JSON-friendly summary of the stream so far (``report.json`` of ``effprof stream``)."""
+        from effprof import __version__
+
+        cfg = self.config
+        c = self._count
+        warnings = list(c.warnings)
+        if c.extra_warnings:
+            warnings.append(f"{c.extra_warnings} further warnings not listed")
+        if c.dropped_for_memory:
+            warnings.append(
+                f"{c.dropped_for_memory} samples/points of history were dropped to keep the "
+                "buffers within max_window_s (very slow or very fast driving): blocks there had "
+                "less context"
+            )
+        if c.coarse_samples:
+            warnings.append(
+                f"the samples are farther apart than dx_m = {cfg.dx_m:g} m: the grid "
+                "interpolates between samples"
+            )
+        if c.stationary_samples:
+            warnings.append(f"{c.stationary_samples} samples without forward motion were dropped")
+        if c.integrate_blocks and cfg.method == "kinematic":
+            warnings.append(
+                f"{c.integrate_blocks} of {c.blocks} blocks fell back to plain integration"
+            )
+        mean_speed = self._speed_sum / self._total if self._total else float("nan")
+        rough = self.roughness()
+        return {
+            "effprof_version": __version__,
+            "mode": "stream",
+            "method": cfg.method,
+            "parameters": cfg.to_dict(),
+            "stream": {
+                "fs_hz": self.fs_hz,
+                "channels": self.channel_names,
+                "n_samples": self._total,
+                "duration_s": self._total / self.fs_hz,
+                "distance_m": self.distance_m,
+                "emitted_to_m": self.emitted_to_m,
+                "n_points": self._rough["left"].n_points,
+                "finished": self._finished,
+                "speed": {
+                    "mean_mps": mean_speed,
+                    "min_mps": self._speed_min if self._total else None,
+                    "max_mps": self._speed_max if self._total else None,
+                    "mean_kmh": mean_speed * 3.6,
+                },
+                "latency_s": self.latency_s,
+                "hop_samples": self.hop,
+                "lookahead_samples": self.lookahead,
+                "context_m": self.context_m,
+                "blocks": c.blocks,
+                "kinematic_blocks": c.kinematic_blocks,
+                "integrate_blocks": c.integrate_blocks,
+                "inverse_filter_applied_blocks": c.inverse_applied_blocks,
+                "inverse_filter_modes": [m.to_dict() for m in self._modes.modes()],
+                "noise_level_blocks": c.noise_blocks,
+                "noise_level_blocks_unresolved": c.noise_blocks_unresolved,
+                "noise_levels": None
+                if self._levels_sum is None
+                else (self._levels_sum / self._levels_count).tolist(),
+                "psd_segment_m": self.psd_segment_m,
+                "description": "the batch stages run on overlapping blocks of the stream "
+                "(overlap-save); each grid point is final at most latency_s after the front "
+                "axle passed it",
+            },
+            "roughness": {
+                t: (None if r is None else r.to_dict(include_spectrum=False))
+                for t, r in rough.items()
+            },
+            "warnings": warnings,
+        }
+
+
+def _concat(blocks: list[ProfileBlock]) -> ProfileBlock:
+    blocks = [b for b in blocks if len(b)]
+    if not blocks:
+        return _empty_block()
+    if len(blocks) == 1:
+        return blocks[0]
+    return ProfileBlock(
+        np.concatenate([b.distance_m for b in blocks]),
+        np.concatenate([b.left_m for b in blocks]),
+        np.concatenate([b.right_m for b in blocks]),
+    )
