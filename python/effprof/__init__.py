@@ -27,6 +27,8 @@ _EXPORTS = {
     "Estimate": "effprof.pipeline",
     "estimate": "effprof.pipeline",
     "validate": "effprof.pipeline",
+    "StreamEstimator": "effprof.streaming",
+    "ProfileBlock": "effprof.streaming",
 }
 
 __all__ = ["__version__", *_EXPORTS]
