@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from effprof.io.errors import RunError, RunWarning
+from effprof.io.memory import is_in_memory, table_from_object
 from effprof.io.readers import open_table
 from effprof.io.run import Run
 from effprof.io.schema import apply_overrides, check_description, load_toml
@@ -32,12 +33,14 @@ _TIME_STEP_RTOL = 0.02
 # files larger than this get a progress bar while reading (when progress is on/auto)
 
 
-def read_run(path: str | os.PathLike, *, progress: bool | None = None, **overrides: Any) -> Run:
-    """Read a run from a TOML description or from a bare data file plus overrides.
+def read_run(path: Any, *, progress: bool | None = None, **overrides: Any) -> Run:
+    """Read a run from a TOML description, a bare data file plus overrides, or data in memory.
 
     Args:
-        path: a ``.toml`` run description (data path relative to it), or a data file
-            (``.csv``/``.mat``/``.npz``/``.tdms``/``.h5``) described by the overrides.
+        path: a ``.toml`` run description (data path relative to it), a data file
+            (``.csv``/``.mat``/``.npz``/``.tdms``/``.h5``) described by the overrides, or a
+            pandas DataFrame, xarray Dataset or mapping of arrays (columns by name; see
+            :mod:`effprof.io.memory` for what they imply), checked like a file.
         progress: progress bar on stderr while reading large files (None: only on a terminal).
         **overrides: any TOML field, replacing the TOML value (None values are ignored):
             ``file, sample_rate_hz, time_column, speed_kmh, speed_column, name, left, right,
@@ -51,9 +54,17 @@ def read_run(path: str | os.PathLike, *, progress: bool | None = None, **overrid
     Raises:
         RunError: the file or description is wrong; the message says what to change.
     """
-    desc, source, toml_path, overrides = _description(path, overrides)
-    data_path = _data_path(desc, source, toml_path, overrides)
-    run = _Assembly(desc, source, toml_path, open_table(data_path, progress=progress))
+    if is_in_memory(path) or not isinstance(path, (str, os.PathLike)):
+        # a DataFrame, Dataset or mapping: its table goes through the same steps as a file's
+        table, implied = table_from_object(path)
+        desc: dict = {}
+        apply_overrides(desc, {**implied, **overrides})
+        source, toml_path, data_path = f"the {table.path.name}", None, None
+        run = _Assembly(desc, source, None, table)
+    else:
+        desc, source, toml_path, overrides = _description(path, overrides)
+        data_path = _data_path(desc, source, toml_path, overrides)
+        run = _Assembly(desc, source, toml_path, open_table(data_path, progress=progress))
     roles, accel, channel_units = run.accelerations()
     reference, reference_names, reference_units = run.profiles("reference", "reference profile")
     truth, truth_names, truth_units = run.profiles("truth", "true profile")
@@ -62,10 +73,10 @@ def read_run(path: str | os.PathLike, *, progress: bool | None = None, **overrid
     speed_mps, speed_text = run.speed(n, speed_values)
     vehicle = run.vehicle()
 
-    name = run.run_section.get("name") or data_path.stem
+    name = run.run_section.get("name") or (data_path.stem if data_path else "run")
     table = run.table
     meta = {
-        "file": str(table.path.resolve()),
+        "file": str(table.path.resolve()) if data_path else None,
         "format": table.format,
         "toml": str(toml_path.resolve()) if toml_path else None,
         "channels": dict(roles),

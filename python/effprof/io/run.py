@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -34,6 +35,66 @@ class Run:
     truth: dict[str, np.ndarray] | None = None
     vehicle: dict[str, float] = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_arrays(
+        cls,
+        left: Any,
+        right: Any,
+        noise: Any = None,
+        *,
+        sample_rate_hz: float | None = None,
+        time_s: Any = None,
+        speed_kmh: float | None = None,
+        speed_mps: Any = None,
+        units: str | None = None,
+        reference_left: Any = None,
+        reference_right: Any = None,
+        reference_units: str | None = None,
+        name: str = "run",
+    ) -> Run:
+        """A run from arrays, checked like a file (:func:`effprof.io.read_run` on a mapping).
+
+        ``left``/``right``/``noise``: accelerations (``units`` "m/s2" by default, or "g");
+        the clock from ``sample_rate_hz`` or ``time_s`` (seconds); the speed from
+        ``speed_kmh`` (constant) or ``speed_mps`` (one value per sample); optional profiler
+        profiles ``reference_left``/``reference_right`` (``reference_units`` "m" or "mm").
+        """
+        from effprof.io.assembly import read_run
+
+        columns: dict[str, Any] = {"left": left, "right": right}
+        optional = {
+            "noise": noise,
+            "time_s": time_s,
+            "speed": speed_mps,
+            "reference_left": reference_left,
+            "reference_right": reference_right,
+        }
+        columns.update({k: v for k, v in optional.items() if v is not None})
+        fields = {
+            "sample_rate_hz": sample_rate_hz,
+            "speed_kmh": speed_kmh,
+            "units": units,
+            "reference_units": reference_units,
+            "name": name,
+        }
+        return read_run(columns, **{k: v for k, v in fields.items() if v is not None})
+
+    def summary(self) -> str:
+        """Record length, speed range, distance, channels and units, warnings."""
+        from effprof.summary import run_summary
+
+        return run_summary(self)
+
+    def __repr__(self) -> str:
+        from effprof.summary import run_repr
+
+        return run_repr(self)
+
+    def _repr_html_(self) -> str:
+        from effprof.summary import run_html
+
+        return run_html(self)
 
     @property
     def n_samples(self) -> int:
