@@ -25,7 +25,15 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PlotsUnavailable", "FORMATS", "write_figures", "validation_figure"]
+__all__ = [
+    "FORMATS",
+    "PlotsUnavailable",
+    "plot_density",
+    "plot_profile",
+    "plot_psd",
+    "validation_figure",
+    "write_figures",
+]
 
 #: file formats write_figures accepts
 FORMATS = ("png", "svg", "pdf")
@@ -184,45 +192,88 @@ def _excess_kurtosis(x: np.ndarray) -> float:
 # ------------------------------------------------------------------------------------ figures
 
 
-def _draw_profiles(Figure: Any, estimate: Any) -> Any:
+def _new_axes(ax: Any, figsize: tuple[float, float]) -> Any:
+    """``ax`` itself, or the axes of a new Figure (no pyplot: nothing global changes)."""
+    if ax is not None:
+        return ax
+    return _figure_class()(figsize=figsize, layout="constrained").subplots()
+
+
+def _check_track(track: str) -> str:
+    if track not in _TRACKS:
+        raise ValueError(f"track must be 'left' or 'right', got {track!r}")
+    return track
+
+
+def plot_profile(
+    estimate: Any, track: str = "left", *, ax: Any = None, residual_ax: Any = None
+) -> Any:
+    """Effective profile of one track over distance in mm, with the measured (profiler) and
+    true profiles when the run has them; returns ``ax``.
+
+    Args:
+        estimate: an :class:`effprof.pipeline.Estimate`.
+        track: ``"left"`` or ``"right"``.
+        ax: matplotlib Axes to draw on (default: a new Figure's).
+        residual_ax: optional second Axes for the residual, estimate minus the measured profile
+            (minus the true one when there is no measurement): at a 200 m scale the curves
+            hide the error, the residual shows it.
+    """
+    track = _check_track(track)
+    ax = _new_axes(ax, (10, 3.2))
     distance = np.asarray(estimate.distance_m)
-    fig = Figure(figsize=(10, 6.2), layout="constrained")
-    axes = fig.subplots(2, 1, sharex=True)
-    validation = getattr(estimate, "validation", None) or {}
-    for ax, track in zip(axes, _TRACKS, strict=True):
-        profile = np.asarray(getattr(estimate, f"{track}_m"))
-        for kind, label, other in _others(estimate, track):
-            style = "--" if kind == "truth" else "-"
-            ax.plot(distance, other * 1e3, style, color=_COLORS[kind], lw=1.0, label=label)
+    profile = np.asarray(getattr(estimate, f"{track}_m"))
+    others = _others(estimate, track)
+    for kind, label, other in others:
+        style = "--" if kind == "truth" else "-"
         ax.plot(
-            distance,
-            profile * 1e3,
-            color=_COLORS["estimate"],
-            lw=1.2,
-            label="effective (estimated)",
+            distance, other[: distance.size] * 1e3, style, color=_COLORS[kind], lw=1.0, label=label
         )
-        ax.set_ylabel(f"{track} track height [mm]")
-        ax.grid(True, alpha=0.3)
-        metrics = validation.get(track)
-        if metrics:
-            text = _metrics_text(metrics)
-            if text:
-                ax.text(
-                    0.01,
-                    0.97,
-                    text,
-                    transform=ax.transAxes,
-                    va="top",
-                    ha="left",
-                    fontsize=9,
-                    bbox={"boxstyle": "round", "fc": "white", "alpha": 0.8},
-                )
-        ax.legend(loc="upper right", fontsize=9, framealpha=0.85)
-        ax.set_title(f"{track} wheel track", fontsize=10, loc="left")
+    ax.plot(
+        distance, profile * 1e3, color=_COLORS["estimate"], lw=1.2, label="effective (estimated)"
+    )
+    ax.set_ylabel(f"{track} height [mm]")
+    ax.set_xlim(distance[0], distance[-1])
+    ax.grid(True, alpha=0.3)
+    metrics = (getattr(estimate, "validation", None) or {}).get(track)
+    title = f"{track} wheel track"
+    if metrics and _metrics_text(metrics):
+        title += f": {_metrics_text(metrics)}"
+    ax.set_title(title, fontsize=10, loc="left")
+    if residual_ax is not None and others:
+        kind, label, other = others[0]
+        residual = (profile - other[: distance.size]) * 1e3
+        residual_ax.plot(distance, residual, color="#555555", lw=0.8)
+        residual_ax.axhline(0.0, color="black", lw=0.6)
+        rms = float(np.sqrt(np.mean(residual**2)))
+        residual_ax.set_ylabel("residual [mm]")
+        residual_ax.set_title(
+            f"estimated − {label.split(' (')[0]}: RMS {rms:.2f} mm", fontsize=9, loc="left"
+        )
+        residual_ax.grid(True, alpha=0.3)
+        residual_ax.set_xlim(distance[0], distance[-1])
+    return ax
+
+
+def _draw_profiles(Figure: Any, estimate: Any) -> Any:
+    has_other = any(_others(estimate, track) for track in _TRACKS)
+    fig = Figure(figsize=(10, 8.0 if has_other else 6.2), layout="constrained")
+    if has_other:
+        axes = fig.subplots(4, 1, sharex=True, height_ratios=[3, 1.2, 3, 1.2])
+        pairs = [(axes[0], axes[1]), (axes[2], axes[3])]
+    else:
+        axes = fig.subplots(2, 1, sharex=True)
+        pairs = [(axes[0], None), (axes[1], None)]
+    for (ax, residual_ax), track in zip(pairs, _TRACKS, strict=True):
+        plot_profile(estimate, track, ax=ax, residual_ax=residual_ax)
     axes[-1].set_xlabel("distance [m]")
-    axes[0].set_xlim(distance[0], distance[-1])
+    handles, labels = pairs[0][0].get_legend_handles_labels()
+    # one legend for the figure, below the plots: never on the data
+    fig.legend(
+        handles, labels, loc="outside lower center", ncols=len(labels), fontsize=9, frameon=False
+    )
     band = _band(estimate)
-    band_text = f", band {band[0]:g}-{band[1]:g} cycles/m" if band else ""
+    band_text = f", band {band[0]:g}–{band[1]:g} cycles/m" if band else ""
     fig.suptitle(_title(estimate, f"effective profiles{band_text}"), fontsize=11)
     return fig
 
@@ -232,7 +283,7 @@ def _metrics_text(metrics: dict) -> str:
     if _finite(metrics.get("rmse_m")):
         parts.append(f"RMSE {metrics['rmse_m'] * 1e3:.2f} mm")
     if _finite(metrics.get("ef_percent")):
-        parts.append(f"E_f {metrics['ef_percent']:.1f} %")
+        parts.append(f"E_f {metrics['ef_percent']:+.1f} %")
     if _finite(metrics.get("correlation")):
         parts.append(f"r = {metrics['correlation']:.3f}")
     if _finite(metrics.get("lag_m")):
@@ -247,70 +298,112 @@ def _finite(value: Any) -> bool:
         return False
 
 
+def _plain_log_ticks(axis: Any, lo: float, hi: float) -> None:
+    """Ticks 0.05, 0.1, 0.2, 0.5, 1, 2 ... written as plain numbers on a log axis."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter, NullLocator
+
+    ticks = [m * 10.0**e for e in range(-4, 4) for m in (1, 2, 5)]
+    ticks = [t for t in ticks if lo * 0.999 <= t <= hi * 1.001]
+    axis.set_major_locator(FixedLocator(ticks))
+    axis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+    axis.set_minor_locator(NullLocator())
+    axis.set_minor_formatter(NullFormatter())
+
+
+def plot_psd(estimate: Any, track: str = "left", *, ax: Any = None) -> Any:
+    """Log-log displacement PSD of one track: the estimate (and the measured/true profiles),
+    each with its power-law fit, the ISO 8608 class limits, and the ISO value Gd(n0) marked at
+    n0 = 0.1 cycles/m; the x-axis is the estimate's band. Returns ``ax``."""
+    track = _check_track(track)
+    ax = _new_axes(ax, (6, 5))
+    roughness = getattr(estimate, "roughness", None) or {}
+    curves = [
+        ("estimate", "effective (estimated)", roughness.get(track)),
+        ("reference", "measured (profiler)", roughness.get(f"reference_{track}")),
+        ("truth", "true effective", roughness.get(f"truth_{track}")),
+    ]
+    curves = [c for c in curves if c[2] is not None]
+    if not curves:
+        raise ValueError(f"the estimate has no roughness statistics for the {track} track")
+    bands = [tuple(stats.band_cpm) for _, _, stats in curves]
+    analysis = _band(estimate) or bands[0]
+    x_lo = min([analysis[0]] + [b[0] for b in bands])
+    x_hi = max([analysis[1]] + [b[1] for b in bands])
+    lows, highs = [], []
+    for kind, label, stats in curves:
+        n = np.asarray(stats.n_cpm)
+        g = np.asarray(stats.psd_m3)
+        keep = (n >= x_lo) & (n <= x_hi) & (g > 0)
+        if not keep.any():
+            continue
+        ax.loglog(n[keep], g[keep], color=_COLORS[kind], lw=0.9, alpha=0.75, label=label)
+        lows.append(g[keep].min())
+        highs.append(g[keep].max())
+        band = tuple(stats.band_cpm)
+        fit_n = np.geomspace(band[0], band[1], 50)
+        ax.loglog(
+            fit_n,
+            stats.C_m3 * fit_n ** (-stats.W),
+            "--",
+            color=_COLORS[kind],
+            lw=1.8,
+            label=f"  fit: C = {stats.C_m3 * 1e8:.3g}×10⁻⁸ m³, W = {stats.W:.2f}, "
+            f"R² = {stats.r2:.2f}",
+        )
+        n0 = float(getattr(stats, "n0_cpm", _ISO_N0_CPM))
+        ax.plot(
+            [n0],
+            [stats.Gd_n0_m3],
+            "o",
+            color=_COLORS[kind],
+            mec="black",
+            mew=0.6,
+            ms=6,
+            label=f"  ISO 8608 class {stats.iso_class}: Gd(n0) = "
+            f"{stats.Gd_n0_m3 * 1e6:.3g}×10⁻⁶ m³ (w = 2)",
+        )
+    if not lows:
+        return ax
+    y_lo, y_hi = min(lows) / 5, max(highs) * 5
+    ax.set_xlim(x_lo, x_hi)
+    ax.set_ylim(y_lo, y_hi)
+    ax.axvline(_ISO_N0_CPM, color="#444444", lw=0.8, ls="-.")
+    ax.text(_ISO_N0_CPM * 1.04, y_lo * 1.6, "n0 = 0.1", fontsize=8, color="#444444")
+    _draw_iso_lines(ax, x_lo, x_hi, y_lo, y_hi)
+    _plain_log_ticks(ax.xaxis, x_lo, x_hi)
+    ax.set_xlabel("spatial frequency n [cycles/m]")
+    ax.set_ylabel("displacement PSD G(n) [m³]")
+    fit_band = bands[0]
+    ax.set_title(
+        f"{track} wheel track (fit {fit_band[0]:g}–{fit_band[1]:g} cycles/m)",
+        fontsize=10,
+        loc="left",
+    )
+    ax.grid(True, which="major", alpha=0.3)
+    return ax
+
+
 def _draw_psd(Figure: Any, estimate: Any) -> Any:
     roughness = getattr(estimate, "roughness", None) or {}
     if not any(track in roughness for track in _TRACKS):
         return None
-    fig = Figure(figsize=(11, 5), layout="constrained")
+    fig = Figure(figsize=(11, 6.6), layout="constrained")
     axes = fig.subplots(1, 2)
     for ax, track in zip(axes, _TRACKS, strict=True):
-        curves = [
-            ("estimate", "effective (estimated)", roughness.get(track)),
-            ("reference", "measured (profiler)", roughness.get(f"reference_{track}")),
-            ("truth", "true effective", roughness.get(f"truth_{track}")),
-        ]
-        curves = [c for c in curves if c[2] is not None]
-        lows, highs, n_lo, n_hi = [], [], [], []
-        band = None
-        for kind, label, stats in curves:
-            n = np.asarray(stats.n_cpm)
-            g = np.asarray(stats.psd_m3)
-            keep = (n > 0) & (g > 0)
-            n, g = n[keep], g[keep]
-            if n.size == 0:
-                continue
-            band = tuple(stats.band_cpm)
-            ax.loglog(n, g, color=_COLORS[kind], lw=0.9, alpha=0.75, label=label)
-            fit_n = np.geomspace(band[0], band[1], 50)
-            ax.loglog(
-                fit_n,
-                stats.C_m3 * fit_n ** (-stats.W),
-                "--",
-                color=_COLORS[kind],
-                lw=1.8,
-                label=(
-                    f"fit C = {stats.C_m3 * 1e8:.3g}×10⁻⁸ m³, W = {stats.W:.2f}, "
-                    f"R² = {stats.r2:.2f}; ISO {stats.iso_class}"
-                ),
+        if track in roughness:
+            plot_psd(estimate, track, ax=ax)
+            # below the plot, not on the spectra
+            ax.legend(
+                loc="upper center",
+                bbox_to_anchor=(0.5, -0.13),
+                fontsize=7.5,
+                frameon=False,
+                ncols=1,
             )
-            # the view follows the fit band: outside it the estimate is band-limited away
-            inside = (n >= band[0]) & (n <= band[1])
-            if inside.any():
-                lows.append(g[inside].min())
-                highs.append(g[inside].max())
-            n_lo.append(n.min())
-            n_hi.append(n.max())
-        if not lows:
-            continue
-        y_lo, y_hi = min(lows) / 10, max(highs) * 5
-        x_lo, x_hi = max(min(n_lo), band[0] / 2.5), min(max(n_hi), band[1] * 3)
-        ax.set_xlim(x_lo, x_hi)
-        ax.set_ylim(y_lo, y_hi)
-        ax.axvspan(
-            band[0],
-            band[1],
-            color="#f2c14e",
-            alpha=0.15,
-            lw=0,
-            label=f"fit band {band[0]:g}-{band[1]:g} cycles/m",
-        )
-        _draw_iso_lines(ax, x_lo, x_hi, y_lo, y_hi)
-        ax.set_xlabel("spatial frequency n [cycles/m]")
-        ax.set_ylabel("displacement PSD G(n) [m³]")
-        ax.set_title(f"{track} wheel track", fontsize=10, loc="left")
-        ax.grid(True, which="major", alpha=0.3)
-        ax.legend(loc="lower left", fontsize=7.5, framealpha=0.9)
-    fig.suptitle(_title(estimate, "PSD, power-law fit and ISO 8608 classes"), fontsize=11)
+    fig.suptitle(
+        _title(estimate, "PSD, power-law fit, ISO 8608 classes (dotted: class limits, w = 2)"),
+        fontsize=11,
+    )
     return fig
 
 
@@ -321,65 +414,70 @@ def _draw_iso_lines(ax: Any, x_lo: float, x_hi: float, y_lo: float, y_hi: float)
     for letter in letters[:-1]:
         limit = 2.0 * _ISO_MEANS_M3[letter]  # upper limit of this class = lower of the next
         ax.loglog(n, limit * (n / _ISO_N0_CPM) ** -2.0, color="#777777", lw=0.6, ls=":")
-    # letters on the class means, at a spatial frequency where the mean line is in view
+    # letters on the class means at n0, where ISO 8608 defines the classes: the Gd(n0)
+    # markers then sit in the band of the class the legend names
     for letter in letters:
         mean = _ISO_MEANS_M3[letter]
-        # n where the mean line crosses the vertical middle of the view
-        y_mid = math.sqrt(y_lo * y_hi)
-        n_at = _ISO_N0_CPM * math.sqrt(mean / y_mid)
-        if x_lo * 1.2 < n_at < x_hi / 1.2:
+        if y_lo * 1.3 < mean < y_hi / 1.3 and x_lo < _ISO_N0_CPM < x_hi:
             ax.text(
-                n_at,
-                y_mid,
+                _ISO_N0_CPM * 0.9,
+                mean,
                 letter,
                 color="#555555",
-                fontsize=9,
-                ha="center",
+                fontsize=8.5,
+                ha="right",
                 va="center",
                 bbox={"boxstyle": "circle,pad=0.15", "fc": "white", "ec": "#999999", "lw": 0.5},
             )
 
 
+def plot_density(estimate: Any, track: str = "left", *, ax: Any = None) -> Any:
+    """Probability density of the profile heights of one track (and of the measured/true
+    profiles), each with a dashed Gaussian of equal mean and variance; returns ``ax``."""
+    track = _check_track(track)
+    ax = _new_axes(ax, (6, 4.6))
+    series = [("estimate", "effective (estimated)", np.asarray(getattr(estimate, f"{track}_m")))]
+    series += _others(estimate, track)
+    for index, (kind, label, profile) in enumerate(series):
+        mm = profile[np.isfinite(profile)] * 1e3
+        if mm.size < 2 or np.std(mm) == 0:
+            continue
+        mu, sigma = float(np.mean(mm)), float(np.std(mm))
+        kurt = _excess_kurtosis(mm)
+        bins = int(np.clip(np.sqrt(mm.size), 20, 80))
+        ax.hist(
+            mm,
+            bins=bins,
+            density=True,
+            histtype="stepfilled" if index == 0 else "step",
+            alpha=0.35 if index == 0 else 1.0,
+            color=_COLORS[kind],
+            lw=1.2,
+            label=f"{label}: σ = {sigma:.2f} mm, excess kurtosis {kurt:+.2f}",
+        )
+        x = np.linspace(mu - 4 * sigma, mu + 4 * sigma, 300)
+        gauss = np.exp(-0.5 * ((x - mu) / sigma) ** 2) / (sigma * math.sqrt(2 * math.pi))
+        ax.plot(
+            x,
+            gauss,
+            "--",
+            color=_COLORS[kind],
+            lw=1.3,
+            label="dashed: Gaussian of equal mean and variance" if index == 0 else None,
+        )
+    ax.set_xlabel(f"{track} track height [mm]")
+    ax.set_ylabel("probability density [1/mm]")
+    ax.set_title(f"{track} wheel track", fontsize=10, loc="left")
+    ax.grid(True, alpha=0.3)
+    return ax
+
+
 def _draw_density(Figure: Any, estimate: Any) -> Any:
-    fig = Figure(figsize=(11, 4.6), layout="constrained")
+    fig = Figure(figsize=(11, 5.4), layout="constrained")
     axes = fig.subplots(1, 2)
     for ax, track in zip(axes, _TRACKS, strict=True):
-        series = [
-            ("estimate", "effective (estimated)", np.asarray(getattr(estimate, f"{track}_m")))
-        ]
-        series += _others(estimate, track)
-        for index, (kind, label, profile) in enumerate(series):
-            mm = profile[np.isfinite(profile)] * 1e3
-            if mm.size < 2 or np.std(mm) == 0:
-                continue
-            mu, sigma = float(np.mean(mm)), float(np.std(mm))
-            kurt = _excess_kurtosis(mm)
-            bins = int(np.clip(np.sqrt(mm.size), 20, 80))
-            ax.hist(
-                mm,
-                bins=bins,
-                density=True,
-                histtype="stepfilled" if index == 0 else "step",
-                alpha=0.35 if index == 0 else 1.0,
-                color=_COLORS[kind],
-                lw=1.2,
-                label=f"{label}: σ = {sigma:.2f} mm, excess kurtosis {kurt:+.2f}",
-            )
-            x = np.linspace(mu - 4 * sigma, mu + 4 * sigma, 300)
-            gauss = np.exp(-0.5 * ((x - mu) / sigma) ** 2) / (sigma * math.sqrt(2 * math.pi))
-            ax.plot(
-                x,
-                gauss,
-                "--",
-                color=_COLORS[kind],
-                lw=1.3,
-                label="dashed: Gaussian of equal mean and variance" if index == 0 else None,
-            )
-        ax.set_xlabel(f"{track} track height [mm]")
-        ax.set_ylabel("probability density [1/mm]")
-        ax.set_title(f"{track} wheel track", fontsize=10, loc="left")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7.5, loc="upper right", framealpha=0.9)
+        plot_density(estimate, track, ax=ax)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=7.5, frameon=False)
     fig.suptitle(_title(estimate, "probability densities of the profiles"), fontsize=11)
     return fig
 
@@ -473,11 +571,13 @@ def validation_figure(
     if not rows:
         raise ValueError("no rows with an RMSE to plot")
     groups: list[str] = []
+    speeds = [r.get("speed_kmh") for r in rows]
+    by_speed = len({(r.get("run"), r.get("speed_kmh")) for r in rows}) == len(set(speeds))
     for r in rows:
-        key = _group_label(r)
+        key = _group_label(r, by_speed)
         if key not in groups:
             groups.append(key)
-    fig = Figure(figsize=(max(6.0, 1.4 * len(groups) + 3), 4.4), layout="constrained")
+    fig = Figure(figsize=(max(10.0, 1.6 * len(groups) + 5), 5.0), layout="constrained")
     ax_rmse, ax_ef = fig.subplots(1, 2)
     width = 0.38
     for k, track in enumerate(_TRACKS):
@@ -485,31 +585,50 @@ def validation_figure(
         ef = [_lookup(rows, g, track, "ef_percent") for g in groups]
         pos = np.arange(len(groups)) + (k - 0.5) * width
         color = ["#1f5fa8", "#d1495b"][k]
-        ax_rmse.bar(pos, rmse, width, label=f"{track} track", color=color)
-        ax_ef.bar(pos, ef, width, label=f"{track} track", color=color)
-    for ax, label in ((ax_rmse, "RMSE [mm]"), (ax_ef, "E_f [%]")):
-        ax.set_xticks(np.arange(len(groups)), groups, rotation=20, ha="right", fontsize=8)
-        ax.set_ylabel(label)
+        for ax, values, digits in ((ax_rmse, rmse, 2), (ax_ef, ef, 1)):
+            bars = ax.bar(pos, values, width, label=f"{track} track", color=color)
+            ax.bar_label(bars, fmt=f"%.{digits}f", fontsize=7.5, padding=2)
+    for ax, key in ((ax_rmse, "rmse_mm"), (ax_ef, "ef_percent")):
+        lo, hi = _PAPER_TABLE1[key]
+        ax.axhspan(lo, hi, color="#999999", alpha=0.25, lw=0, label="paper's range (Table 1)")
+        ax.set_xticks(np.arange(len(groups)), groups, fontsize=8.5)
         ax.grid(True, axis="y", alpha=0.3)
-        ax.legend(fontsize=8)
-    ax_rmse.set_title("RMSE (Eq. 9)", fontsize=10, loc="left")
-    ax_ef.set_title("E_f (Eq. 10)", fontsize=10, loc="left")
-    fig.suptitle("validation against the profiler", fontsize=11)
+        ax.axhline(0.0, color="black", lw=0.6)
+        ax.margins(y=0.15)
+    ax_rmse.set_ylabel("RMSE [mm]")
+    ax_ef.set_ylabel("E_f [%]   (> 0: estimate above the measurement)")
+    ax_rmse.set_title("RMSE (Eq. 9); paper 3.7–5.4 mm", fontsize=10, loc="left")
+    ax_ef.set_title("E_f (Eq. 10); paper 5.6–8.9 %", fontsize=10, loc="left")
+    handles, labels = ax_rmse.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=3, fontsize=8.5, frameon=False)
+    fig.suptitle(
+        "validation against the profiler, per run and track (Wang et al. 2021, Table 1 layout)",
+        fontsize=11,
+    )
     base = Path(path)
     base.parent.mkdir(parents=True, exist_ok=True)
     return _save(fig, base.parent, base.name, formats, dpi, inputs)
 
 
-def _group_label(row: dict) -> str:
+#: the paper's Table 1 (hard field road, 2.56-5.41 km/h, both tracks; domain.md)
+_PAPER_TABLE1 = {"rmse_mm": (3.7, 5.4), "ef_percent": (5.6, 8.9)}
+
+
+def _group_label(row: dict, by_speed: bool = False) -> str:
+    """The speed (what Table 1 compares) when it tells the runs apart, else the run name with
+    its speed below."""
     speed = row.get("speed_kmh")
-    text = str(row.get("run", ""))
-    if _finite(speed):
-        text += f"\n{float(speed):.2f} km/h"
-    return text
+    name = str(row.get("run", ""))
+    if not _finite(speed):
+        return name
+    if by_speed:
+        return f"{float(speed):.2f} km/h"
+    return f"{name}\n{float(speed):.2f} km/h"
 
 
 def _lookup(rows: Sequence[dict], group: str, track: str, key: str) -> float:
     for r in rows:
-        if _group_label(r) == group and r.get("track") == track and _finite(r.get(key)):
+        label = (_group_label(r, True), _group_label(r, False))
+        if group in label and r.get("track") == track and _finite(r.get(key)):
             return float(r[key])
     return float("nan")
