@@ -1,27 +1,28 @@
-"""Accuracy benchmark: every estimation method against the simulator's ground truth.
+"""Accuracy benchmark: estimation methods across simulator model families.
 
 Run as a script (not a test)::
 
-    python benches/accuracy.py            # full sweep (~10-15 min on 2 cores), JSON next to it
-    python benches/accuracy.py --quick    # short runs, one seed: checks the machinery
+    python benches/accuracy.py            # 6 families x 5 speeds x 2 seeds, 200 m (~15 min)
+    python benches/accuracy.py --quick    # 6 families x 3 speeds x 1 seed, 100 m (~3 min)
+
+A method is judged on every *model family* (vehicle x soil/tyre model x terrain), never on the
+one it was tuned on alone: the ranking uses the worst case and the mean over all families and
+speeds 2-10 km/h. The families differ the way real vehicles and soils differ (see FAMILIES):
+three vehicles (bounce 1.7-3.9 Hz, axle roll 4.8-10.5 Hz), two soil/tyre models (the
+elasto-plastic radial-spring model the project was developed on, and a plain contact-patch
+average with crest flattening), terrain with W 1.5-3.3, potholes, tramlines and rough patches,
+and one family driven over a profile *file* (the measured-terrain input path).
 
 Each simulated run is written to files (``effprof.simulate.write_run``) and read back with
-``effprof.io.read_run``, so the benchmark exercises the path a user's data takes; every method
-goes through ``effprof.pipeline.estimate``. Errors are measured in the analysis band
-(0.05-2 cycles/m) against the true effective profiles (and, as the paper did, against the
-profiler's measurement of the original profile), per track, then averaged over tracks and seeds.
+``effprof.io.read_run``; every method goes through ``effprof.pipeline.estimate``. Errors are
+RMSE in the analysis band (0.05-2 cycles/m) against the true effective profiles, mean of the
+two tracks, then over seeds. Beside each cell: the *ceiling*, the best linear filter of the
+three channel displacements fitted to the truth on the same run (per-frequency least squares,
+smoothed over neighbouring frequencies) — what no linear estimator of these channels beats.
 
-Sections:
-
-- ``presets``: the three terrain presets at 2-10 km/h (including the paper's 2.56, 3.58 and
-  5.41 km/h), every method with every inverse filter. Decides the default.
-- ``roughness``: ISO 8608 classes B-E on rigid ground.
-- ``noise``: accelerometer noise levels.
-- ``coherence``: left/right track coherence.
-
-The ceiling is the best linear filter of the three channel displacements fitted to the truth
-on the same run (per-frequency least squares, smoothed over neighbouring frequencies): what no
-linear estimator using these channels can beat on that run.
+Roughness: for the default method, C and W of the estimate (noise-corrected, on its reported
+fit band) against the truth's, computed the same way (same band, same corrections) on the true
+effective profile; and whether the 90 % intervals contain the truth's values.
 """
 
 from __future__ import annotations
@@ -33,101 +34,149 @@ import platform
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 import effprof
-from effprof import io, pipeline, simulate
+from effprof import io, pipeline, psd, simulate
 
-#: the paper's Table 1 (Wang et al. 2021), hard field road, left/right tracks
-PAPER_TABLE1 = {"rmse_mm": (3.7, 5.4), "ef_percent": (5.6, 8.9), "speeds_kmh": (2.56, 3.58, 5.41)}
-#: targets of the default method (issue 4) on hard_field_road, band 0.05-2 cycles/m
-TARGET_RMSE_MM = {2.56: 2.5, 3.58: 2.0, 5.41: 2.0}
-TARGET_CORR = {2.56: 0.93, 3.58: 0.97, 5.41: 0.97}
-TARGET_GRASS_RMSE_MM = 2.5
-INVERSE_FILTERS = ("none", "vehicle", "data", "auto")
-#: estimation variants: label -> EstimateConfig fields (every method of effprof.profile.METHODS,
-#: and the kinematic projection without its noise shrinkage)
-METHOD_VARIANTS = {
-    "sources": {"method": "sources"},
-    "subspace": {"method": "subspace"},
-    "kinematic": {"method": "kinematic", "noise_shrinkage": "wiener"},
-    "kinematic-unshrunk": {"method": "kinematic", "noise_shrinkage": "none"},
-    "integrate": {"method": "integrate"},
+#: targets of issue 15 for the default method over every family and speed
+TARGET_VS_INTEGRATE = 1.0  # RMSE / plain integration's, on every cell
+TARGET_VS_CEILING = 1.3  # mean RMSE / mean ceiling RMSE
+TARGET_W_ERROR = 0.15
+TARGET_C_FACTOR = 1.3
+BAND_CPM = (0.05, 2.0)
+
+#: estimation variants: label -> EstimateConfig fields
+VARIANTS: dict[str, dict[str, Any]] = {
+    "kinematic/auto": {"method": "kinematic", "inverse_filter": "auto"},
+    "kinematic/none": {"method": "kinematic", "inverse_filter": "none"},
+    "kinematic-unshrunk/auto": {
+        "method": "kinematic",
+        "noise_shrinkage": "none",
+        "inverse_filter": "auto",
+    },
+    "integrate/auto": {"method": "integrate", "inverse_filter": "auto"},
+    "subspace/auto": {"method": "subspace", "inverse_filter": "auto"},
+    "sources/none": {"method": "sources", "inverse_filter": "none"},
+    "integrate": {"method": "integrate", "inverse_filter": "none"},
 }
-BASELINE = ("integrate", "none")
+BASELINE = "integrate"  # plain double integration, no inverse filter
+QUICK_SKIP = ("sources/none",)  # the paper's method: 3-7x worse everywhere, and slow
 
 
-@dataclass
-class Scenario:
-    """One simulated run setting (several seeds each)."""
-
-    section: str
-    preset: str
-    speed_kmh: float
-    label: str = ""
-    terrain: object = None  # simulate.TerrainSpec override
-    soil: object = None
-    sensor_noise_mps2: float = 0.02
-    methods: tuple = tuple(METHOD_VARIANTS)
-    filters: tuple = INVERSE_FILTERS
+def default_variant() -> str:
+    """Label of the variant that equals the pipeline's default configuration."""
+    default = pipeline.EstimateConfig()
+    for label, fields_ in VARIANTS.items():
+        if pipeline.EstimateConfig(**fields_) == default:
+            return label
+    VARIANTS["default"] = {}
+    return "default"
 
 
-def scenarios(quick: bool) -> list[Scenario]:
-    """The benchmark's settings."""
-    speeds = (2.56, 5.41) if quick else (2.0, 2.56, 3.58, 5.41, 7.5, 10.0)
-    presets = ("hard_field_road", "grass_field") if quick else tuple(simulate.PRESETS)
-    out = [Scenario("presets", p, v, label=p) for p in presets for v in speeds]
-    sweep_filters = ("none", "auto")
-    hard = simulate.get_preset("hard_field_road").terrain
-    for iso in ("B", "C", "D", "E") if not quick else ("C",):
-        spec = simulate.TerrainSpec.from_iso8608(
-            iso,
-            n_low_cpm=hard.n_low_cpm,
-            excess_kurtosis=hard.excess_kurtosis,
-            kurtosis_band_cpm=hard.kurtosis_band_cpm,
-            coherence=hard.coherence,
-            coherence_cutoff_cpm=hard.coherence_cutoff_cpm,
-        )
-        for v in (3.58, 7.5) if not quick else (3.58,):
-            out.append(
-                Scenario(
-                    "roughness",
-                    "hard_field_road",
-                    v,
-                    f"ISO {iso}",
-                    spec,
-                    None,
-                    0.02,
-                    filters=sweep_filters,
-                )
-            )
-    for noise in (0.005, 0.02, 0.05, 0.1) if not quick else (0.05,):
-        for v in (2.56, 5.41) if not quick else (2.56,):
-            out.append(
-                Scenario(
-                    "noise",
-                    "hard_field_road",
-                    v,
-                    f"noise {noise:g} m/s2",
-                    None,
-                    None,
-                    noise,
-                    filters=sweep_filters,
-                )
-            )
-    coherences = (("none", 0.35), ("exponential", 0.1), ("exponential", 1.0), ("full", 0.35))
-    for model, cutoff in coherences if not quick else coherences[:1]:
-        spec = hard.with_changes(coherence=model, coherence_cutoff_cpm=cutoff)
-        label = f"coherence {model}" + (f" {cutoff:g}" if model == "exponential" else "")
+def _hard_road() -> simulate.TerrainSpec:
+    return simulate.get_preset("hard_field_road").terrain
+
+
+def _stretches(length: float, *kinds: str) -> tuple[simulate.Stretch, ...]:
+    out = []
+    if "potholes" in kinds:
         out.append(
-            Scenario(
-                "coherence", "hard_field_road", 3.58, label, spec, None, 0.02, filters=sweep_filters
+            simulate.Stretch(
+                "potholes", 0.15 * length, 0.45 * length, depth_m=0.03, length_m=0.4, spacing_m=6
             )
         )
-    return out
+    if "tramline" in kinds:
+        out.append(
+            simulate.Stretch(
+                "tramline", 0.55 * length, 0.75 * length, depth_m=0.04, length_m=2.0, gain=0.6
+            )
+        )
+    if "rough" in kinds:
+        out.append(simulate.Stretch("rough", 0.3 * length, 0.5 * length, length_m=3.0, gain=2.2))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class Family:
+    """A model family: vehicle, soil/tyre model and terrain (a spec, or a profile file)."""
+
+    name: str
+    description: str
+    vehicle: str
+    soil: Any
+    terrain: Callable[[float], simulate.TerrainSpec]
+    profile_file: bool = False  # drive over the terrain written to a CSV profile file
+    tuned: bool = False  # the family the current default was developed on
+
+
+def _spec(**kw: Any) -> Callable[[float], simulate.TerrainSpec]:
+    base = {
+        "n_low_cpm": 0.012,
+        "coherence": "exponential",
+        "coherence_cutoff_cpm": 0.35,
+        "excess_kurtosis": -0.3,
+        "kurtosis_band_cpm": BAND_CPM,
+    }
+    stretch_kinds = kw.pop("stretch_kinds", ())
+    base.update(kw)
+    return lambda length: simulate.TerrainSpec(**base, stretches=_stretches(length, *stretch_kinds))
+
+
+GRASS = simulate.get_preset("grass_field")
+FAMILIES: tuple[Family, ...] = (
+    Family(
+        "A hard/midsize/elastic",
+        "hard field road (W 2.1), mid-size tractor, radial-spring tyre on rigid ground",
+        "midsize",
+        simulate.RIGID_GROUND,
+        lambda length: _hard_road(),
+        tuned=True,
+    ),
+    Family(
+        "B grass/midsize/elastic",
+        "grass field (W 1.8-2.0), mid-size tractor, elasto-plastic sod",
+        "midsize",
+        GRASS.soil,
+        lambda length: GRASS.terrain,
+        tuned=True,
+    ),
+    Family(
+        "C road/light/patch",
+        "hard road (W 2.1), light tractor on stiff tyres, patch average + 20 % crest flattening",
+        "light_stiff",
+        simulate.PatchAverageSoil(crest_flattening=0.2),
+        lambda length: _hard_road(),
+    ),
+    Family(
+        "D rough/heavy/patch",
+        "rough field W 1.5 with potholes and a tramline, heavy tractor on soft tyres, patch "
+        "average + 40 % crest flattening",
+        "heavy_soft",
+        simulate.PatchAverageSoil(crest_flattening=0.4),
+        _spec(C_m3=1.2e-5, W=1.5, excess_kurtosis=-0.6, stretch_kinds=("potholes", "tramline")),
+    ),
+    Family(
+        "E smooth-file/mid/patch",
+        "smooth road W 3.3 read from a profile file (CSV, mm), mid-size tractor, patch average",
+        "midsize",
+        simulate.PatchAverageSoil(crest_flattening=0.0),
+        _spec(C_m3=5e-8, W=3.3, excess_kurtosis=0.0),
+        profile_file=True,
+    ),
+    Family(
+        "F patchy/light/elastic",
+        "field W 2.5 with a rough patch and a tramline, light tractor, elasto-plastic grass sod",
+        "light_stiff",
+        GRASS.soil,
+        _spec(C_m3=1e-6, W=2.5, stretch_kinds=("rough", "tramline")),
+    ),
+)
 
 
 def ceiling(est: pipeline.Estimate, smooth_bins: int = 8) -> dict[str, float]:
@@ -154,165 +203,181 @@ def ceiling(est: pipeline.Estimate, smooth_bins: int = 8) -> dict[str, float]:
     return out
 
 
-def _summary(validation: dict) -> dict[str, float]:
-    """Mean over tracks of the error measures in one validation dict (left/right)."""
-    keys = ("rmse_m", "nrmse", "correlation", "ef_percent")
-    out = {k: float(np.mean([validation[t][k] for t in ("left", "right")])) for k in keys}
-    # amplitude fidelity (a shrinking estimator trades it for RMSE): RMS estimate / RMS target
-    out["rms_ratio"] = float(
-        np.mean(
-            [
-                validation[t]["rms_estimate_m"] / validation[t]["rms_measured_m"]
-                for t in ("left", "right")
-            ]
+def roughness_check(est: pipeline.Estimate) -> dict[str, Any]:
+    """Estimate's C, W (and intervals) vs the truth's, computed the same way on its fit band."""
+    out: dict[str, Any] = {}
+    cfg = est.config
+    for track in ("left", "right"):
+        r = est.report["roughness"][track]
+        band = tuple(r["fit_band_cpm"])
+        truth = psd.roughness(
+            est.truth[track],
+            cfg.dx_m,
+            band,
+            rms_band_cpm=cfg.band_cpm,
+            min_segments=cfg.psd_min_segments,
+            bins_per_decade=cfg.psd_bins_per_decade,
+            filter_order=cfg.filter_order,
+            passband_cpm=cfg.band_cpm,
         )
-    )
+        out[track] = {
+            "fit_band_cpm": list(band),
+            "C_m3": r["C_m3"],
+            "W": r["W"],
+            "C_truth_m3": truth.C_m3,
+            "W_truth": truth.W,
+            "C_factor": max(r["C_m3"] / truth.C_m3, truth.C_m3 / r["C_m3"]),
+            "W_error": r["W"] - truth.W,
+            "C_in_ci": bool(r["C_m3_ci"][0] <= truth.C_m3 <= r["C_m3_ci"][1]),
+            "W_in_ci": bool(r["W_ci"][0] <= truth.W <= r["W_ci"][1]),
+        }
     return out
 
 
-def run_scenario(sc: Scenario, seed: int, length_m: float, fs_hz: float, tmp: Path) -> list[dict]:
-    """Simulate, write, read back and estimate with every method/filter; one record each."""
-    sim = simulate.simulate_run(
-        sc.preset,
-        speed_kmh=sc.speed_kmh,
-        length_m=length_m,
+def _simulate(family: Family, speed: float, seed: int, length: float, fs: float, tmp: Path):
+    spec = family.terrain(length)
+    terrain: Any = spec
+    if family.profile_file:
+        # a profile file as a user's profiler would give: distance and two heights in mm
+        vehicle = simulate.get_vehicle(family.vehicle)
+        extra = vehicle.wheelbase_m + 2 * (2.0 + vehicle.rear_tyre_radius_m) + 1.0
+        made = simulate.synthesize_terrain(spec, length + extra, dx_m=0.01, seed=1000 + seed)
+        path = tmp / f"profile-{seed}.csv"
+        table = np.column_stack([made.x_m - made.x_m[0], made.left_m, made.right_m]) * 1e3
+        np.savetxt(path, table, delimiter=",", header="distance,height,height_right", comments="")
+        terrain = simulate.load_measured_terrain(path, units="mm")
+    return simulate.simulate_run(
+        "hard_field_road",
+        speed_kmh=speed,
+        length_m=length,
         seed=seed,
-        fs_hz=fs_hz,
-        sensor_noise_mps2=sc.sensor_noise_mps2,
-        terrain=sc.terrain,
-        soil=sc.soil,
+        fs_hz=fs,
+        vehicle=family.vehicle,
+        terrain=terrain,
+        soil=family.soil,
     )
+
+
+def run_cell(
+    family: Family,
+    speed: float,
+    seed: int,
+    length: float,
+    fs: float,
+    tmp: Path,
+    variants: tuple[str, ...],
+    default: str,
+) -> list[dict]:
+    """Simulate one run, write/read it, estimate with every variant; one record each."""
+    sim = _simulate(family, speed, seed, length, fs, tmp)
     run = io.read_run(simulate.write_run(sim, tmp, name=f"run-{seed}"))
-    base = {
-        "section": sc.section,
-        "preset": sc.preset,
-        "label": sc.label,
-        "speed_kmh": sc.speed_kmh,
-        "sensor_noise_mps2": sc.sensor_noise_mps2,
-        "seed": seed,
-    }
     records = []
-    for method in sc.methods:
-        for inv in sc.filters:
-            t0 = time.perf_counter()
-            cfg = pipeline.EstimateConfig(inverse_filter=inv, **METHOD_VARIANTS[method])
-            est = pipeline.estimate(run, cfg)
-            rec = dict(base, method=method, inverse_filter=inv)
-            rec["seconds"] = time.perf_counter() - t0
-            rec["truth"] = _summary(est.validation["truth"])
-            rec["profiler"] = _summary(est.validation)
-            rec["inverse_applied"] = bool(est.report["preprocessing"]["inverse_filter"]["applied"])
-            if method == "integrate" and inv == "none":
-                c = ceiling(est)
-                rec["ceiling_rmse_m"] = float(np.mean(list(c.values())))
-            records.append(rec)
+    for label in variants:
+        t0 = time.perf_counter()
+        est = pipeline.estimate(run, pipeline.EstimateConfig(**VARIANTS[label]))
+        truth = est.validation["truth"]
+        rec: dict[str, Any] = {
+            "family": family.name,
+            "speed_kmh": speed,
+            "seed": seed,
+            "variant": label,
+            "seconds": time.perf_counter() - t0,
+            "rmse_m": float(np.mean([truth[t]["rmse_m"] for t in ("left", "right")])),
+            "correlation": float(np.mean([truth[t]["correlation"] for t in ("left", "right")])),
+            "rms_ratio": float(
+                np.mean(
+                    [
+                        truth[t]["rms_estimate_m"] / truth[t]["rms_measured_m"]
+                        for t in ("left", "right")
+                    ]
+                )
+            ),
+            "inverse_applied": bool(est.report["preprocessing"]["inverse_filter"]["applied"]),
+        }
+        if label == BASELINE:
+            rec["ceiling_rmse_m"] = float(np.mean(list(ceiling(est).values())))
+        if label == default:
+            rec["roughness"] = roughness_check(est)
+        records.append(rec)
     return records
 
 
 def aggregate(records: list[dict]) -> dict[tuple, dict]:
-    """Mean over seeds per (section, label, speed, noise, method, filter)."""
+    """Mean over seeds per (family, speed, variant); the ceiling attached to every variant."""
     groups: dict[tuple, list[dict]] = {}
     for r in records:
-        key = (
-            r["section"],
-            r["label"],
-            r["speed_kmh"],
-            r["sensor_noise_mps2"],
-            r["method"],
-            r["inverse_filter"],
-        )
-        groups.setdefault(key, []).append(r)
+        groups.setdefault((r["family"], r["speed_kmh"], r["variant"]), []).append(r)
+    ceilings = {(r["family"], r["speed_kmh"]): [] for r in records if "ceiling_rmse_m" in r}  # type: dict[tuple, list[float]]
+    for r in records:
+        if "ceiling_rmse_m" in r:
+            ceilings[(r["family"], r["speed_kmh"])].append(r["ceiling_rmse_m"])
     out = {}
     for key, rs in groups.items():
-        agg = {
+        agg: dict[str, Any] = {
             "n_seeds": len(rs),
-            "truth": {k: float(np.mean([r["truth"][k] for r in rs])) for k in rs[0]["truth"]},
-            "profiler": {
-                k: float(np.mean([r["profiler"][k] for r in rs])) for k in rs[0]["profiler"]
-            },
+            "rmse_m": float(np.mean([r["rmse_m"] for r in rs])),
+            "correlation": float(np.mean([r["correlation"] for r in rs])),
+            "rms_ratio": float(np.mean([r["rms_ratio"] for r in rs])),
             "inverse_applied": float(np.mean([r["inverse_applied"] for r in rs])),
         }
-        ceil = [r["ceiling_rmse_m"] for r in rs if "ceiling_rmse_m" in r]
-        if ceil:
-            agg["ceiling_rmse_m"] = float(np.mean(ceil))
+        if key[:2] in ceilings:
+            agg["ceiling_rmse_m"] = float(np.mean(ceilings[key[:2]]))
+        rough = [r["roughness"] for r in rs if "roughness" in r]
+        if rough:
+            per_track = [rr[t] for rr in rough for t in ("left", "right")]
+            agg["roughness"] = {
+                "W_error_max_abs": float(max(abs(p["W_error"]) for p in per_track)),
+                "W_error_mean": float(np.mean([p["W_error"] for p in per_track])),
+                "C_factor_max": float(max(p["C_factor"] for p in per_track)),
+                "C_in_ci": float(np.mean([p["C_in_ci"] for p in per_track])),
+                "W_in_ci": float(np.mean([p["W_in_ci"] for p in per_track])),
+                "fit_band_cpm": per_track[0]["fit_band_cpm"],
+            }
         out[key] = agg
     return out
 
 
-def candidates(agg: dict) -> list[tuple[str, str]]:
-    return sorted({(k[4], k[5]) for k in agg if k[0] == "presets"})
+def rank(agg: dict[tuple, dict], families: list[str] | None = None) -> list[dict]:
+    """Every variant's worst case and mean over the cells (family x speed), best first.
 
-
-def evaluate_targets(agg: dict, cand: tuple[str, str]) -> dict:
-    """Targets of issue 4 for one method+filter, from the presets section."""
-    method, inv = cand
-    checks = []
-    for (sec, label, v, _noise, m, f), a in agg.items():
-        if sec != "presets" or (m, f) != cand:
+    Ranked by the worst RMSE ratio to plain integration (a method worse than integrating on
+    any cell is ranked below every method that is not), then by the mean ratio to the ceiling.
+    """
+    cells = sorted({k[:2] for k in agg if families is None or k[0] in families})
+    out = []
+    for variant in sorted({k[2] for k in agg}):
+        vs_int, vs_ceil, rmse, ceil = [], [], [], []
+        worst_cell = None
+        for cell in cells:
+            a = agg.get(cell + (variant,))
+            base = agg.get(cell + (BASELINE,))
+            if a is None or base is None:
+                continue
+            ratio = a["rmse_m"] / base["rmse_m"]
+            if worst_cell is None or ratio > max(vs_int):
+                worst_cell = cell
+            vs_int.append(ratio)
+            vs_ceil.append(a["rmse_m"] / a["ceiling_rmse_m"])
+            rmse.append(a["rmse_m"])
+            ceil.append(a["ceiling_rmse_m"])
+        if not vs_int:
             continue
-        base = agg[(sec, label, v, _noise) + BASELINE]
-        rmse_mm = a["truth"]["rmse_m"] * 1e3
-        checks.append(  # the baseline cannot beat itself: counted as missed
+        out.append(
             {
-                "target": f"better than integrate: {label} {v:g} km/h",
-                "value": rmse_mm,
-                "limit": base["truth"]["rmse_m"] * 1e3,
-                "met": (m, f) != BASELINE and rmse_mm < base["truth"]["rmse_m"] * 1e3,
+                "variant": variant,
+                "cells": len(vs_int),
+                "worst_vs_integrate": max(vs_int),
+                "worst_cell": list(worst_cell) if worst_cell else None,
+                "mean_vs_integrate": float(np.mean(vs_int)),
+                "cells_worse_than_integrate": int(sum(r > TARGET_VS_INTEGRATE for r in vs_int)),
+                "worst_vs_ceiling": max(vs_ceil),
+                "mean_vs_ceiling": float(np.mean(vs_ceil)),
+                "mean_rmse_vs_mean_ceiling": float(np.mean(rmse) / np.mean(ceil)),
+                "mean_rmse_mm": float(np.mean(rmse) * 1e3),
             }
         )
-        if label == "hard_field_road" and v in TARGET_RMSE_MM:
-            checks.append(
-                {
-                    "target": f"hard road RMSE at {v:g} km/h",
-                    "value": rmse_mm,
-                    "limit": TARGET_RMSE_MM[v],
-                    "met": rmse_mm <= TARGET_RMSE_MM[v],
-                }
-            )
-            corr = a["truth"]["correlation"]
-            checks.append(
-                {
-                    "target": f"hard road correlation at {v:g} km/h",
-                    "value": corr,
-                    "limit": TARGET_CORR[v],
-                    "met": corr >= TARGET_CORR[v],
-                }
-            )
-        if label == "grass_field" and v in TARGET_RMSE_MM:
-            checks.append(
-                {
-                    "target": f"grass RMSE at {v:g} km/h",
-                    "value": rmse_mm,
-                    "limit": TARGET_GRASS_RMSE_MM,
-                    "met": rmse_mm <= TARGET_GRASS_RMSE_MM,
-                }
-            )
-    mean_rmse = float(
-        np.mean(
-            [
-                a["truth"]["rmse_m"]
-                for k, a in agg.items()
-                if k[0] == "presets" and (k[4], k[5]) == cand
-            ]
-        )
-    )
-    return {
-        "method": method,
-        "inverse_filter": inv,
-        "targets_met": sum(c["met"] for c in checks),
-        "targets_total": len(checks),
-        "mean_rmse_mm": mean_rmse * 1e3,
-        "checks": checks,
-    }
-
-
-SHORT = {
-    "sources": "src",
-    "subspace": "sub",
-    "kinematic": "kin",
-    "kinematic-unshrunk": "kinU",
-    "integrate": "int",
-}
+    out.sort(key=lambda r: (r["worst_vs_integrate"] > TARGET_VS_INTEGRATE, r["mean_vs_ceiling"]))
+    return out
 
 
 def _fmt_row(cells: list, widths: list[int]) -> str:
@@ -322,128 +387,208 @@ def _fmt_row(cells: list, widths: list[int]) -> str:
     )
 
 
-def print_tables(agg: dict, ranking: list[dict], out=sys.stdout) -> None:
-    cands = candidates(agg)
-    rows = sorted({k[:4] for k in agg})
-    sections = []
-    for r in rows:
-        if r[0] not in sections:
-            sections.append(r[0])
-    for section in sections:
-        print(
-            f"\n== {section}: RMSE mm vs true effective profile (mean of L/R and seeds) ==",
-            file=out,
-        )
-        cols = [
-            c
-            for c in cands
-            if any(k[:4] in rows and k[0] == section and (k[4], k[5]) == c for k in agg)
-        ]
-        head = ["setting", "km/h"] + [f"{SHORT[m]}/{f[:4]}" for m, f in cols] + ["ceiling"]
-        widths = [24, 5] + [9] * len(cols) + [7]
-        print(_fmt_row(head, widths), file=out)
-        for r in rows:
-            if r[0] != section:
-                continue
-            cells = [r[1], f"{r[2]:g}"]
-            for c in cols:
-                a = agg.get(r + c)
-                cells.append("-" if a is None else f"{a['truth']['rmse_m'] * 1e3:.2f}")
-            a0 = agg.get(r + BASELINE, {})
-            cells.append(f"{a0['ceiling_rmse_m'] * 1e3:.2f}" if "ceiling_rmse_m" in a0 else "-")
-            print(_fmt_row(cells, widths), file=out)
-    # paper-style table for the default and the paper's method
-    best = ranking[0]
+def print_tables(agg: dict, default: str, out: Any = sys.stdout) -> dict:
+    """Per-cell RMSE table, rankings, the default's targets and roughness; returns the summary."""
+    variants = sorted({k[2] for k in agg}, key=lambda v: (v != default, v != BASELINE, v))
+    cells = sorted({k[:2] for k in agg})
     print(
-        "\n== Table 1 analogue: hard_field_road, paper's speeds (vs truth | vs profiler) ==",
+        "\n== RMSE mm vs the true effective profile (mean of L/R and seeds); "
+        "ceiling = best linear filter of the channels on the same run ==",
         file=out,
     )
-    head = [
-        "method/filter",
-        "km/h",
-        "RMSE",
-        "nRMSE",
-        "corr",
-        "E_f %",
-        "RMS ratio",
-        "prof RMSE",
-        "prof E_f %",
-        "paper RMSE",
-        "paper E_f %",
-    ]
-    widths = [28, 5, 6, 6, 6, 7, 9, 9, 10, 10, 11]
+    short = [v.replace("kinematic", "kin").replace("integrate", "int") for v in variants]
+    head = (
+        ["family", "km/h"]
+        + [s + (" (default)" if v == default else "") for s, v in zip(short, variants, strict=True)]
+        + ["ceiling", "def/int"]
+    )
+    widths = [24, 5] + [max(9, len(h)) for h in head[2:-2]] + [7, 7]
     print(_fmt_row(head, widths), file=out)
-    shown = [
-        (best["method"], best["inverse_filter"]),
-        ("kinematic-unshrunk", best["inverse_filter"]),
-        ("sources", "none"),
-        BASELINE,
-    ]
-    for m, f in dict.fromkeys(shown):
-        for v in PAPER_TABLE1["speeds_kmh"]:
-            a = agg.get(("presets", "hard_field_road", v, 0.02, m, f))
-            if a is None:
-                continue
-            t, p = a["truth"], a["profiler"]
+    for cell in cells:
+        row = [cell[0], f"{cell[1]:g}"]
+        for v in variants:
+            a = agg.get(cell + (v,))
+            row.append("-" if a is None else f"{a['rmse_m'] * 1e3:.2f}")
+        a0 = agg.get(cell + (BASELINE,), {})
+        row.append(f"{a0['ceiling_rmse_m'] * 1e3:.2f}" if "ceiling_rmse_m" in a0 else "-")
+        d = agg.get(cell + (default,))
+        row.append(f"{d['rmse_m'] / a0['rmse_m']:.2f}" if d and a0 else "-")
+        print(_fmt_row(row, widths), file=out)
+
+    families = sorted({c[0] for c in cells})
+    untuned = [f for f in families if not any(fam.name == f and fam.tuned for fam in FAMILIES)]
+    rankings = {"all families": rank(agg), "untuned families only": rank(agg, untuned)}
+    for title, ranking in rankings.items():
+        print(f"\n== ranking over {title} (worst case, then mean) ==", file=out)
+        head = [
+            "variant",
+            "cells",
+            "worst/int",
+            "cells>int",
+            "mean/int",
+            "worst/ceil",
+            "mean/ceil",
+            "mean RMSE mm",
+            "worst cell",
+        ]
+        widths = [26, 5, 9, 9, 8, 10, 9, 12, 30]
+        print(_fmt_row(head, widths), file=out)
+        for r in ranking:
+            wc = r["worst_cell"]
             print(
                 _fmt_row(
                     [
-                        f"{m}/{f}",
-                        f"{v:g}",
-                        f"{t['rmse_m'] * 1e3:.2f}",
-                        f"{t['nrmse']:.3f}",
-                        f"{t['correlation']:.3f}",
-                        f"{t['ef_percent']:.1f}",
-                        f"{t['rms_ratio']:.3f}",
-                        f"{p['rmse_m'] * 1e3:.2f}",
-                        f"{p['ef_percent']:.1f}",
-                        "3.7-5.4",
-                        "5.6-8.9",
+                        r["variant"] + (" *" if r["variant"] == default else ""),
+                        r["cells"],
+                        f"{r['worst_vs_integrate']:.2f}",
+                        r["cells_worse_than_integrate"],
+                        f"{r['mean_vs_integrate']:.2f}",
+                        f"{r['worst_vs_ceiling']:.2f}",
+                        f"{r['mean_vs_ceiling']:.2f}",
+                        f"{r['mean_rmse_mm']:.3f}",
+                        f"{wc[0]} {wc[1]:g} km/h" if wc else "-",
                     ],
                     widths,
                 ),
                 file=out,
             )
-    print("\n== ranking on the targets of issue 4 (presets section) ==", file=out)
-    for r in ranking:
+    best = rankings["all families"][0]["variant"]
+    print(f"\nbest over all families: {best}; pipeline default: {default}", file=out)
+    d = next(r for r in rankings["all families"] if r["variant"] == default)
+    targets = {
+        "never worse than integrate on any cell": {
+            "value": d["worst_vs_integrate"],
+            "limit": TARGET_VS_INTEGRATE,
+            "met": d["worst_vs_integrate"] <= TARGET_VS_INTEGRATE,
+            "cells_missed": [
+                [c[0], c[1], agg[c + (default,)]["rmse_m"] / agg[c + (BASELINE,)]["rmse_m"]]
+                for c in cells
+                if agg[c + (default,)]["rmse_m"]
+                > TARGET_VS_INTEGRATE * agg[c + (BASELINE,)]["rmse_m"]
+            ],
+        },
+        "mean RMSE within 1.3x of the ceiling": {
+            "value": d["mean_rmse_vs_mean_ceiling"],
+            "limit": TARGET_VS_CEILING,
+            "met": d["mean_rmse_vs_mean_ceiling"] <= TARGET_VS_CEILING,
+        },
+    }
+    print("\n== targets of the default (issue 15) ==", file=out)
+    for name, t in targets.items():
         print(
-            f"{r['method']:>10}/{r['inverse_filter']:<8} targets met {r['targets_met']:>2}/"
-            f"{r['targets_total']:<2}  mean RMSE {r['mean_rmse_mm']:.3f} mm",
+            f"{'met ' if t['met'] else 'MISSED'}  {name}: {t['value']:.3f} (limit {t['limit']:g})",
             file=out,
         )
-    print(f"\nwinner: method={best['method']} inverse_filter={best['inverse_filter']}", file=out)
-    for c in best["checks"]:
-        if not c["met"]:
-            print(f"  missed: {c['target']}: {c['value']:.3f} vs limit {c['limit']:.3f}", file=out)
-    default_cfg = pipeline.EstimateConfig()
-    default = (pipeline.DEFAULT_METHOD, pipeline.DEFAULT_INVERSE_FILTER)
-    winner_cfg = pipeline.EstimateConfig(
-        inverse_filter=best["inverse_filter"], **METHOD_VARIANTS[best["method"]]
-    )
-    same = winner_cfg == default_cfg
-    print(
-        f"pipeline default: method={default[0]} inverse_filter={default[1]} "
-        f"({'matches the winner' if same else 'DIFFERS from the winner'})",
-        file=out,
+        for c in t.get("cells_missed", []):
+            print(f"        {c[0]} {c[1]:g} km/h: {c[2]:.2f} x integrate", file=out)
+
+    rough_rows = [(cell, agg[cell + (default,)].get("roughness")) for cell in cells]
+    rough_rows = [(c, r) for c, r in rough_rows if r]
+    if rough_rows:
+        print(
+            "\n== roughness of the default vs the truth's (same band, same corrections): "
+            f"targets |dW| <= {TARGET_W_ERROR}, C within x{TARGET_C_FACTOR} ==",
+            file=out,
+        )
+        head = [
+            "family",
+            "km/h",
+            "fit band c/m",
+            "max|dW|",
+            "mean dW",
+            "max C x",
+            "C in CI",
+            "W in CI",
+        ]
+        widths = [24, 5, 13, 7, 7, 7, 7, 7]
+        print(_fmt_row(head, widths), file=out)
+        for cell, r in rough_rows:
+            band = r["fit_band_cpm"]
+            print(
+                _fmt_row(
+                    [
+                        cell[0],
+                        f"{cell[1]:g}",
+                        f"{band[0]:.3g}-{band[1]:.3g}",
+                        f"{r['W_error_max_abs']:.3f}",
+                        f"{r['W_error_mean']:+.3f}",
+                        f"{r['C_factor_max']:.2f}",
+                        f"{100 * r['C_in_ci']:.0f}%",
+                        f"{100 * r['W_in_ci']:.0f}%",
+                    ],
+                    widths,
+                ),
+                file=out,
+            )
+        w_ok = all(r["W_error_max_abs"] <= TARGET_W_ERROR for _, r in rough_rows)
+        c_ok = all(r["C_factor_max"] <= TARGET_C_FACTOR for _, r in rough_rows)
+        targets["W within 0.15 on every cell"] = {
+            "met": w_ok,
+            "value": max(r["W_error_max_abs"] for _, r in rough_rows),
+            "limit": TARGET_W_ERROR,
+        }
+        targets["C within x1.3 on every cell"] = {
+            "met": c_ok,
+            "value": max(r["C_factor_max"] for _, r in rough_rows),
+            "limit": TARGET_C_FACTOR,
+        }
+        for name in ("W within 0.15 on every cell", "C within x1.3 on every cell"):
+            t = targets[name]
+            print(
+                f"{'met ' if t['met'] else 'MISSED'}  {name}: worst {t['value']:.3f}",
+                file=out,
+            )
+    return {"rankings": rankings, "targets": targets, "best": best}
+
+
+@dataclass
+class Settings:
+    """What one benchmark invocation runs."""
+
+    quick: bool
+    seeds: int
+    length_m: float
+    fs_hz: float
+    speeds: tuple[float, ...]
+    families: tuple[Family, ...] = FAMILIES
+    variants: tuple[str, ...] = field(default_factory=tuple)
+
+
+def settings_for(args: argparse.Namespace) -> Settings:
+    quick = bool(args.quick)
+    speeds = (2.56, 5.41, 10.0) if quick else (2.0, 3.58, 5.41, 7.5, 10.0)
+    default = default_variant()
+    variants = tuple(v for v in VARIANTS if not (quick and v in QUICK_SKIP))
+    if default not in variants:
+        variants = (default, *variants)
+    return Settings(
+        quick=quick,
+        seeds=args.seeds if args.seeds is not None else (1 if quick else 2),
+        length_m=args.length if args.length is not None else (100.0 if quick else 200.0),
+        fs_hz=args.fs,
+        speeds=speeds,
+        variants=variants,
     )
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="short runs, one seed")
-    parser.add_argument("--seeds", type=int, default=None, help="seeds per setting (default 3)")
+    parser.add_argument("--quick", action="store_true", help="3 speeds, 1 seed, 100 m")
+    parser.add_argument("--seeds", type=int, default=None, help="seeds per cell (default 2)")
     parser.add_argument("--length", type=float, default=None, help="run length in m (200)")
     parser.add_argument("--fs", type=float, default=500.0, help="DAQ rate in Hz (500)")
     parser.add_argument("--out", type=Path, default=Path(__file__).with_name("accuracy.json"))
+    parser.add_argument("--text", type=Path, default=None, help="also write the tables here")
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument("--records", action="store_true", help="keep every run's record in JSON")
     args = parser.parse_args(argv)
-    n_seeds = args.seeds if args.seeds is not None else (1 if args.quick else 3)
-    length = args.length if args.length is not None else (60.0 if args.quick else 200.0)
-    if n_seeds < 1 or not (math.isfinite(length) and length >= 20):
-        parser.error("--seeds must be >= 1 and --length >= 20 m")
-    scs = scenarios(args.quick)
-    jobs = [(sc, seed) for sc in scs for seed in range(n_seeds)]
+    if (args.seeds is not None and args.seeds < 1) or (
+        args.length is not None and not (math.isfinite(args.length) and args.length >= 40)
+    ):
+        parser.error("--seeds must be >= 1 and --length >= 40 m")
+    st = settings_for(args)
+    default = default_variant()
+    jobs = [(fam, v, seed) for fam in st.families for v in st.speeds for seed in range(st.seeds)]
     bar = None
     if not args.no_progress:
         from tqdm import tqdm
@@ -452,20 +597,39 @@ def main(argv: list[str] | None = None) -> int:
     records: list[dict] = []
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="effprof-accuracy-") as tmp:
-        for sc, seed in jobs:
+        for fam, speed, seed in jobs:
             if bar is not None:
-                bar.set_description(f"{sc.section} {sc.label} {sc.speed_kmh:g} km/h")
-            records.extend(run_scenario(sc, seed, length, args.fs, Path(tmp)))
+                bar.set_description(f"{fam.name} {speed:g} km/h")
+            records.extend(
+                run_cell(fam, speed, seed, st.length_m, st.fs_hz, Path(tmp), st.variants, default)
+            )
             if bar is not None:
                 bar.update(1)
     if bar is not None:
         bar.close()
     agg = aggregate(records)
-    ranking = sorted(
-        (evaluate_targets(agg, c) for c in candidates(agg)),
-        key=lambda r: (-r["targets_met"], r["mean_rmse_mm"]),
+    text_out = sys.stdout
+    buffer = None
+    if args.text is not None:
+        import io as io_mod
+
+        buffer = io_mod.StringIO()
+        text_out = buffer
+    print(
+        f"effprof {effprof.__version__}: {len(jobs)} runs ({len(st.families)} families x "
+        f"{len(st.speeds)} speeds x {st.seeds} seed(s), {st.length_m:g} m, {st.fs_hz:g} Hz)",
+        file=text_out,
     )
-    print_tables(agg, ranking)
+    for fam in st.families:
+        print(
+            f"  {fam.name}: {fam.description}" + (" [tuned on]" if fam.tuned else ""), file=text_out
+        )
+    summary = print_tables(agg, default, out=text_out)
+    seconds = time.perf_counter() - t0
+    print(f"\n{len(jobs)} runs in {seconds:.0f} s", file=text_out)
+    if buffer is not None:
+        args.text.write_text(buffer.getvalue())
+        sys.stdout.write(buffer.getvalue())
     from effprof import ica
 
     result = {
@@ -473,43 +637,26 @@ def main(argv: list[str] | None = None) -> int:
         "python": platform.python_version(),
         "ica_backend": f"{ica.robustica.__module__}.{ica.robustica.__name__}",
         "settings": {
-            "quick": args.quick,
-            "seeds": n_seeds,
-            "length_m": length,
-            "fs_hz": args.fs,
-            "band_cpm": [0.05, 2.0],
+            "quick": st.quick,
+            "seeds": st.seeds,
+            "length_m": st.length_m,
+            "fs_hz": st.fs_hz,
+            "speeds_kmh": list(st.speeds),
+            "band_cpm": list(BAND_CPM),
+            "families": {f.name: f.description for f in st.families},
+            "variants": {v: VARIANTS[v] for v in st.variants},
         },
-        "seconds": time.perf_counter() - t0,
-        "paper_table1": PAPER_TABLE1,
-        "targets": {
-            "rmse_mm": TARGET_RMSE_MM,
-            "correlation": TARGET_CORR,
-            "grass_rmse_mm": TARGET_GRASS_RMSE_MM,
-        },
-        "winner": {"method": ranking[0]["method"], "inverse_filter": ranking[0]["inverse_filter"]},
-        "ranking": ranking,
+        "default_variant": default,
+        "seconds": seconds,
+        "summary": summary,
         "aggregate": [
-            dict(
-                zip(
-                    (
-                        "section",
-                        "label",
-                        "speed_kmh",
-                        "sensor_noise_mps2",
-                        "method",
-                        "inverse_filter",
-                    ),
-                    k,
-                    strict=True,
-                ),
-                **v,
-            )
+            dict(zip(("family", "speed_kmh", "variant"), k, strict=True), **v)
             for k, v in agg.items()
         ],
         "records": records if args.records else "not kept (use --records)",
     }
     args.out.write_text(json.dumps(result, indent=1, default=str))
-    print(f"\n{len(jobs)} runs in {result['seconds']:.0f} s; results in {args.out}")
+    print(f"results in {args.out}")
     return 0
 
 

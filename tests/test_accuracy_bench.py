@@ -7,7 +7,6 @@ import io
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 BENCH = Path(__file__).resolve().parents[1] / "benches" / "accuracy.py"
@@ -24,45 +23,38 @@ def bench():
 
 
 def test_run_aggregate_rank_print(bench, tmp_path):
-    sc = bench.Scenario(
-        "presets",
-        "hard_field_road",
-        5.41,
-        label="hard_field_road",
-        methods=("kinematic", "integrate"),
-        filters=("none", "auto"),
-    )
-    records = bench.run_scenario(sc, seed=0, length_m=30.0, fs_hz=300.0, tmp=tmp_path)
-    assert {(r["method"], r["inverse_filter"]) for r in records} == {
-        ("kinematic", "none"),
-        ("kinematic", "auto"),
-        ("integrate", "none"),
-        ("integrate", "auto"),
-    }
+    default = bench.default_variant()
+    variants = (default, bench.BASELINE)
+    families = [f for f in bench.FAMILIES if f.name.startswith(("C", "E"))]  # E: profile file
+    records = []
+    for family in families:
+        records += bench.run_cell(family, 5.41, 0, 40.0, 300.0, tmp_path, variants, default)
+    assert {r["variant"] for r in records} == set(variants)
     for r in records:
-        assert 0 < r["truth"]["rmse_m"] < 0.05 and -1 <= r["truth"]["correlation"] <= 1
-        assert np.isfinite(r["profiler"]["rmse_m"])
-    base = next(r for r in records if (r["method"], r["inverse_filter"]) == bench.BASELINE)
+        assert 0 < r["rmse_m"] < 0.05 and -1 <= r["correlation"] <= 1
+    base = [r for r in records if r["variant"] == bench.BASELINE]
     # the ceiling is fitted to the truth: it cannot be worse than the baseline's plain channels
-    assert 0 < base["ceiling_rmse_m"] < base["truth"]["rmse_m"]
+    assert all(0 < r["ceiling_rmse_m"] < r["rmse_m"] for r in base)
+    rough = next(r["roughness"] for r in records if r["variant"] == default)
+    assert set(rough) == {"left", "right"} and rough["left"]["C_factor"] >= 1
     agg = bench.aggregate(records)
-    ranking = sorted(
-        (bench.evaluate_targets(agg, c) for c in bench.candidates(agg)),
-        key=lambda r: (-r["targets_met"], r["mean_rmse_mm"]),
-    )
-    baseline = next(r for r in ranking if (r["method"], r["inverse_filter"]) == bench.BASELINE)
-    beat = [c for c in baseline["checks"] if c["target"].startswith("better than integrate")]
-    assert beat and not any(c["met"] for c in beat)  # the baseline cannot beat itself
+    ranking = bench.rank(agg)
+    assert {r["variant"] for r in ranking} == set(variants)
+    baseline = next(r for r in ranking if r["variant"] == bench.BASELINE)
+    assert baseline["worst_vs_integrate"] == pytest.approx(1.0)
     out = io.StringIO()
-    bench.print_tables(agg, ranking, out=out)
+    summary = bench.print_tables(agg, default, out=out)
     text = out.getvalue()
-    assert "winner: method=" in text and "ceiling" in text and "pipeline default" in text
+    assert "ceiling" in text and "targets of the default" in text and "untuned" in text
+    assert "never worse than integrate on any cell" in summary["targets"]
 
 
-def test_scenarios_cover_the_sweeps(bench):
-    full = bench.scenarios(quick=False)
-    assert {s.section for s in full} == {"presets", "roughness", "noise", "coherence"}
-    speeds = {s.speed_kmh for s in full if s.section == "presets"}
-    assert {2.56, 3.58, 5.41} <= speeds and min(speeds) >= 2 and max(speeds) <= 10
-    assert {s.label for s in full if s.section == "roughness"} == {f"ISO {c}" for c in "BCDE"}
-    assert len(bench.scenarios(quick=True)) < len(full)
+def test_families_cover_the_model_space(bench):
+    fams = bench.FAMILIES
+    assert len({f.vehicle for f in fams}) >= 3
+    soils = {type(f.soil).__name__ for f in fams}
+    assert soils == {"SoilParameters", "PatchAverageSoil"}
+    waviness = [f.terrain(200.0).W_pair[0] for f in fams]
+    assert min(waviness) <= 1.5 and max(waviness) >= 3.3
+    assert any(f.terrain(200.0).stretches for f in fams)
+    assert any(f.profile_file for f in fams) and any(not f.tuned for f in fams)

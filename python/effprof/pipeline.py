@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from effprof import checks as checks_mod
-from effprof import metrics, preprocess, psd
+from effprof import metrics, noise_model, preprocess, psd
 from effprof import profile as profile_mod
 
 #: default estimation method and inverse-filter policy, decided by benches/accuracy.py
@@ -297,7 +297,19 @@ def _profiles_on_grid(
     return {r: on_grid[i] for i, r in enumerate(roles)}
 
 
-def _roughness(y: np.ndarray, cfg: EstimateConfig) -> psd.Roughness:
+def _roughness(
+    y: np.ndarray, cfg: EstimateConfig, noise: noise_model.TrackNoise | None = None
+) -> psd.Roughness:
+    """Roughness of a band-passed profile on the grid: the band-pass's response divided out,
+    the fit kept inside it, and the noise PSD subtracted when a noise model is given."""
+    noise_psd = None
+    if noise is not None:
+        fs_space = 1.0 / cfg.dx_m
+
+        def noise_psd(n: np.ndarray) -> np.ndarray:
+            gain = psd.passband_power(n, 1.0 / fs_space, cfg.band_cpm, cfg.filter_order)
+            return noise.psd(n) * gain
+
     return psd.roughness(
         y,
         cfg.dx_m,
@@ -306,7 +318,58 @@ def _roughness(y: np.ndarray, cfg: EstimateConfig) -> psd.Roughness:
         min_segments=cfg.psd_min_segments,
         bins_per_decade=cfg.psd_bins_per_decade,
         filter_order=cfg.filter_order,
+        passband_cpm=cfg.band_cpm,
+        noise_psd=noise_psd,
+        noise_rel_se=noise.rel_se if noise is not None else 0.0,
+        noise_note=noise.source if noise is not None else "",
     )
+
+
+def _noise_models(
+    method: str,
+    info: dict,
+    accel: np.ndarray,
+    names: list[str],
+    fs: float,
+    speed: np.ndarray,
+    cfg: EstimateConfig,
+    inverse_info: dict,
+) -> tuple[dict[str, noise_model.TrackNoise] | None, str]:
+    """Noise model of each estimated track, or None with the reason."""
+    v_mean = float(np.mean(speed))
+    modes = []
+    if inverse_info.get("applied"):
+        modes = [profile_mod.Mode(**m) for m in inverse_info.get("modes", [])]
+    if method == "kinematic" and "weights" in info and "accel_noise_psd" in info:
+        levels = np.asarray(info["accel_noise_psd"], dtype=float)
+        out = {}
+        for track in ("left", "right"):
+            w = np.asarray(info["weights"][track], dtype=float)
+            out[track] = noise_model.TrackNoise(
+                float(np.sum(w**2 * levels)),
+                v_mean,
+                "kinematic projection: sensor noise from the kinematic residual, GLS weights",
+                modes,
+                cfg.inverse_max_gain,
+            )
+        return out, "measured"
+    if "noise" not in names:
+        return None, "no axle-midpoint channel: the sensors' noise cannot be measured"
+    min_hz = max(10.0, 4.0 * float(np.max(speed)) * cfg.band_cpm[1])
+    levels, note = profile_mod.sensor_noise_levels(accel, names, fs, min_hz=min_hz)
+    if levels is None:
+        return None, note
+    out = {
+        track: noise_model.TrackNoise(
+            float(levels[names.index(track)]),
+            v_mean,
+            f"{method}: the {track} wheel sensor's own noise (from the kinematic residual)",
+            modes,
+            cfg.inverse_max_gain,
+        )
+        for track in ("left", "right")
+    }
+    return out, "measured"
 
 
 def _kinematic_profiles(
@@ -382,6 +445,7 @@ def _kinematic_from_levels(
                     cfg.band_cpm,
                     filter_order=cfg.filter_order,
                 )
+            info["_unshrunk"] = (left, right)
             (left, info_l), (right, info_r) = shrunk["left"], shrunk["right"]
             info["wiener"] = {"left": info_l, "right": info_r}
     info["noise_shrinkage"] = cfg.noise_shrinkage if levels is not None else "none"
@@ -657,6 +721,7 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
             separation["sources"],
             kinematic_threshold=cfg.kinematic_threshold,
         )
+    unshrunk = info.pop("_unshrunk", None)
     projection = None
     if cfg.method == "kinematic":
         projection = {k: v for k, v in info.items() if k not in ("roles", "reasons")}
@@ -669,10 +734,36 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
     inverse_info, left, right = _apply_inverse_filter(run, cfg, left, right, speed, fs, warnings)
 
     step("statistics")
+    # roughness of the estimate without the shrinkage (its gain undone) and with its noise
+    # PSD subtracted: what the terrain's own spectrum is, not the MSE-optimal estimate's
+    for_stats = {"left": left, "right": right}
+    if unshrunk is not None:
+        for_stats = dict(zip(("left", "right"), unshrunk, strict=True))
+        if inverse_info.get("applied"):
+            modes = [profile_mod.Mode(**m) for m in inverse_info["modes"]]
+            ul, ur = profile_mod.inverse_filter(
+                unshrunk[0],
+                unshrunk[1],
+                cfg.dx_m,
+                float(inverse_info["speed_mps"]),
+                modes,
+                max_gain=cfg.inverse_max_gain,
+            )
+            for_stats = {"left": ul, "right": ur}
+    noises, noise_note = _noise_models(cfg.method, info, accel, names, fs, speed, cfg, inverse_info)
+    if noises is None:
+        warnings.append(
+            f"roughness: not corrected for the estimate's noise ({noise_note}); C and W may be "
+            "biased where the noise is not small"
+        )
     rough: dict[str, psd.Roughness] = {
-        "left": _roughness(left, cfg),
-        "right": _roughness(right, cfg),
+        track: _roughness(for_stats[track], cfg, noises[track] if noises else None)
+        for track in ("left", "right")
     }
+    for track in ("left", "right"):
+        rough[track].corrections["shrinkage_undone"] = unshrunk is not None
+        if noises is not None:
+            rough[track].corrections["noise"] = noises[track].to_dict()
     for prefix, d in (("reference", reference), ("truth", truth)):
         if d:
             for r, y in d.items():

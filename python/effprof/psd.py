@@ -5,15 +5,27 @@ in cycles/m. The power law ``G(n) = C n^-W`` is fitted by least squares on log10
 over a stated band, on log-spaced band averages of the (already Welch-averaged) spectrum: the
 spectrum is averaged *before* taking logarithms, because the log of a raw periodogram is biased
 low by ~e^-γ, and the log-spaced bins stop the many high-frequency bins dominating the fit.
+
+An *estimated* profile carries known distortions, which :func:`roughness` removes when told
+about them: the band-pass it went through (``passband_cpm``: the filter's power response is
+divided out and the fit stays where that response is at least ``passband_min_gain``, off the
+band's edges) and its noise (``noise_psd``: the noise PSD is subtracted and the fit keeps only
+the bins where the terrain's part is at least ``min_snr`` times the noise). The fit is weighted
+least squares with each bin's variance from its equivalent degrees of freedom (Welch segments ×
+averaged frequencies, corrected for the Hann window's correlations) and the noise level's
+uncertainty; its covariance, widened by the reduced χ² when the spectrum departs from a power
+law more than the scatter explains, gives the intervals of C, W and Gd(n0) and the
+probability of the ISO class.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import signal
+from scipy import optimize, signal, stats
 
 from effprof.preprocess import bandpass
 
@@ -35,6 +47,14 @@ DEFAULT_BAND_CPM = (0.05, 2.0)
 DEFAULT_MIN_SEGMENTS = 8
 #: log-spaced bins per decade for the fit
 DEFAULT_BINS_PER_DECADE = 10
+#: the fit stays where the band-pass passes at least this share of the power
+DEFAULT_PASSBAND_MIN_GAIN = 0.8
+#: ... and where the terrain's PSD is at least this many times the noise PSD
+DEFAULT_MIN_SNR = 1.0
+#: coverage of the reported intervals
+DEFAULT_CONFIDENCE = 0.9
+#: fewest log bins a fit may use
+MIN_FIT_BINS = 4
 
 
 def _check_band(band: tuple[float, float], name: str = "band_cpm") -> tuple[float, float]:
@@ -212,6 +232,17 @@ class Roughness:
     n_segments: int = 0
     warnings: list[str] = field(default_factory=list)
     extra: dict = field(default_factory=dict)
+    fit_band_cpm: tuple[float, float] = DEFAULT_BAND_CPM
+    confidence: float = DEFAULT_CONFIDENCE
+    C_m3_ci: tuple[float, float] = (float("nan"), float("nan"))
+    W_ci: tuple[float, float] = (float("nan"), float("nan"))
+    Gd_n0_m3_ci: tuple[float, float] = (float("nan"), float("nan"))
+    iso_class_probability: float = float("nan")
+    iso_class_probabilities: dict[str, float] = field(default_factory=dict)
+    psd_corrected_m3: np.ndarray | None = None
+    noise_psd_m3: np.ndarray | None = None
+    rms_uncorrected_m: float = float("nan")
+    corrections: dict = field(default_factory=dict)
 
     def summary(self) -> str:
         """RMS, fit C/W/R², ISO 8608 class in three lines (:mod:`effprof.summary`)."""
@@ -243,7 +274,16 @@ class Roughness:
             "Gd_n0_free_w_m3": self.Gd_n0_free_w_m3,
             "iso_class_free_w": self.iso_class_free_w,
             "rms_m": self.rms_m,
+            "rms_uncorrected_m": self.rms_uncorrected_m,
             "rms_band_cpm": list(self.rms_band_cpm),
+            "fit_band_cpm": list(self.fit_band_cpm),
+            "confidence": self.confidence,
+            "C_m3_ci": list(self.C_m3_ci),
+            "W_ci": list(self.W_ci),
+            "Gd_n0_m3_ci": list(self.Gd_n0_m3_ci),
+            "iso_class_probability": self.iso_class_probability,
+            "iso_class_probabilities": dict(self.iso_class_probabilities),
+            "corrections": dict(self.corrections),
             "segment_length_m": self.segment_length_m,
             "n_segments": self.n_segments,
             "fit_n_cpm": self.fit_n_cpm.tolist(),
@@ -253,6 +293,10 @@ class Roughness:
         if include_spectrum:
             out["n_cpm"] = self.n_cpm.tolist()
             out["psd_m3"] = self.psd_m3.tolist()
+            if self.psd_corrected_m3 is not None:
+                out["psd_corrected_m3"] = self.psd_corrected_m3.tolist()
+            if self.noise_psd_m3 is not None:
+                out["noise_psd_m3"] = self.noise_psd_m3.tolist()
         out.update(self.extra)
         return out
 
@@ -276,6 +320,187 @@ def band_rms(
     return float(np.sqrt(np.mean(filtered**2)))
 
 
+def passband_power(
+    n_cpm: np.ndarray, dx_m: float, band_cpm: tuple[float, float], filter_order: int = 4
+) -> np.ndarray:
+    """Power response of the zero-phase Butterworth band-pass (``preprocess.bandpass``): |H|⁴."""
+    lo, hi = _check_band(band_cpm, "passband_cpm")
+    sos = signal.butter(filter_order, (lo, hi), btype="bandpass", fs=1.0 / dx_m, output="sos")
+    _, h = signal.sosfreqz(sos, worN=np.asarray(n_cpm, dtype=float), fs=1.0 / dx_m)
+    return np.abs(h) ** 4
+
+
+def welch_dof(n_segments: int) -> float:
+    """Equivalent degrees of freedom of a Hann, 50 %-overlap Welch estimate at one frequency.
+
+    ``2K / (1 + 2 ρ²)`` with ρ = 1/6, the correlation of half-overlapping Hann segments
+    (Welch 1967), exact for K = 1.
+    """
+    k = max(int(n_segments), 1)
+    return 2.0 * k / (1.0 + 2.0 * (1.0 / 36.0) * (k - 1) / k)
+
+
+def band_average_dof(n_bins: int, segment_dof: float) -> float:
+    """Degrees of freedom of the mean of ``n_bins`` adjacent Welch frequency bins.
+
+    Hann-windowed bins are correlated: their periodogram values 4/9 with the neighbour and
+    1/36 with the next (|Σw² e^{-2πi k n/L}|² / (Σw²)²).
+    """
+    m = max(int(n_bins), 1)
+    rho = {1: 4.0 / 9.0, 2: 1.0 / 36.0}
+    factor = 1.0 + sum(2.0 * (m - lag) / m * r for lag, r in rho.items() if lag < m)
+    return segment_dof * m / factor
+
+
+#: correlation of Hann-windowed periodogram values 1 and 2 frequency bins apart
+_HANN_BIN_CORRELATION = (1.0, 4.0 / 9.0, 1.0 / 36.0)
+
+
+@dataclass
+class _Bins:
+    n: np.ndarray  # geometric-mean frequency per log bin
+    g: np.ndarray  # corrected mean PSD per bin
+    cov_log10: np.ndarray  # covariance of log10 g between bins
+    snr: np.ndarray  # terrain / noise per bin
+    raw: np.ndarray  # mean of (PSD / pass-band power) per bin: terrain + noise
+    noise: np.ndarray  # mean of (noise PSD / pass-band power) per bin
+    dof: np.ndarray  # equivalent degrees of freedom of each bin's mean
+
+    @property
+    def var_log10(self) -> np.ndarray:
+        return np.diag(self.cov_log10)
+
+
+def _log_bins(
+    n: np.ndarray,
+    corrected: np.ndarray,
+    raw: np.ndarray,
+    noise: np.ndarray,
+    gain: np.ndarray,
+    band: tuple[float, float],
+    bins_per_decade: int,
+    segment_dof: float,
+    noise_rel_se: float,
+) -> _Bins:
+    """Log-spaced band averages of the corrected PSD with the covariance of their logs.
+
+    Welch values have relative variance 2/dof and, between frequency bins 1 and 2 apart,
+    the Hann correlations; the noise level's error is common to every bin.
+    """
+    lo, hi = band
+    inside = np.flatnonzero((n >= lo) & (n <= hi))
+    n_edges = max(2, int(math.ceil(math.log10(hi / lo) * bins_per_decade)) + 1)
+    edges = np.geomspace(lo, hi, n_edges)
+    idx = np.clip(np.searchsorted(edges, n[inside], side="right") - 1, 0, n_edges - 2)
+    groups = [inside[idx == b] for b in range(n_edges - 1)]
+    groups = [g for g in groups if g.size]
+    k = len(groups)
+    scaled_raw = raw / gain  # what each Welch value contributes, on the corrected scale
+    scaled_noise = noise / gain
+    # membership matrix (bins x Welch bins) of the averages
+    members = inside
+    pos = {int(j): t for t, j in enumerate(members)}
+    A = np.zeros((k, members.size))
+    for b, grp in enumerate(groups):
+        for j in grp:
+            A[b, pos[int(j)]] = 1.0 / grp.size
+    lag = np.abs(np.subtract.outer(members, members))
+    rho = np.zeros(lag.shape)
+    for d, r in enumerate(_HANN_BIN_CORRELATION):
+        rho[lag == d] = r
+    sd = scaled_raw[members] * math.sqrt(2.0 / segment_dof)  # chi-square: var = 2 mean² / dof
+    cov_values = rho * np.outer(sd, sd)
+    cov = A @ cov_values @ A.T
+    noise_means = A @ scaled_noise[members]
+    cov += noise_rel_se**2 * np.outer(noise_means, noise_means)
+    g = A @ corrected[members]
+    centres = np.array([math.exp(float(np.mean(np.log(n[grp])))) for grp in groups])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(g > 0, 1.0 / (g * math.log(10.0)), np.inf)
+        cov_log = cov * np.outer(scale, scale)
+        snr = np.where(noise_means > 0, g / noise_means, np.inf)
+    raw_means = A @ scaled_raw[members]
+    dofs = np.array([band_average_dof(grp.size, segment_dof) for grp in groups])
+    return _Bins(centres, g, cov_log, snr, raw_means, noise_means, dofs)
+
+
+def _usable_run(ok: np.ndarray) -> slice | None:
+    """Longest run of consecutive True values (the fit band must be contiguous)."""
+    best, start, best_span = None, None, 0
+    for i, flag in enumerate(list(ok) + [False]):
+        if flag and start is None:
+            start = i
+        elif not flag and start is not None:
+            if i - start > best_span:
+                best, best_span = slice(start, i), i - start
+            start = None
+    return best
+
+
+def _class_probabilities(log_gd: float, se: float) -> dict[str, float]:
+    """P(class) for log(Gd) ~ N(log_gd, se²) over the ISO 8608 classes."""
+    out = {}
+    letters = list(ISO_CLASS_MEANS_M3)
+    for i, letter in enumerate(letters):
+        mean = ISO_CLASS_MEANS_M3[letter]
+        lo = -math.inf if i == 0 else math.log(mean / 2.0)
+        hi = math.inf if letter == "H" else math.log(2.0 * mean)
+        if se > 0:
+            p = float(stats.norm.cdf((hi - log_gd) / se) - stats.norm.cdf((lo - log_gd) / se))
+        else:
+            p = 1.0 if lo <= log_gd < hi else 0.0
+        if p >= 1e-3:
+            out[letter] = p
+    return out
+
+
+def _fit_power_law_ml(
+    xs: np.ndarray,
+    ys: np.ndarray,
+    cov_log: np.ndarray,
+    raw: np.ndarray,
+    noise: np.ndarray,
+    dof: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """(log10 C, -W), their covariance and the reduced χ² of ``raw ≈ C n^-W + noise``.
+
+    A generalised least-squares fit on log10 of the noise-corrected bins starts a maximum
+    likelihood fit of the band averages themselves: each bin mean is its expectation
+    ``μ = C n^-W + noise`` times χ²_dof/dof (Whittle likelihood on band averages), which
+    keeps bins near the noise level from dominating through the log of a small difference.
+    Covariance from the Fisher information; χ² is Pearson's (observed scatter vs model).
+    """
+    precision = np.linalg.pinv(cov_log + 1e-12 * np.eye(xs.size))
+    design = np.column_stack([np.ones_like(xs), xs])
+    cov_gls = np.linalg.inv(design.T @ precision @ design)
+    start = cov_gls @ (design.T @ precision @ ys)
+    n = 10.0**xs
+    half_dof = 0.5 * dof
+
+    def nll(theta: np.ndarray) -> float:
+        mu = 10.0 ** theta[0] * n ** theta[1] + noise
+        if np.any(mu <= 0):
+            return math.inf
+        return float(np.sum(half_dof * (np.log(mu) + raw / mu)))
+
+    result = optimize.minimize(
+        nll, start, method="Nelder-Mead", options={"xatol": 1e-7, "fatol": 1e-10, "maxiter": 2000}
+    )
+    theta = result.x if np.all(np.isfinite(result.x)) and result.fun <= nll(start) else start
+    # Fisher information of (log10 C, slope): E[d² nll] = Σ dof/2 (dμ/μ)²
+    terrain = 10.0 ** theta[0] * n ** theta[1]
+    mu = terrain + noise
+    grad = np.column_stack([terrain, terrain * xs]) * (math.log(10.0) / mu)[:, None]
+    fisher = grad.T @ (half_dof[:, None] * grad)
+    try:
+        cov = np.linalg.inv(fisher)
+    except np.linalg.LinAlgError:
+        cov = cov_gls
+    pearson = float(np.sum(half_dof * (raw / mu - 1.0) ** 2))
+    chi2_red = pearson / max(xs.size - 2, 1)
+    return np.asarray(theta, dtype=float), cov, chi2_red
+
+
 def roughness(
     profile: np.ndarray,
     dx_m: float,
@@ -285,14 +510,32 @@ def roughness(
     min_segments: int = DEFAULT_MIN_SEGMENTS,
     bins_per_decade: int = DEFAULT_BINS_PER_DECADE,
     filter_order: int = 4,
+    passband_cpm: tuple[float, float] | None = None,
+    passband_min_gain: float = DEFAULT_PASSBAND_MIN_GAIN,
+    noise_psd: Callable[[np.ndarray], np.ndarray] | None = None,
+    noise_rel_se: float = 0.0,
+    min_snr: float = DEFAULT_MIN_SNR,
+    confidence: float = DEFAULT_CONFIDENCE,
+    noise_note: str = "",
 ) -> Roughness:
     """All roughness statistics of a uniformly sampled profile (metres, step ``dx_m``).
 
-    ``band_cpm`` is the fit band; ``rms_band_cpm`` (default: the fit band) the band of the RMS.
+    ``band_cpm`` is the band the fit may use; ``rms_band_cpm`` (default: the fit band) the
+    band of the RMS. For an estimated profile: ``passband_cpm`` is the zero-phase band-pass
+    (order ``filter_order``) it went through, ``noise_psd(n)`` the PSD (m³) of its noise as
+    it is in ``profile`` (after every filter), ``noise_rel_se`` that noise level's relative
+    standard error. The fit band actually used (``fit_band_cpm``) is the longest run of log
+    bins inside ``band_cpm`` where the band-pass keeps at least ``passband_min_gain`` of the
+    power and the noise-corrected PSD is at least ``min_snr`` times the noise. Intervals are
+    ``confidence`` (two-sided) intervals.
     """
     arr, dx = _check_profile(profile, dx_m)
     band = _check_band(band_cpm)
     rms_band = band if rms_band_cpm is None else _check_band(rms_band_cpm, "rms_band_cpm")
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+    if not (math.isfinite(noise_rel_se) and noise_rel_se >= 0):
+        raise ValueError(f"noise_rel_se must be >= 0, got {noise_rel_se!r}")
     nyq = 0.5 / dx
     if band[1] > nyq:
         raise ValueError(
@@ -309,11 +552,110 @@ def roughness(
             f"uncertain (a record of at least {(min_segments + 1) / band[0]:.0f} m avoids this)"
         )
     n, G = welch_psd(arr, dx, nperseg=nperseg)
-    C, W, r2 = fit_power_law(n, G, band, bins_per_decade=bins_per_decade)
-    fit_n, fit_g = log_band_average(n, G, band, bins_per_decade)
-    gd_fixed = gd_n0_fixed_w(n, G, band, bins_per_decade=bins_per_decade)
-    gd_free = C * ISO_N0_CPM ** (-W)
     n_segments = (arr.size - nperseg) // (nperseg - nperseg // 2) + 1
+    gain = np.ones_like(n)
+    if passband_cpm is not None:
+        gain = passband_power(n, dx, passband_cpm, filter_order)
+    noise = np.zeros_like(n)
+    if noise_psd is not None:
+        noise = np.asarray(noise_psd(n), dtype=float)
+        if noise.shape != n.shape or not np.all(np.isfinite(noise)) or np.any(noise < 0):
+            raise ValueError("noise_psd(n) must return one finite PSD value >= 0 per frequency")
+    passes = gain >= passband_min_gain
+    safe_gain = np.where(passes, gain, 1.0)
+    corrected = np.where(passes, (G - noise) / safe_gain, 0.0)
+    segment_dof = welch_dof(n_segments)
+    bins = _log_bins(
+        n, corrected, G, noise, safe_gain, band, bins_per_decade, segment_dof, noise_rel_se
+    )
+    # bins wholly inside the pass band; terrain dominating the noise
+    lo_pass = float(n[passes].min()) if np.any(passes) else band[1]
+    hi_pass = float(n[passes].max()) if np.any(passes) else band[0]
+    bin_lo = bins.n * 10 ** (-0.5 / bins_per_decade)
+    bin_hi = bins.n * 10 ** (0.5 / bins_per_decade)
+    in_pass = (bin_lo >= lo_pass * 0.999) & (bin_hi <= hi_pass * 1.001)
+    usable = in_pass & (bins.g > 0) & (bins.snr >= min_snr)
+    run = _usable_run(usable)
+    if run is None or run.stop - run.start < MIN_FIT_BINS:
+        # too few bins where the terrain dominates: fit on what the pass band holds, say so
+        warnings.append(
+            "the estimate's noise dominates most of the band: C and W come from bins where the "
+            "terrain does not clearly dominate and are unreliable"
+        )
+        run = _usable_run(in_pass & (bins.g > 0))
+        if run is None or run.stop - run.start < 2:
+            warnings.append(
+                "no band where the noise-corrected PSD stays positive: C and W are those of "
+                "the uncorrected (noise-inflated) spectrum"
+            )
+            bins = _log_bins(
+                n,
+                G / safe_gain,
+                G,
+                np.zeros_like(G),
+                safe_gain,
+                band,
+                bins_per_decade,
+                segment_dof,
+                0.0,
+            )
+            run = _usable_run(in_pass[: bins.n.size] & (bins.g > 0)) or slice(0, bins.n.size)
+    fit_n, fit_g = bins.n[run], bins.g[run]
+    fit_cov = bins.cov_log10[run, run]
+    if fit_n.size < 2 or np.any(fit_g <= 0):
+        raise ValueError(
+            f"fewer than 2 PSD bins with positive power inside the band {band[0]:g}-{band[1]:g} "
+            "cycles/m; use a longer record (finer frequency resolution) or a wider band"
+        )
+    edges_lo = float(fit_n[0] * 10 ** (-0.5 / bins_per_decade))
+    edges_hi = float(fit_n[-1] * 10 ** (0.5 / bins_per_decade))
+    fit_band = (max(band[0], edges_lo), min(band[1], edges_hi))
+    xs, ys = np.log10(fit_n), np.log10(fit_g)
+    coef, cov, chi2_red = _fit_power_law_ml(
+        xs, ys, fit_cov, bins.raw[run], bins.noise[run], bins.dof[run]
+    )
+    dof = max(xs.size - 2, 1)
+    inflation = max(1.0, chi2_red)
+    cov = cov * inflation
+    quantile = float(
+        stats.t.ppf(0.5 + confidence / 2, dof)
+        if chi2_red > 1
+        else stats.norm.ppf(0.5 + confidence / 2)
+    )
+    intercept, slope = float(coef[0]), float(coef[1])
+    se_a, se_b = math.sqrt(cov[0, 0]), math.sqrt(cov[1, 1])
+    C, W = 10.0**intercept, -slope
+    resid = ys - (intercept + slope * xs)
+    ss_tot = float(np.sum((ys - ys.mean()) ** 2))
+    r2 = 1.0 - float(np.sum(resid**2)) / ss_tot if ss_tot > 0 else float("nan")
+    # ISO 8608, w = 2: geometric mean of G (n/n0)^2 over the fit bins
+    log_gd_terms = np.log(fit_g * (fit_n / ISO_N0_CPM) ** 2)
+    log_gd = float(np.mean(log_gd_terms))
+    se_log_gd = math.sqrt(float(np.sum(fit_cov)) * math.log(10.0) ** 2 * inflation) / fit_n.size
+    gd_fixed = math.exp(log_gd)
+    gd_free = C * ISO_N0_CPM ** (-W)
+    z_gd = float(stats.norm.ppf(0.5 + confidence / 2))
+    probs = _class_probabilities(log_gd, se_log_gd)
+    iso = iso8608_class(gd_fixed)
+    # RMS: the band-passed profile's, with the noise's share removed
+    rms_raw = band_rms(arr, dx, rms_band, filter_order)
+    rms = rms_raw
+    if noise_psd is not None:
+        rms_gain = passband_power(n, dx, rms_band, filter_order) if rms_band[1] < nyq else 1.0
+        noise_var = float(np.trapezoid(noise * rms_gain, n))
+        rms = math.sqrt(max(rms_raw**2 - noise_var, 0.0))
+    corrections = {
+        "passband_cpm": list(passband_cpm) if passband_cpm is not None else None,
+        "passband_divided": passband_cpm is not None,
+        "noise_subtracted": noise_psd is not None,
+        "noise_model": noise_note or ("given noise PSD" if noise_psd is not None else "none"),
+        "noise_rel_se": noise_rel_se,
+        "min_snr": min_snr,
+        "fit_bins": int(fit_n.size),
+        "welch_dof": segment_dof,
+        "chi2_reduced": chi2_red,
+        "snr_in_fit_band": [float(bins.snr[run].min()), float(bins.snr[run].max())],
+    }
     return Roughness(
         n_cpm=n,
         psd_m3=G,
@@ -322,14 +664,28 @@ def roughness(
         W=W,
         r2=r2,
         Gd_n0_m3=gd_fixed,
-        iso_class=iso8608_class(gd_fixed),
+        iso_class=iso,
         Gd_n0_free_w_m3=gd_free,
         iso_class_free_w=iso8608_class(gd_free),
-        rms_m=band_rms(arr, dx, rms_band, filter_order),
+        rms_m=rms,
         fit_n_cpm=fit_n,
         fit_psd_m3=fit_g,
         rms_band_cpm=rms_band,
         segment_length_m=seg_len,
         n_segments=int(n_segments),
         warnings=warnings,
+        fit_band_cpm=fit_band,
+        confidence=confidence,
+        C_m3_ci=(10.0 ** (intercept - quantile * se_a), 10.0 ** (intercept + quantile * se_a)),
+        W_ci=(W - quantile * se_b, W + quantile * se_b),
+        Gd_n0_m3_ci=(
+            math.exp(log_gd - z_gd * se_log_gd),
+            math.exp(log_gd + z_gd * se_log_gd),
+        ),
+        iso_class_probability=probs.get(iso, 0.0),
+        iso_class_probabilities=probs,
+        psd_corrected_m3=corrected if (noise_psd is not None or passband_cpm is not None) else None,
+        noise_psd_m3=noise if noise_psd is not None else None,
+        rms_uncorrected_m=rms_raw,
+        corrections=corrections,
     )
