@@ -770,6 +770,7 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
                 rough[f"{prefix}_{r}"] = _roughness(y, cfg)
     for r in rough.values():
         warnings.extend(f"roughness: {w}" for w in r.warnings)  # same text per profile: once
+    warnings.extend(_implausible_roughness(rough, cfg, run))
 
     est = Estimate(
         run_name=str(getattr(run, "name", "run")),
@@ -804,6 +805,40 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
     if reference or truth:
         validate(est)
     return est
+
+
+#: Gd(n0) in m³ of a smooth road and of a terrain beyond ISO 8608 class H: a field profile
+#: whose band RMS lies outside what these give points at a unit mistake in the accelerations
+_SMOOTHEST_GD_N0_M3 = 4e-6
+_ROUGHEST_GD_N0_M3 = 4 * 262144e-6
+
+
+def _implausible_roughness(rough: dict, cfg: EstimateConfig, run: Any) -> list[str]:
+    lo, hi = cfg.band_cpm
+    n0 = psd.ISO_N0_CPM
+
+    def band_rms(gd_n0: float) -> float:  # ISO 8608 spectrum Gd(n0) (n/n0)^-2 over the band
+        return math.sqrt(gd_n0 * n0**2 * (1.0 / lo - 1.0 / hi))
+
+    rms = [rough[t].rms_m for t in ("left", "right") if t in rough]
+    units = set((getattr(run, "meta", {}) or {}).get("units", {}).values()) or {"m/s2"}
+    read_as = "/".join(sorted("m/s²" if u == "m/s2" else u for u in units))
+    low, high = band_rms(_SMOOTHEST_GD_N0_M3), band_rms(_ROUGHEST_GD_N0_M3)
+    if rms and max(rms) < low:
+        return [
+            f"the effective profiles' RMS ({max(rms) * 1e3:.2f} mm in {lo:g}-{hi:g} cycles/m) "
+            f"is below that of a smooth road ({low * 1e3:.2f} mm at ISO 8608 Gd(n0) = "
+            f"{_SMOOTHEST_GD_N0_M3:g} m³), not what a tractor on a field meets: are the "
+            f'accelerations in g but read as {read_as}? (set units = "g" in [channels], '
+            "or --units g)"
+        ]
+    if rms and min(rms) > high:
+        return [
+            f"the effective profiles' RMS ({min(rms) * 1e3:.0f} mm in {lo:g}-{hi:g} cycles/m) "
+            f"is above ISO 8608 class H ({high * 1e3:.0f} mm): are the accelerations in m/s² "
+            f'but read as {read_as}? (set units = "m/s2")'
+        ]
+    return []
 
 
 def _speed_summary(speed: np.ndarray) -> dict:

@@ -27,6 +27,10 @@ __all__ = ["read_run"]
 
 # above this a constant speed is implausible for a tractor on agricultural terrain
 _PLAUSIBLE_SPEED_KMH = 60.0
+# field work runs at about 2-12 km/h: outside [_SLOW_KMH, _FAST_FIELD_KMH] a unit mistake
+# (km/h read as m/s, m/s given as km/h) is the likely cause, and is named
+_SLOW_KMH = 1.5
+_FAST_FIELD_KMH = 15.0
 # time stamps may deviate this much (relative to the median step) before a column counts as
 # non-uniform; CSV exports round time stamps, hence not much tighter
 _TIME_STEP_RTOL = 0.02
@@ -115,7 +119,7 @@ def _description(
     toml_path: Path | None = None
     if path.suffix.lower() == ".toml":
         if not path.exists():
-            raise RunError(f"run description {str(path)!r} does not exist.")
+            raise RunError(f"run description {str(path)!r} does not exist.{_sibling_hint(path)}")
         if path.is_dir():
             raise RunError(f"{str(path)!r} is a directory, not a run description.")
         toml_path = path
@@ -133,6 +137,22 @@ def _description(
         overrides = {**overrides, "file": os.fspath(path)}
     apply_overrides(desc, overrides)
     return desc, source, toml_path, overrides
+
+
+def _sibling_hint(path: Path) -> str:
+    """' Did you mean ...?' naming the closest run description next to ``path``, if any."""
+    from effprof.io.schema import close_match
+
+    try:
+        siblings = [p.name for p in path.parent.iterdir() if p.suffix.lower() == ".toml"]
+    except OSError:
+        return ""
+    close = close_match(path.name, siblings)
+    if close:
+        return f" Did you mean {close!r}?"
+    if siblings:
+        return f" Run descriptions there: {', '.join(sorted(siblings)[:5])}."
+    return ""
 
 
 def _data_path(desc: dict, source: str, toml_path: Path | None, overrides: dict[str, Any]) -> Path:
@@ -212,7 +232,27 @@ class _Assembly:
             )
             channel_units[role] = unit
             accel[role] = values * ACCEL_UNITS[unit]
+            self._check_gravity(column, values, unit, accel_unit_declared, table.units.get(column))
         return roles, accel, channel_units
+
+    def _check_gravity(
+        self, column: str, values: np.ndarray, unit: str, declared: Any, in_file: Any
+    ) -> None:
+        """A channel that carries gravity tells its unit by its mean: about 1 in g, about 9.81
+        in m/s². Said when that contradicts the unit it is read in."""
+        mean = float(np.mean(values))
+        option = "units" if self.toml_path else "--units"
+        given = "declared" if declared or in_file else "assumed (no unit given)"
+        if unit == "m/s2" and 0.8 <= abs(mean) <= 1.2:
+            self.warns.append(
+                f"column {column!r} has mean {mean:.3g}, gravity in g, but is read as m/s² "
+                f'({given}); if the sensor reports g, set {option} = "g"'
+            )
+        elif unit == "g" and 8.0 <= abs(mean) <= 11.6:
+            self.warns.append(
+                f"column {column!r} has mean {mean:.3g}, gravity in m/s², but is read as g "
+                f'({given}); if the sensor reports m/s², set {option} = "m/s2"'
+            )
 
     def profiles(self, section: str, label: str) -> tuple[dict[str, np.ndarray] | None, dict, dict]:
         """Profiles of [reference] or [truth] in metres, their columns and units (None, {}, {}
@@ -334,7 +374,7 @@ class _Assembly:
         if speed_values is not None:
             assert speed_column is not None
             speed_unit = resolve_unit(
-                None,
+                self.run_section.get("speed_units"),
                 table.units.get(speed_column),
                 SPEED_UNITS,
                 "m/s",
@@ -362,11 +402,7 @@ class _Assembly:
                     f"the vehicle stands still for {100 * stopped:.0f} % of the samples; those "
                     "samples add no distance"
                 )
-            if np.max(speed_mps) * 3.6 > _PLAUSIBLE_SPEED_KMH:
-                self.warns.append(
-                    f"speed column {speed_column!r} reaches {np.max(speed_mps) * 3.6:.0f} km/h; "
-                    "the column must be in m/s (is it in km/h? then say so in the units row)"
-                )
+            self._check_speed_column(speed_column, speed_mps, speed_unit, table)
             return speed_mps, f"column {speed_column!r} ({speed_unit})"
         if speed_kmh is not None:
             value = float(speed_kmh)
@@ -379,11 +415,42 @@ class _Assembly:
                     f"speed {value:g} km/h is implausible for a tractor on agricultural terrain "
                     f"(above {_PLAUSIBLE_SPEED_KMH:g} km/h); is the unit right (km/h, not m/h)?"
                 )
+            elif value < _SLOW_KMH:
+                self.warns.append(
+                    f"speed_kmh = {value:g} km/h is slow for a tractor on a field (below "
+                    f"{_SLOW_KMH:g} km/h); is it in m/s? {value:g} m/s = {value * 3.6:.3g} km/h"
+                )
             return np.full(n, value / 3.6), f"{value:g} km/h (constant)"
         raise RunError(
             f"{source}: no speed: set speed_kmh or speed_column in [run], or give --speed-kmh "
             "KMH or --speed-column COLUMN (m/s)."
         )
+
+    def _check_speed_column(
+        self, column: str, speed_mps: np.ndarray, unit: str, table: Table
+    ) -> None:
+        """Speeds a tractor on a field does not drive name the likely unit mistake."""
+        moving = speed_mps[speed_mps > 0]
+        mean_kmh = float(np.mean(moving)) * 3.6 if moving.size else 0.0
+        max_kmh = float(np.max(speed_mps)) * 3.6
+        option = "speed_units" if self.toml_path else "--speed-units"
+        if max_kmh > _PLAUSIBLE_SPEED_KMH:
+            self.warns.append(
+                f"speed column {column!r} reaches {max_kmh:.0f} km/h read as {unit}; is it in "
+                f'km/h? then set {option} = "km/h" (or say so in the units row)'
+            )
+        elif unit == "m/s" and mean_kmh > _FAST_FIELD_KMH:
+            self.warns.append(
+                f"speed column {column!r} is read as m/s: mean {mean_kmh:.1f} km/h while "
+                f"moving, fast for a tractor on a field (above {_FAST_FIELD_KMH:g} km/h); is "
+                f'it in km/h? then set {option} = "km/h" ({mean_kmh / 3.6:.2f} km/h)'
+            )
+        elif unit == "km/h" and 0 < mean_kmh < _SLOW_KMH:
+            self.warns.append(
+                f"speed column {column!r} is read as km/h: mean {mean_kmh:.2f} km/h while "
+                f"moving, slow for a tractor on a field; is it in m/s? then set {option} = "
+                f'"m/s" ({mean_kmh * 3.6:.2f} km/h)'
+            )
 
     def vehicle(self) -> dict[str, float]:
         """The numeric [vehicle] parameters (SI)."""

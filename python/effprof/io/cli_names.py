@@ -8,6 +8,7 @@ CLI_OPTION = {
     "time_column": "--time-column",
     "speed_kmh": "--speed-kmh",
     "speed_column": "--speed-column",
+    "speed_units": "--speed-units",
     "name": "--name",
     "left": "--left",
     "right": "--right",

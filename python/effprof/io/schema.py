@@ -19,12 +19,58 @@ from effprof.io.errors import RunError
 
 # roles of the [channels]/[reference]/[truth] sections and the keys each TOML section accepts
 SECTIONS: dict[str, tuple[str, ...]] = {
-    "run": ("file", "sample_rate_hz", "time_column", "speed_kmh", "speed_column", "name"),
+    "run": (
+        "file",
+        "sample_rate_hz",
+        "time_column",
+        "speed_kmh",
+        "speed_column",
+        "speed_units",
+        "name",
+    ),
     "channels": ("left", "right", "noise", "units"),
     "reference": ("left", "right", "units"),
     "truth": ("left", "right", "units"),
 }
 FREE_SECTIONS = ("vehicle", "simulation")
+
+#: [vehicle] keys (SI): what the inverse filter and the exports read, and what the simulator
+#: writes; anything else is a typo that would silently change nothing (or the result)
+VEHICLE_KEYS = (
+    "body_mass_kg",
+    "body_pitch_inertia_kgm2",
+    "body_roll_inertia_kgm2",
+    "cg_behind_front_axle_m",
+    "front_axle_mass_kg",
+    "front_axle_roll_inertia_kgm2",
+    "front_bounce_mass_kg",
+    "front_mass_fraction",
+    "front_static_wheel_load_n",
+    "front_tyre_damping_ns_per_m",
+    "front_tyre_radius_m",
+    "front_tyre_stiffness_n_per_m",
+    "front_tyre_width_m",
+    "rear_static_wheel_load_n",
+    "rear_tyre_damping_ns_per_m",
+    "rear_tyre_radius_m",
+    "rear_tyre_stiffness_n_per_m",
+    "rear_tyre_width_m",
+    "track_width_m",
+    "wheelbase_m",
+)
+
+
+def close_match(name: str, candidates: Any) -> str | None:
+    """The candidate ``name`` most likely means: the same name in another case first (``acc_fl``
+    -> ``acc_FL``, not ``acc_axle``), else the closest spelling."""
+    candidates = [str(c) for c in candidates]
+    same_case = [c for c in candidates if c.lower() == name.lower()]
+    if same_case:
+        return same_case[0]
+    lowered = {c.lower(): c for c in candidates}
+    close = difflib.get_close_matches(name.lower(), list(lowered), n=1, cutoff=0.5)
+    return lowered[close[0]] if close else None
+
 
 # override keyword -> (TOML section, key)
 OVERRIDE_TARGET: dict[str, tuple[str, str]] = {
@@ -33,6 +79,7 @@ OVERRIDE_TARGET: dict[str, tuple[str, str]] = {
     "time_column": ("run", "time_column"),
     "speed_kmh": ("run", "speed_kmh"),
     "speed_column": ("run", "speed_column"),
+    "speed_units": ("run", "speed_units"),
     "name": ("run", "name"),
     "left": ("channels", "left"),
     "right": ("channels", "right"),
@@ -79,6 +126,16 @@ def check_description(desc: dict, source: str) -> None:
         if section in FREE_SECTIONS:
             if not isinstance(content, dict):
                 raise RunError(f"{source}: [{section}] must be a table.")
+            if section == "vehicle":
+                for key in content:
+                    if key not in VEHICLE_KEYS:
+                        close = close_match(key, VEHICLE_KEYS)
+                        hint = f" Did you mean {close!r}?" if close else ""
+                        raise RunError(
+                            f"{source}: unknown key {key!r} in [vehicle].{hint} Valid keys: "
+                            + ", ".join(VEHICLE_KEYS)
+                            + "."
+                        )
             continue
         if section not in SECTIONS:
             valid = list(SECTIONS) + list(FREE_SECTIONS)

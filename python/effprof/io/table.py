@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -36,15 +35,13 @@ class Table:
         """The column ``name`` (used as ``what``), with a helpful error when it does not exist."""
         if name in self.columns:
             return self.columns[name]
+        from effprof.io.schema import close_match
+
         available = list(self.columns)
         message = f"{what}: no column {name!r} in {self.path.name}."
-        close = difflib.get_close_matches(name, available, n=1, cutoff=0.5)
-        if not close:
-            lowered = {c.lower(): c for c in available}
-            if name.lower() in lowered:
-                close = [lowered[name.lower()]]
+        close = close_match(name, available)
         if close:
-            message += f" Did you mean {close[0]!r}?"
+            message += f" Did you mean {close!r}?"
         message += f" Available columns: {', '.join(repr(c) for c in available) or '(none)'}."
         raise RunError(message)
 
