@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from effprof import checks as checks_mod
-from effprof import metrics, noise_model, preprocess, psd
+from effprof import metrics, noise_model, preprocess, psd, roughness_stats
 from effprof import profile as profile_mod
 
 #: default estimation method and inverse-filter policy, decided by benches/accuracy.py
@@ -82,6 +82,8 @@ class EstimateConfig:
     psd_band_cpm: tuple[float, float] = psd.DEFAULT_BAND_CPM
     psd_min_segments: int = psd.DEFAULT_MIN_SEGMENTS
     psd_bins_per_decade: int = psd.DEFAULT_BINS_PER_DECADE
+    # length of the stretches of roughness_segments in the report (None: none)
+    roughness_segment_m: float | None = 50.0
     gaussian_se: float = checks_mod.DEFAULT_GAUSSIAN_SE
     # validation
     ef_threshold_rel: float = metrics.DEFAULT_EF_THRESHOLD_REL
@@ -132,6 +134,16 @@ class EstimateConfig:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a non-negative number, got {value!r}")
+        if self.roughness_segment_m is not None and not (
+            isinstance(self.roughness_segment_m, (int, float))
+            and not isinstance(self.roughness_segment_m, bool)
+            and math.isfinite(self.roughness_segment_m)
+            and self.roughness_segment_m >= 10
+        ):
+            raise ValueError(
+                "roughness_segment_m must be None (no segments) or a length >= 10 m, got "
+                f"{self.roughness_segment_m!r}"
+            )
         if self.ef_threshold_m is not None and not float(self.ef_threshold_m) >= 0:
             raise ValueError(f"ef_threshold_m must be None or >= 0, got {self.ef_threshold_m!r}")
         if not isinstance(self.tol, (int, float)) or not math.isfinite(self.tol):
@@ -300,76 +312,7 @@ def _profiles_on_grid(
 def _roughness(
     y: np.ndarray, cfg: EstimateConfig, noise: noise_model.TrackNoise | None = None
 ) -> psd.Roughness:
-    """Roughness of a band-passed profile on the grid: the band-pass's response divided out,
-    the fit kept inside it, and the noise PSD subtracted when a noise model is given."""
-    noise_psd = None
-    if noise is not None:
-        fs_space = 1.0 / cfg.dx_m
-
-        def noise_psd(n: np.ndarray) -> np.ndarray:
-            gain = psd.passband_power(n, 1.0 / fs_space, cfg.band_cpm, cfg.filter_order)
-            return noise.psd(n) * gain
-
-    return psd.roughness(
-        y,
-        cfg.dx_m,
-        cfg.psd_band_cpm,
-        rms_band_cpm=cfg.band_cpm,
-        min_segments=cfg.psd_min_segments,
-        bins_per_decade=cfg.psd_bins_per_decade,
-        filter_order=cfg.filter_order,
-        passband_cpm=cfg.band_cpm,
-        noise_psd=noise_psd,
-        noise_rel_se=noise.rel_se if noise is not None else 0.0,
-        noise_note=noise.source if noise is not None else "",
-    )
-
-
-def _noise_models(
-    method: str,
-    info: dict,
-    accel: np.ndarray,
-    names: list[str],
-    fs: float,
-    speed: np.ndarray,
-    cfg: EstimateConfig,
-    inverse_info: dict,
-) -> tuple[dict[str, noise_model.TrackNoise] | None, str]:
-    """Noise model of each estimated track, or None with the reason."""
-    v_mean = float(np.mean(speed))
-    modes = []
-    if inverse_info.get("applied"):
-        modes = [profile_mod.Mode(**m) for m in inverse_info.get("modes", [])]
-    if method == "kinematic" and "weights" in info and "accel_noise_psd" in info:
-        levels = np.asarray(info["accel_noise_psd"], dtype=float)
-        out = {}
-        for track in ("left", "right"):
-            w = np.asarray(info["weights"][track], dtype=float)
-            out[track] = noise_model.TrackNoise(
-                float(np.sum(w**2 * levels)),
-                v_mean,
-                "kinematic projection: sensor noise from the kinematic residual, GLS weights",
-                modes,
-                cfg.inverse_max_gain,
-            )
-        return out, "measured"
-    if "noise" not in names:
-        return None, "no axle-midpoint channel: the sensors' noise cannot be measured"
-    min_hz = max(10.0, 4.0 * float(np.max(speed)) * cfg.band_cpm[1])
-    levels, note = profile_mod.sensor_noise_levels(accel, names, fs, min_hz=min_hz)
-    if levels is None:
-        return None, note
-    out = {
-        track: noise_model.TrackNoise(
-            float(levels[names.index(track)]),
-            v_mean,
-            f"{method}: the {track} wheel sensor's own noise (from the kinematic residual)",
-            modes,
-            cfg.inverse_max_gain,
-        )
-        for track in ("left", "right")
-    }
-    return out, "measured"
+    return roughness_stats.track_roughness(y, cfg, noise)
 
 
 def _kinematic_profiles(
@@ -750,7 +693,9 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
                 max_gain=cfg.inverse_max_gain,
             )
             for_stats = {"left": ul, "right": ur}
-    noises, noise_note = _noise_models(cfg.method, info, accel, names, fs, speed, cfg, inverse_info)
+    noises, noise_note = roughness_stats.noise_models(
+        cfg.method, info, accel, names, fs, speed, cfg, inverse_info
+    )
     if noises is None:
         warnings.append(
             f"roughness: not corrected for the estimate's noise ({noise_note}); C and W may be "
@@ -802,6 +747,10 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
     }
     est.report = _build_report(est, run, preprocessing, warnings)
     est.report["projection"] = projection
+    if cfg.roughness_segment_m is not None:
+        est.report["roughness_segments"] = roughness_stats.segments(for_stats, cfg, noises, grid)
+    if reference:
+        est.report["effective_vs_original"] = roughness_stats.effective_vs_original(rough)
     if reference or truth:
         validate(est)
     return est

@@ -146,6 +146,8 @@ def write_figures(
         ("psd", _draw_psd),
         ("density", _draw_density),
         ("checks", _draw_checks),
+        ("roughness_segments", _draw_segments),
+        ("effective_vs_original", _draw_effective_vs_original),
     ):
         fig = draw(Figure, estimate)
         if fig is not None:
@@ -429,6 +431,116 @@ def _draw_iso_lines(ax: Any, x_lo: float, x_hi: float, y_lo: float, y_hi: float)
                 va="center",
                 bbox={"boxstyle": "circle,pad=0.15", "fc": "white", "ec": "#999999", "lw": 0.5},
             )
+
+
+def _draw_segments(Figure: Any, estimate: Any) -> Any:
+    """Gd(n0) and W per stretch along the track (report's roughness_segments), with intervals."""
+    seg = (getattr(estimate, "report", None) or {}).get("roughness_segments")
+    if not seg or not any(r for t in _TRACKS for r in seg.get(t, []) if "error" not in r):
+        return None
+    fig = Figure(figsize=(9.0, 5.6), layout="constrained")
+    ax_gd, ax_w = fig.subplots(2, 1, sharex=True)
+    offsets = {"left": -0.12, "right": 0.12}
+    colors = {"left": _COLORS["estimate"], "right": "#e07b00"}
+    gd_all = []
+    for track in _TRACKS:
+        rows = [r for r in seg.get(track, []) if "error" not in r]
+        if not rows:
+            continue
+        mid = np.array([0.5 * (r["start_m"] + r["end_m"]) for r in rows])
+        width = float(seg["segment_m"])
+        x = mid + offsets[track] * width
+        gd = np.array([r["Gd_n0_m3"] for r in rows])
+        gd_ci = np.array([r["Gd_n0_m3_ci"] for r in rows])
+        gd_all += list(gd_ci.ravel())
+        ax_gd.errorbar(
+            x,
+            gd,
+            yerr=[gd - gd_ci[:, 0], gd_ci[:, 1] - gd],
+            fmt="o",
+            color=colors[track],
+            capsize=3,
+            label=track,
+        )
+        w = np.array([r["W"] for r in rows])
+        w_ci = np.array([r["W_ci"] for r in rows])
+        ax_w.errorbar(
+            x,
+            w,
+            yerr=[w - w_ci[:, 0], w_ci[:, 1] - w],
+            fmt="s",
+            color=colors[track],
+            capsize=3,
+            label=track,
+        )
+    ax_gd.set_yscale("log")
+    finite = [g for g in gd_all if _finite(g) and g > 0]
+    if finite:
+        lo, hi = min(finite) / 2, max(finite) * 2
+        ax_gd.set_ylim(lo, hi)
+        for letter, mean in _ISO_MEANS_M3.items():
+            if lo < 2 * mean < hi:
+                ax_gd.axhline(2 * mean, color="#999999", lw=0.6, ls=":")
+            if lo < mean < hi:
+                ax_gd.text(
+                    1.005,
+                    mean,
+                    letter,
+                    transform=ax_gd.get_yaxis_transform(),
+                    va="center",
+                    fontsize=9,
+                    color="#555555",
+                )
+    ax_gd.set_ylabel("Gd(n0 = 0.1 c/m)  [m³]\n(ISO 8608 class limits dotted)")
+    ax_gd.legend(loc="upper left", fontsize=8)
+    ax_w.set_ylabel("waviness W")
+    ax_w.set_xlabel("distance [m]")
+    ax_gd.set_title(
+        _title(estimate, f"roughness per {seg['segment_m']:g} m (90 % intervals)"), fontsize=11
+    )
+    return fig
+
+
+def _draw_effective_vs_original(Figure: Any, estimate: Any) -> Any:
+    """Spectra of the effective (estimated) and original (profiler) profiles and their ratio."""
+    evo = (getattr(estimate, "report", None) or {}).get("effective_vs_original")
+    tracks = [t for t in _TRACKS if evo and "spectra" in evo.get(t, {})]
+    if not tracks:
+        return None
+    fig = Figure(figsize=(9.0, 4.2), layout="constrained")
+    axes = fig.subplots(1, len(tracks), squeeze=False)[0]
+    for ax, track in zip(axes, tracks, strict=True):
+        e = evo[track]
+        sp = e["spectra"]
+        n = np.asarray(sp["n_cpm"])
+        ax.loglog(
+            n,
+            sp["original_psd_m3"],
+            "o-",
+            color=_COLORS["reference"],
+            ms=3,
+            label=f"original (profiler): C {e['original']['C_m3'] * 1e8:.0f}e-8, "
+            f"W {e['original']['W']:.2f}",
+        )
+        ax.loglog(
+            n,
+            sp["effective_psd_m3"],
+            "s-",
+            color=_COLORS["estimate"],
+            ms=3,
+            label=f"effective (estimate): C {e['effective']['C_m3'] * 1e8:.0f}e-8, "
+            f"W {e['effective']['W']:.2f}",
+        )
+        ax.set_xlabel("spatial frequency n [cycles/m]")
+        ax.set_ylabel("G(n) [m³]")
+        ax.legend(fontsize=7, loc="lower left")
+        twin = ax.twinx()
+        twin.semilogx(n, sp["transfer"], "--", color="#444444", lw=1)
+        twin.set_ylim(0, 1.5)
+        twin.set_ylabel("transfer |H| = sqrt(G_eff / G_orig)", fontsize=8)
+        ax.set_title(f"{track}: RMS ratio {e['change']['rms_ratio']:.2f}", fontsize=10)
+    fig.suptitle(_title(estimate, "effective vs original profile"), fontsize=11)
+    return fig
 
 
 def plot_density(estimate: Any, track: str = "left", *, ax: Any = None) -> Any:
