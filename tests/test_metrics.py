@@ -45,12 +45,13 @@ def test_nrmse_correlation_energy_ratio():
     s = np.array([1.0, -1.0, 1.0, -1.0])
     y = 0.5 * s
     assert metrics.nrmse(y, s) == pytest.approx(0.5)
-    assert metrics.energy_ratio(y, s) == pytest.approx(0.5)
+    assert metrics.energy_ratio(y, s) == pytest.approx(0.25)  # energies, not an error
     assert metrics.correlation(y, s) == pytest.approx(1.0)
     assert metrics.correlation(-y, s) == pytest.approx(-1.0)
     y2 = np.array([1.0, 1.0, -1.0, -1.0])
     assert metrics.correlation(y2, s) == pytest.approx(0.0)
-    assert metrics.energy_ratio(y2, s) == pytest.approx(np.sqrt(8 / 4))
+    assert metrics.energy_ratio(y2, s) == pytest.approx(1.0)  # same energy, uncorrelated
+    assert metrics.nrmse(y2, s) == pytest.approx(np.sqrt(8 / 4))
 
 
 def test_align_recovers_lag():
@@ -127,6 +128,6 @@ def test_scale_free_measures_property(y, s, scale):
         return
     assert metrics.rmse(scale * y, scale * s) == pytest.approx(scale * metrics.rmse(y, s))
     assert metrics.nrmse(scale * y, scale * s) == pytest.approx(metrics.nrmse(y, s))
-    assert metrics.energy_ratio(y, s) == pytest.approx(metrics.nrmse(y, s))
+    assert metrics.energy_ratio(scale * y, scale * s) == pytest.approx(metrics.energy_ratio(y, s))
     assert metrics.rmse(y, s) == pytest.approx(metrics.rmse(s, y))
     assert metrics.ef_percent(s, s, 0.0)[0] == 0.0 or np.any(s == 0)

@@ -129,6 +129,13 @@ examples:
 }
 
 
+_EF_NOTE = (
+    "E_f = mean((estimate - measured) / measured) in % (Eq. 10): > 0 the estimate lies above "
+    "the measurement on average; 'E_f excl.' counts the points left out because |measured| "
+    "is near zero (below ef_threshold_rel x its RMS), where the ratio is meaningless."
+)
+
+
 class _Usage(Exception):
     """A usage problem found after parsing (reported like an argparse error, exit 2)."""
 
@@ -429,7 +436,10 @@ def build_parser() -> argparse.ArgumentParser:
         "validate",
         "compare estimates with profiler measurements (Table 1)",
         "Estimate each run and compare with its measured profiles: RMSE (Eq. 9), "
-        "E_f (Eq. 10, near-zero points excluded), normalised RMSE, correlation and "
+        "E_f (Eq. 10: the mean of (estimate - measured) / measured in %, so E_f > 0 when the "
+        "estimate lies above the measurement on average; points where |measured| is below "
+        "--ef-threshold-rel x its RMS are left out, their count is 'E_f excl.'), normalised "
+        "RMSE, correlation and "
         "lag, in the layout of the paper's Table 1.\n\n" + _RUN_HELP,
     )
     sub.add_argument("runs", nargs="+", metavar="RUN", help="run descriptions or data files")
@@ -710,6 +720,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
         _say(args)
         _say(args, "validation (estimate vs measured profile)")
         _say(args, table)
+        _say(args, _EF_NOTE)
     block = _warnings_block(_estimate_warnings(estimate, run))
     if block:
         _say(args)
@@ -854,6 +865,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         if rows:
             _say(args, "validation (paper's Table 1 layout; RMSE Eq. 9, E_f Eq. 10)")
             _say(args, format_table1(rows))
+            _say(args, _EF_NOTE)
         if args.csv and rows:
             _say(args, f"wrote {args.csv}")
         if figure_paths:

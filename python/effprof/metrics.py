@@ -115,12 +115,13 @@ def correlation(y: np.ndarray, s: np.ndarray) -> float:
 
 
 def energy_ratio(y: np.ndarray, s: np.ndarray) -> float:
-    """‖y − s‖ / ‖s‖ (Euclidean norms)."""
+    """‖y‖² / ‖s‖²: the estimate's energy over the measurement's (1 = amplitude kept, < 1 the
+    estimate is smoother). Not an error measure: the error's share is :func:`nrmse`."""
     ya, sa = _pair(y, s)
-    ns = float(np.linalg.norm(sa))
+    ns = float(np.sum(sa**2))
     if ns == 0:
         raise ValueError("the measured profile s is identically zero: energy ratio undefined")
-    return float(np.linalg.norm(ya - sa) / ns)
+    return float(np.sum(ya**2) / ns)
 
 
 def compare(

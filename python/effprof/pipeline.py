@@ -547,6 +547,14 @@ def _displacements(
     return accel, x, grid, disp, rs_info
 
 
+#: phrases of the assumption-check warnings that only matter to the ICA methods
+_ICA_ONLY_PHRASES = ("kurtosis", "sources requested", "are correlated", "nearly singular")
+
+
+def _concerns_ica_only(warning: str) -> bool:
+    return any(phrase in warning for phrase in _ICA_ONLY_PHRASES)
+
+
 def check(run: Any, config: EstimateConfig | None = None) -> checks_mod.CheckReport:
     """The assumption checks of a run (``effprof check``) without running ICA.
 
@@ -594,7 +602,12 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
     report_checks = checks_mod.check_assumptions(
         disp, names, cfg.n_sources, gaussian_se=cfg.gaussian_se
     )
-    warnings.extend(report_checks.warnings)
+    if cfg.method in ("sources", "subspace"):
+        warnings.extend(report_checks.warnings)
+    else:
+        # the ICA assumptions (non-Gaussian, independent sources) do not concern a method
+        # without ICA: they stay in the checks section of the report, not among the warnings
+        warnings.extend(w for w in report_checks.warnings if not _concerns_ica_only(w))
 
     step("separate")
     separation = None
@@ -834,6 +847,19 @@ def _build_report(est: Estimate, run: Any, preprocessing: dict, warnings: list[s
     }
 
 
+#: what the validation numbers mean, written next to them in report.json
+VALIDATION_DEFINITIONS = {
+    "rmse_m": "sqrt(mean((estimate - measured)^2)) after alignment (Eq. 9)",
+    "ef_percent": "mean((estimate - measured) / measured) x 100 (Eq. 10): > 0 the estimate lies "
+    "above the measurement on average, < 0 below",
+    "ef_excluded": "points left out of E_f because |measured| < ef_threshold_m (near-zero "
+    "heights, where the ratio is meaningless)",
+    "nrmse": "rmse / RMS(measured)",
+    "energy_ratio": "sum(estimate^2) / sum(measured^2): 1 = amplitude kept, < 1 smoother",
+    "lag_m": "shift applied to align the estimate with the measurement",
+}
+
+
 def validate(
     est: Estimate,
     *,
@@ -877,4 +903,5 @@ def validate(
         out["truth"] = _vs(est.truth)
     est.validation = out
     est.report["validation"] = out
+    est.report["validation_definitions"] = VALIDATION_DEFINITIONS
     return out
