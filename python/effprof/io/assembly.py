@@ -18,6 +18,7 @@ import numpy as np
 from effprof.io.errors import RunError, RunWarning
 from effprof.io.memory import is_in_memory, table_from_object
 from effprof.io.readers import open_table
+from effprof.io.readers.csv import CsvOptions
 from effprof.io.run import Run
 from effprof.io.schema import apply_overrides, check_description, load_toml
 from effprof.io.table import Table
@@ -68,7 +69,14 @@ def read_run(path: Any, *, progress: bool | None = None, **overrides: Any) -> Ru
     else:
         desc, source, toml_path, overrides = _description(path, overrides)
         data_path = _data_path(desc, source, toml_path, overrides)
-        run = _Assembly(desc, source, toml_path, open_table(data_path, progress=progress))
+        table = open_table(
+            data_path,
+            progress=progress,
+            csv_options=_csv_options(desc),
+            columns=_named_columns(desc),
+            time_column=desc.get("run", {}).get("time_column"),
+        )
+        run = _Assembly(desc, source, toml_path, table)
     roles, accel, channel_units = run.accelerations()
     reference, reference_names, reference_units = run.profiles("reference", "reference profile")
     truth, truth_names, truth_units = run.profiles("truth", "true profile")
@@ -137,6 +145,25 @@ def _description(
         overrides = {**overrides, "file": os.fspath(path)}
     apply_overrides(desc, overrides)
     return desc, source, toml_path, overrides
+
+
+def _csv_options(desc: dict) -> CsvOptions | None:
+    options = desc.get("run", {}).get("csv")
+    return CsvOptions(**options) if options else None
+
+
+def _named_columns(desc: dict) -> list[str] | None:
+    """Every column the description names: readers load only these. None when a role is not
+    mapped yet (the messages then list the file's columns)."""
+    run_section = desc.get("run", {})
+    channels = desc.get("channels", {})
+    if not (channels.get("left") and channels.get("right")):
+        return None
+    names = [channels.get(role) for role in ("left", "right", "noise")]
+    for section in ("reference", "truth"):
+        names += [desc.get(section, {}).get(role) for role in ("left", "right")]
+    names += [run_section.get("time_column"), run_section.get("speed_column")]
+    return [n for n in names if isinstance(n, str) and n]
 
 
 def _sibling_hint(path: Path) -> str:

@@ -150,6 +150,9 @@ def check_description(desc: dict, source: str) -> None:
             raise RunError(f"{source}: {section!r} must be a table ([{section}]), not a value.")
         allowed = SECTIONS[section]
         for key, value in content.items():
+            if section == "run" and key == "csv":
+                check_csv_options(value, source)
+                continue
             if key not in allowed:
                 close = difflib.get_close_matches(key, allowed, n=1)
                 hint = f" Did you mean {close[0]!r}?" if close else ""
@@ -169,6 +172,46 @@ def check_description(desc: dict, source: str) -> None:
                     f"{source}: [{section}] {key} must be a string (a column name, unit or "
                     f"path), got {type(value).__name__} {value!r}."
                 )
+
+
+_CSV_KEYS = ("delimiter", "decimal", "encoding", "skip_rows", "units_row", "comment")
+
+
+def check_csv_options(content: Any, source: str) -> None:
+    """[run.csv]: how the logger wrote its CSV (keys and types; did-you-mean for typos)."""
+    if not isinstance(content, dict):
+        raise RunError(f"{source}: [run.csv] must be a table of CSV options.")
+    for key, value in content.items():
+        if key not in _CSV_KEYS:
+            close = close_match(key, _CSV_KEYS)
+            hint = f" Did you mean {close!r}?" if close else ""
+            raise RunError(
+                f"{source}: unknown key {key!r} in [run.csv].{hint} Valid keys: "
+                + ", ".join(_CSV_KEYS)
+                + "."
+            )
+        if key == "skip_rows":
+            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 10_000:
+                raise RunError(
+                    f"{source}: [run.csv] skip_rows must be a whole number of lines (0-10000), "
+                    f"got {value!r}."
+                )
+        elif key == "units_row":
+            if not isinstance(value, bool):
+                raise RunError(f"{source}: [run.csv] units_row must be true or false.")
+        elif not isinstance(value, str):
+            raise RunError(f"{source}: [run.csv] {key} must be a string, got {value!r}.")
+        elif key == "decimal" and value not in (".", ","):
+            raise RunError(f'{source}: [run.csv] decimal must be "." or ",", got {value!r}.')
+        elif key == "delimiter" and len(value) != 1:
+            raise RunError(
+                f'{source}: [run.csv] delimiter must be one character (";", ",", "\\t"), '
+                f"got {value!r}."
+            )
+    if content.get("delimiter") and content.get("delimiter") == content.get("decimal"):
+        raise RunError(
+            f"{source}: [run.csv] delimiter and decimal are both {content['decimal']!r}."
+        )
 
 
 def apply_overrides(desc: dict, overrides: Mapping[str, Any]) -> None:

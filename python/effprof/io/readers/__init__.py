@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import difflib
 import os
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
 from effprof.io.errors import RunError
 from effprof.io.progress import want_progress
-from effprof.io.readers.csv import read_csv
+from effprof.io.readers.csv import CsvOptions, read_csv
 from effprof.io.readers.hdf5 import read_hdf5
 from effprof.io.readers.mat import read_mat
 from effprof.io.readers.npz import read_npz
@@ -58,8 +59,18 @@ def read_table(
     return table.columns, table.units
 
 
-def open_table(path: Path, *, progress: bool | None = None) -> Table:
-    """The table of a data file, read by the reader of its extension (errors as RunError)."""
+def open_table(
+    path: Path,
+    *,
+    progress: bool | None = None,
+    csv_options: CsvOptions | None = None,
+    columns: Iterable[str] | None = None,
+    time_column: str | None = None,
+) -> Table:
+    """The table of a data file, read by the reader of its extension (errors as RunError).
+
+    ``csv_options``: how a CSV is written (``[run.csv]``); ``columns``: the columns the run
+    uses (CSV reads only these); ``time_column``: read as seconds or ISO 8601 date-times."""
     path = Path(os.path.expanduser(os.fspath(path)))
     if not path.exists():
         hint = ""
@@ -87,7 +98,7 @@ def open_table(path: Path, *, progress: bool | None = None) -> Table:
     show = want_progress(progress, size)
     try:
         if fmt == "csv":
-            table = read_csv(path, show)
+            table = read_csv(path, show, csv_options, columns, time_column)
         elif fmt == "mat":
             table = read_mat(path)
         elif fmt == "npz":

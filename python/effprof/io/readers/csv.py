@@ -4,9 +4,12 @@ parser that names the offending row and column."""
 from __future__ import annotations
 
 import csv
+import sys
 import warnings
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -16,41 +19,365 @@ from effprof.io.table import Table, is_number
 from effprof.io.units import clean_unit
 
 
-def read_csv(path: Path, show_progress: bool) -> Table:
-    """Fast path through numpy.loadtxt; any irregularity goes to the cell-by-cell parser,
-    which finds and names the offending row and column."""
-    head = _csv_head(path)
+@dataclass(frozen=True)
+class CsvOptions:
+    """How a logger wrote its CSV (``[run.csv]`` of the run description).
+
+    ``delimiter`` None: sniffed from the header (``;``, tab or ``,``; never the decimal
+    sign); ``decimal`` "." or ","; ``encoding`` any Python codec (default UTF-8 with or
+    without BOM); ``skip_rows`` lines before the header (a logger's preamble); ``units_row``
+    True/False, or None to detect a row of units under the header; ``comment`` lines starting
+    with it are skipped anywhere (default ``#``).
+    """
+
+    delimiter: str | None = None
+    decimal: str = "."
+    encoding: str = "utf-8-sig"
+    skip_rows: int = 0
+    units_row: bool | None = None
+    comment: str = "#"
+
+
+DEFAULT_OPTIONS = CsvOptions()
+#: keys of [run.csv]
+OPTION_KEYS = ("delimiter", "decimal", "encoding", "skip_rows", "units_row", "comment")
+
+
+def read_csv(
+    path: Path,
+    show_progress: bool,
+    options: CsvOptions | None = None,
+    columns: Iterable[str] | None = None,
+    time_column: str | None = None,
+) -> Table:
+    """Read a CSV table: only ``columns`` when given (all otherwise), by pyarrow's
+    multi-threaded reader when it is installed, else numpy's; any irregularity goes to the
+    cell-by-cell parser, which finds and names the offending row and column. A time column of
+    ISO 8601 date-times becomes seconds from its first value."""
+    options = options or DEFAULT_OPTIONS
+    head = _logger_head(path, options)
     if head is None:
+        if options != DEFAULT_OPTIONS:
+            return _read_with_options_slowly(path, options, time_column)
         return read_csv_slowly(path, show_progress)
-    delimiter, names, units, skip = head
-    state = {"lines": skip, "blank": False, "gap": False}
-
-    def counted(lines: Iterable[str]) -> Iterator[str]:
-        for line in lines:
-            state["lines"] += 1
-            if line.strip():
-                state["gap"] = state["gap"] or state["blank"]
-            else:
-                state["blank"] = True
-            yield line
-
+    delimiter, names, units, header_lines, data_line = head
+    requested = None if columns is None else set(columns)
+    if requested is not None and not requested <= set(names):
+        requested = None  # a name the file lacks: read all, so the message can list them
+    wanted = [n for n in names if requested is None or n in requested] or names
+    table = None
     try:
-        with open(path, newline="", encoding="utf-8-sig") as handle:
-            for _ in range(skip):
-                handle.readline()
-            lines = progress_lines(handle, path.stat().st_size, path.name, show_progress)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
-                data = np.loadtxt(
-                    counted(lines), delimiter=delimiter, ndmin=2, dtype=np.float64, comments=None
+        table = _read_fast(
+            path, options, delimiter, names, wanted, header_lines, time_column, show_progress
+        )
+    except (ValueError, UnicodeDecodeError, _Irregular):
+        table = None
+    if table is None:
+        if options != DEFAULT_OPTIONS:
+            return _read_with_options_slowly(path, options, time_column)
+        return read_csv_slowly(path, False)
+    return Table(
+        path,
+        "csv",
+        table,
+        {n: u for n, u in units.items() if n in table},
+        first_data_line=data_line,
+    )
+
+
+class _Irregular(Exception):
+    """The fast readers met something only the careful parser can describe."""
+
+
+def _logger_head(
+    path: Path, options: CsvOptions
+) -> tuple[str, list[str], dict[str, str], int, int | None] | None:
+    """Delimiter, names, units, lines before the data and the first data line (1-based);
+    None when anything is unusual (the careful parser then says what)."""
+    try:
+        with open(path, newline="", encoding=options.encoding) as handle:
+            lines = [handle.readline() for _ in range(options.skip_rows + 64)]
+    except (OSError, UnicodeDecodeError, LookupError):
+        return None
+    index = options.skip_rows
+    comment_lines = 0
+
+    def next_line() -> tuple[int, str] | None:
+        nonlocal index, comment_lines
+        while index < len(lines):
+            line = lines[index]
+            index += 1
+            if options.comment and line.lstrip().startswith(options.comment):
+                comment_lines += 1
+                continue
+            if line.strip():
+                return index, line
+        return None
+
+    header = next_line()
+    if header is None:
+        return None
+    delimiter = options.delimiter or _sniff(header[1], options.decimal)
+    names = [cell.strip() for cell in next(csv.reader([header[1]], delimiter=delimiter))]
+    if any(not n or is_number(n) for n in names) or len(set(names)) != len(names):
+        return None
+    units: dict[str, str] = {}
+    consumed = header[0]
+    second = next_line()
+    if second is None:
+        return None
+    cells = [c.strip() for c in next(csv.reader([second[1]], delimiter=delimiter))]
+    filled = [c for c in cells if c]
+    numeric = [c for c in filled if is_number(c.replace(options.decimal, "."))]
+    is_units = options.units_row if options.units_row is not None else bool(filled) and not numeric
+    if is_units:
+        if len(cells) != len(names) or numeric:
+            return None
+        units = {n: clean_unit(c) for n, c in zip(names, cells, strict=True) if c}
+        consumed = second[0]
+        third = next_line()
+        first_data = third[0] if third else None
+    else:
+        first_data = second[0]
+    # row numbers in messages are exact only when no comment line sits among the data
+    return delimiter, names, units, consumed, first_data if comment_lines == 0 else None
+
+
+def _sniff(header: str, decimal: str) -> str:
+    candidates = [d for d in (";", "\t", ",") if d != decimal]
+    counts = {d: header.count(d) for d in candidates}
+    best = max(counts, key=lambda d: counts[d])
+    return best if counts[best] else ","
+
+
+def _read_fast(
+    path: Path,
+    options: CsvOptions,
+    delimiter: str,
+    names: list[str],
+    wanted: list[str],
+    header_lines: int,
+    time_column: str | None,
+    show_progress: bool = False,
+) -> dict[str, np.ndarray] | None:
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        return _read_numpy(path, options, delimiter, names, wanted, header_lines, time_column)
+    return _read_pyarrow(
+        path, options, delimiter, names, wanted, header_lines, time_column, show_progress
+    )
+
+
+def _read_pyarrow(
+    path: Path,
+    options: CsvOptions,
+    delimiter: str,
+    names: list[str],
+    wanted: list[str],
+    header_lines: int,
+    time_column: str | None,
+    show_progress: bool = False,
+) -> dict[str, np.ndarray] | None:
+    import pyarrow as pa
+    from pyarrow import csv as pacsv
+
+    comment = options.comment
+
+    def invalid(row: Any) -> str:  # comment lines among the data are skipped
+        if comment and str(row.text).lstrip().startswith(comment):
+            return "skip"
+        return "error"
+
+    encoding = options.encoding.lower().replace("_", "-")
+    types = {n: pa.float64() for n in wanted if n != time_column}
+    block = 1 << 22
+    arguments = {
+        "read_options": pacsv.ReadOptions(
+            skip_rows=header_lines,
+            column_names=names,
+            encoding="utf8" if encoding in ("utf-8-sig", "utf-8", "utf8") else encoding,
+            block_size=block,
+        ),
+        "parse_options": pacsv.ParseOptions(delimiter=delimiter, invalid_row_handler=invalid),
+        "convert_options": pacsv.ConvertOptions(
+            include_columns=wanted,
+            column_types=types,
+            decimal_point=options.decimal,
+            null_values=[""],
+            strings_can_be_null=True,
+        ),
+    }
+    try:
+        if show_progress:  # block by block, so the bar moves (single-threaded)
+            from tqdm import tqdm
+
+            size = path.stat().st_size
+            with tqdm(
+                total=size, unit="B", unit_scale=True, desc=f"reading {path.name}", file=sys.stderr
+            ) as bar:
+                batches = []
+                for batch in pacsv.open_csv(path, **arguments):
+                    batches.append(batch)
+                    bar.update(min(block, size - bar.n))
+                bar.update(size - bar.n)
+            table = pa.Table.from_batches(batches) if batches else None
+            if table is None:
+                return None
+        else:
+            table = pacsv.read_csv(path, **arguments)
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError, pa.ArrowTypeError) as exc:
+        raise _Irregular(str(exc)) from exc
+    out: dict[str, np.ndarray] = {}
+    for name in wanted:
+        column = table.column(name)
+        if pa.types.is_timestamp(column.type) or pa.types.is_string(column.type):
+            out[name] = _seconds_from_times(column.to_numpy(zero_copy_only=False), name)
+        else:
+            out[name] = np.ascontiguousarray(
+                column.to_numpy(zero_copy_only=False), dtype=np.float64
+            )
+    if not out or table.num_rows == 0:
+        return None
+    return out
+
+
+def _seconds_from_times(values: np.ndarray, name: str) -> np.ndarray:
+    """ISO 8601 date-times (or numbers as text) -> seconds from the first value."""
+    if values.dtype.kind == "M":
+        times = values.astype("datetime64[ns]")
+    else:
+        text = np.asarray([str(v).strip().rstrip("Zz") for v in values])
+        try:
+            return text.astype(np.float64)
+        except ValueError:
+            pass
+        try:
+            times = text.astype("datetime64[ns]")
+        except ValueError as exc:
+            raise _Irregular(f"column {name!r}: {exc}") from None
+    return (times - times[0]).astype(np.int64) / 1e9
+
+
+def _read_numpy(
+    path: Path,
+    options: CsvOptions,
+    delimiter: str,
+    names: list[str],
+    wanted: list[str],
+    header_lines: int,
+    time_column: str | None,
+) -> dict[str, np.ndarray] | None:
+    indices = [names.index(n) for n in wanted]
+    numeric = [i for i, n in zip(indices, wanted, strict=True) if n != time_column]
+    with open(path, newline="", encoding=options.encoding) as handle:
+        for _ in range(header_lines):
+            handle.readline()
+        body = handle.read()
+    if options.decimal != ".":
+        # the delimiter is never the decimal sign (sniffed or checked), so this is safe
+        body = body.replace(options.decimal, ".")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
+        data = np.loadtxt(
+            body.splitlines(),
+            delimiter=delimiter,
+            ndmin=2,
+            dtype=np.float64,
+            comments=options.comment or None,
+            usecols=numeric or None,
+        )
+    out = {names[i]: np.ascontiguousarray(data[:, k]) for k, i in enumerate(numeric)}
+    if time_column in wanted:
+        lines = [
+            line
+            for line in body.splitlines()
+            if line.strip() and not (options.comment and line.lstrip().startswith(options.comment))
+        ]
+        j = names.index(time_column)
+        cells = [row[j] for row in csv.reader(lines, delimiter=delimiter)]
+        out[time_column] = _seconds_from_times(np.asarray(cells), time_column)
+    if not out or data.shape[0] == 0:
+        return None
+    return {n: out[n] for n in wanted}
+
+
+def _read_with_options_slowly(path: Path, options: CsvOptions, time_column: str | None) -> Table:
+    """The careful parser for logger options: names the row and column of the first problem."""
+    try:
+        with open(path, newline="", encoding=options.encoding) as handle:
+            text = handle.read()
+    except LookupError:
+        raise RunError(
+            f"{path.name}: unknown encoding {options.encoding!r} in [run.csv]; use e.g. "
+            '"utf-8", "cp1252" or "latin-1".'
+        ) from None
+    except UnicodeDecodeError as exc:
+        raise RunError(
+            f"{path.name} is not valid {options.encoding} text ({exc.reason} at byte "
+            f'{exc.start}); set encoding in [run.csv] (e.g. "cp1252" for Windows loggers).'
+        ) from None
+    lines = text.splitlines()[options.skip_rows :]
+    numbered = [
+        (i + 1 + options.skip_rows, line)
+        for i, line in enumerate(lines)
+        if line.strip() and not (options.comment and line.lstrip().startswith(options.comment))
+    ]
+    if not numbered:
+        raise RunError(
+            f"{path.name} holds no header row and no data after {options.skip_rows} "
+            "skipped line(s)."
+        )
+    header_line, header = numbered[0]
+    delimiter = options.delimiter or _sniff(header, options.decimal)
+    rows = [(n, next(csv.reader([line], delimiter=delimiter))) for n, line in numbered]
+    names = [c.strip() for c in rows[0][1]]
+    for j, name in enumerate(names):
+        if not name or is_number(name):
+            raise RunError(
+                f"{path.name}: line {header_line} should be the header of column names, but "
+                f"column {j + 1} is {name!r}; set skip_rows in [run.csv] to the number of "
+                "lines before the header."
+            )
+    body = rows[1:]
+    units: dict[str, str] = {}
+    if body and options.units_row is not False:
+        cells = [c.strip() for c in body[0][1]]
+        filled = [c for c in cells if c]
+        if options.units_row or (filled and not any(is_number(c) for c in filled)):
+            units = {n: clean_unit(c) for n, c in zip(names, cells, strict=False) if c}
+            body = body[1:]
+    if not body:
+        raise RunError(f"{path.name} has a header but no data rows.")
+    columns: dict[str, np.ndarray] = {}
+    for j, name in enumerate(names):
+        cells = [row[j] if j < len(row) else "" for _, row in body]
+        if name == time_column:
+            try:
+                columns[name] = _seconds_from_times(np.asarray(cells), name)
+                continue
+            except _Irregular:
+                pass
+        values = np.empty(len(cells))
+        for i, cell in enumerate(cells):
+            text_cell = cell.strip()
+            if not text_cell:
+                values[i] = np.nan
+                continue
+            try:
+                values[i] = float(text_cell.replace(options.decimal, "."))
+            except ValueError:
+                hint = (
+                    ' (a decimal comma? set decimal = "," in [run.csv])'
+                    if "," in text_cell and options.decimal == "."
+                    else ""
                 )
-    except (ValueError, UnicodeDecodeError):
-        return read_csv_slowly(path, False)
-    if data.shape[0] == 0 or data.shape[1] != len(names):
-        return read_csv_slowly(path, False)
-    columns = {name: np.ascontiguousarray(data[:, j]) for j, name in enumerate(names)}
-    first_line = None if state["gap"] else skip + 1
-    return Table(path, "csv", columns, units, first_data_line=first_line)
+                raise RunError(
+                    f"{path.name}: column {name!r} holds the non-numeric value {text_cell!r} "
+                    f"at data row {i + 1} (line {body[i][0]} of the file){hint}."
+                ) from None
+        columns[name] = values
+    return Table(path, "csv", columns, units, first_data_line=None)
 
 
 def _csv_head(path: Path) -> tuple[str, list[str], dict[str, str], int] | None:
