@@ -385,7 +385,7 @@ def build_parser() -> argparse.ArgumentParser:
             name,
             help=help_text,
             description="\n\n".join(paragraphs),
-            epilog=_EXAMPLES[name],
+            epilog=_EXAMPLES.get(name),
             formatter_class=_Formatter,
         )
         _add_common(sub)
@@ -474,6 +474,21 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_argument("--no-figures", action="store_true", help="do not draw figures")
     _add_config_options(sub, _add_run_options(sub))
     sub.set_defaults(handler=_cmd_batch)
+
+    sub = command(
+        "stream",
+        "effective profiles of a stream, written as they become final",
+        "Estimate the effective profiles block by block as samples arrive (raw samples on "
+        "standard input or from a file, an .npy array, or a run), with a fixed latency; "
+        "OUT/profiles.csv grows as the profile becomes final, OUT/report.json is written at "
+        "the end. Only the kinematic and integrate methods stream.\n\n" + _RUN_HELP,
+    )
+    from effprof import stream_cli
+
+    stream_cli.add_arguments(sub)
+    sub.epilog = stream_cli.EXAMPLES
+    _add_config_options(sub, _add_run_options(sub))
+    sub.set_defaults(handler=_cmd_stream)
 
     sub = command(
         "demo",
@@ -994,6 +1009,12 @@ def _summary_row(result: Any, directory: str) -> dict:
         row[f"{track}_rmse_mm"] = float(rmse) * 1e3 if rmse is not None else float("nan")
         row[f"{track}_ef_percent"] = metrics.get("ef_percent", float("nan"))
     return row
+
+
+def _cmd_stream(args: argparse.Namespace) -> int:
+    from effprof.stream_cli import run_stream
+
+    return run_stream(args, _make_config(args), _overrides(args), _say)
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:

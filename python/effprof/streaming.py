@@ -42,7 +42,7 @@ __all__ = ["DEFAULT_LATENCY_S", "ProfileBlock", "RunningRoughness", "StreamEstim
 
 #: default latency (s): the smallest latency at which every run of benches/stream_profiles.py
 #: (three presets, 2-10 km/h) met correlation >= 0.99 and RMS difference <= 10 % vs batch
-DEFAULT_LATENCY_S = 30.0
+DEFAULT_LATENCY_S = 60.0
 #: share of the latency between two block computations (the rest is the block's lookahead)
 HOP_FRACTION = 0.25
 #: history kept before the first point still to be emitted, in longest band wavelengths
@@ -59,6 +59,7 @@ RESAMPLE_MARGIN_PERIODS = 20.0
 #: fastest speed the grid buffer is sized for (faster driving shortens the history kept)
 MAX_SPEED_MPS = 40.0 / 3.6
 STREAM_METHODS = ("kinematic", "integrate")
+KEEP_BLOCK_MEAN = True
 
 
 @dataclass(frozen=True)
@@ -691,11 +692,22 @@ class StreamEstimator:
             )
             if info.get("fallback"):
                 self._count.integrate_blocks += 1
+                offsets = disp.mean(axis=1)[[names.index("left"), names.index("right")]]
             else:
                 self._count.kinematic_blocks += 1
+                w = info["weights"]
+                offsets = np.array(
+                    [np.dot(w["left"], disp.mean(axis=1)), np.dot(w["right"], disp.mean(axis=1))]
+                )
         else:
             left, right, _ = profile_mod.profiles_from_integration(disp, names)
             self._count.integrate_blocks += 1
+            offsets = disp.mean(axis=1)[[names.index("left"), names.index("right")]]
+        if KEEP_BLOCK_MEAN:
+            # the stages centre their input; per block that would put a step between blocks,
+            # so the block's own mean goes back in (the band-limited profile's mean is ~0)
+            left = left + offsets[0]
+            right = right + offsets[1]
         if cfg.inverse_filter != "none":
             inverse, left, right = pipeline._apply_inverse_filter(
                 None, cfg, left, right, speed, self.fs_hz, warnings, self._current_modes()

@@ -1,0 +1,398 @@
+"""``effprof stream``: effective profiles of a stream, written to OUT as they become final.
+
+Input: raw interleaved samples (``--format f32|f64``, little-endian, one frame = one value per
+``--channels`` entry) from standard input (``-``) or a file, read in fixed blocks; an ``.npy``
+array (samples × channels, memory-mapped); or any run ``effprof estimate`` reads (TOML run
+description, CSV, NPZ, ...; read whole, then streamed). Output: ``OUT/profiles.csv`` (the columns
+``effprof estimate`` writes), appended and flushed block by block, and ``OUT/report.json`` at the
+end. OUT follows the output-folder contract of :mod:`effprof._atomic`: it is created with the
+effprof marker before anything is written into it; an existing OUT is used only when empty or
+an earlier effprof output (which is then replaced at the start, since a stream writes in place).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+__all__ = ["add_arguments", "run_stream"]
+
+ROLES = ("left", "right", "noise", "speed", "skip")
+FORMATS = {"f32": np.dtype("<f4"), "f64": np.dtype("<f8")}
+#: samples per block read from a raw or .npy input
+READ_SAMPLES = 65536
+ENTRIES = ("profiles.csv", "report.json", ".report.json.partial")
+PROGRESS_EVERY_S = 2.0
+
+EXAMPLES = """\
+examples:
+  effprof stream field-road.toml -o out/ --latency 10
+  some-daq | effprof stream - --format f32 --channels left,right,noise --fs 1000 \\
+      --speed-kmh 3.58 -o out/
+  effprof stream log.f64 --format f64 --channels left,right,noise,speed --fs 500 -o out/
+  effprof stream run.npy --channels left,right,noise --fs 1000 --speed-kmh 5 -o out/
+
+writes OUT/profiles.csv (distance_m,left_m,right_m) as the profile becomes final (flushed block
+by block) and OUT/report.json at the end (roughness statistics, stream summary)."""
+
+
+def add_arguments(sub: argparse.ArgumentParser) -> None:
+    """The options of ``effprof stream`` that are not run description or estimation options."""
+    from effprof.streaming import DEFAULT_LATENCY_S
+
+    sub.add_argument(
+        "run",
+        metavar="INPUT",
+        help="'-' (raw samples on standard input), a raw sample file (with --format), an .npy "
+        "array, or a run description / data file as for 'effprof estimate'",
+    )
+    sub.add_argument("-o", "--out", required=True, metavar="OUT", help="output directory")
+    sub.add_argument(
+        "--latency",
+        type=float,
+        default=DEFAULT_LATENCY_S,
+        metavar="S",
+        help="seconds after the front axle passed a point until its profile is final "
+        f"({DEFAULT_LATENCY_S:g}; shorter agrees less with 'effprof estimate')",
+    )
+    sub.add_argument(
+        "--format",
+        choices=sorted(FORMATS),
+        default=None,
+        help="raw input: little-endian float32 or float64 samples, interleaved by --channels",
+    )
+    sub.add_argument(
+        "--channels",
+        default=None,
+        metavar="LIST",
+        help="roles of the interleaved columns of raw/.npy input, comma separated, from "
+        "left,right,noise,speed (m/s),skip (default left,right,noise)",
+    )
+
+
+def _channels(text: str | None) -> list[str]:
+    roles = [r.strip() for r in (text or "left,right,noise").split(",")]
+    bad = [r for r in roles if r not in ROLES]
+    if bad:
+        raise ValueError(f"--channels: unknown role(s) {bad}; roles are {', '.join(ROLES)}")
+    for role in ("left", "right"):
+        if role not in roles:
+            raise ValueError(f"--channels needs a {role!r} column, got {','.join(roles)}")
+    dup = sorted({r for r in roles if r != "skip" and roles.count(r) > 1})
+    if dup:
+        raise ValueError(f"--channels names {dup[0]!r} twice")
+    return roles
+
+
+def _raw_blocks(fh: IO[bytes], dtype: np.dtype, n_cols: int, source: str) -> Iterator[np.ndarray]:
+    """Whole sample frames as they arrive (a pipe's data is processed when it comes, not when
+    a full buffer has come); one buffer for the whole stream."""
+    frame = dtype.itemsize * n_cols
+    buffer = bytearray(frame * READ_SAMPLES)
+    view = memoryview(buffer)
+    read = getattr(fh, "readinto1", None) or fh.readinto  # type: ignore[attr-defined]
+    have = 0
+    while True:
+        got = read(view[have:])
+        if not got:
+            if have:
+                raise ValueError(
+                    f"{source} ends in the middle of a sample frame ({have} bytes left over; "
+                    f"a frame is {n_cols} x {dtype.itemsize} bytes): check --format and "
+                    "--channels"
+                )
+            return
+        have += got
+        whole = have - have % frame
+        if whole:
+            yield np.frombuffer(buffer, dtype=dtype, count=whole // dtype.itemsize).reshape(
+                -1, n_cols
+            )
+            rest = have - whole
+            view[:rest] = view[whole:have]
+            have = rest
+
+
+def _npy_blocks(path: Path, n_cols: int) -> Iterator[np.ndarray]:
+    try:
+        arr = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not a readable .npy array ({exc})") from exc
+    if arr.ndim != 2 or arr.shape[1] != n_cols or arr.dtype.kind not in "biuf":
+        raise ValueError(
+            f"{path}: expected a real 2-D array of samples x {n_cols} columns (--channels), got "
+            f"{arr.dtype} {arr.shape}"
+        )
+    for i in range(0, arr.shape[0], READ_SAMPLES):
+        yield np.asarray(arr[i : i + READ_SAMPLES], dtype=float)
+
+
+class _Source:
+    """Where the samples come from: blocks of (role -> column), the sampling rate, metadata."""
+
+    def __init__(self, args: argparse.Namespace, overrides: dict[str, Any]) -> None:
+        self.vehicle: dict = {}
+        self.inputs: list[Any] = []
+        self.description: dict[str, Any] = {}
+        source = args.run
+        suffix = Path(source).suffix.lower() if source != "-" else ""
+        if args.format is not None or source == "-" or suffix == ".npy":
+            if source == "-" and args.format is None:
+                raise ValueError("raw samples on standard input need --format f32 or f64")
+            self.roles = _channels(args.channels)
+            fs = overrides.get("sample_rate_hz")
+            if fs is None:
+                raise ValueError("raw and .npy input need the sampling rate: --fs HZ")
+            self.fs_hz = float(fs)
+            self.speed_kmh = overrides.get("speed_kmh")
+            if self.speed_kmh is None and "speed" not in self.roles:
+                raise ValueError(
+                    "no speed: give --speed-kmh KMH or a 'speed' column (m/s) in --channels"
+                )
+            units = overrides.get("units") or "m/s2"
+            from effprof.io import ACCEL_UNITS
+
+            if units not in ACCEL_UNITS:
+                raise ValueError(f"--units must be one of {sorted(ACCEL_UNITS)}, got {units!r}")
+            self.scale = ACCEL_UNITS[units]
+            if source != "-":
+                self.inputs.append(source)
+            self.description = {
+                "input": "standard input" if source == "-" else str(source),
+                "format": args.format or "npy",
+                "columns": self.roles,
+                "units": units,
+            }
+            self._kind = "npy" if args.format is None else "raw"
+            self._dtype = FORMATS.get(args.format or "f64")
+            self._run = None
+        else:
+            if args.channels is not None:
+                raise ValueError(
+                    "--channels is for raw and .npy input; a run names its columns in "
+                    "[channels] (or --left/--right/--noise)"
+                )
+            from effprof.io import read_run
+
+            run = read_run(source, progress=False, **overrides)
+            self._run = run
+            self._kind = "run"
+            self.fs_hz = float(run.fs_hz)
+            self.speed_kmh = None
+            self.vehicle = dict(getattr(run, "vehicle", None) or {})
+            self.inputs += [source, run.meta.get("file"), run.meta.get("toml")]
+            self.roles = [r for r in ("left", "right", "noise") if r in run.accel] + ["speed"]
+            self.scale = 1.0
+            self.description = {"input": str(source), "format": run.meta.get("format")}
+            self.name = run.name
+        self._source = source
+
+    def blocks(self) -> Iterator[dict[str, np.ndarray]]:
+        if self._kind == "run":
+            run = self._run
+            n = int(np.asarray(run.time_s).size)
+            for i in range(0, n, READ_SAMPLES):
+                sl = slice(i, i + READ_SAMPLES)
+                out = {r: np.asarray(run.accel[r][sl], dtype=float) for r in run.accel}
+                out["speed"] = np.asarray(run.speed_mps[sl], dtype=float)
+                yield out
+            return
+        if self._kind == "npy":
+            it: Iterator[np.ndarray] = _npy_blocks(Path(self._source), len(self.roles))
+            yield from (self._split(b) for b in it)
+            return
+        if self._source == "-":
+            yield from (
+                self._split(b)
+                for b in _raw_blocks(sys.stdin.buffer, self._dtype, len(self.roles), "stdin")
+            )
+            return
+        try:
+            fh = open(self._source, "rb")
+        except OSError as exc:
+            raise ValueError(f"cannot read {self._source}: {exc.strerror}") from exc
+        with fh:
+            yield from (
+                self._split(b) for b in _raw_blocks(fh, self._dtype, len(self.roles), self._source)
+            )
+
+    def _split(self, block: np.ndarray) -> dict[str, np.ndarray]:
+        out = {}
+        for i, role in enumerate(self.roles):
+            if role == "skip":
+                continue
+            column = block[:, i]
+            out[role] = column if role == "speed" else column * self.scale
+        return out
+
+
+# --------------------------------------------------------------------------- output folder
+
+
+def open_stream_folder(out: str | os.PathLike[str], inputs: list[Any]) -> Path:
+    """Create OUT (or take over an empty one / an earlier effprof output) for in-place writing.
+
+    The effprof marker, listing what a stream writes, is in place before anything else, so a
+    stream killed half-way leaves a folder that the next run recognises as its own.
+    """
+    from effprof import _atomic
+
+    if not hasattr(_atomic, "check_output_folder"):  # until the output-folder contract lands
+        _atomic = _FallbackContract()  # type: ignore[assignment]
+    real = _atomic.check_output_folder(out, inputs=inputs)
+    if os.path.lexists(real) and any(real.iterdir()):
+        # an earlier effprof output: moved aside under a temporary name, checked again there
+        # (nothing added meanwhile), then removed; the stream's folder takes its place
+        backup = Path(tempfile.mkdtemp(prefix=f".{real.name}.old-", dir=real.parent))
+        backup.rmdir()
+        os.rename(real, backup)
+        try:
+            _atomic.check_output_folder(backup)
+        except BaseException:
+            os.rename(backup, real)
+            raise
+        real.mkdir()
+        import shutil
+
+        shutil.rmtree(backup, ignore_errors=True)
+    real.mkdir(parents=True, exist_ok=True)
+    _atomic._write_marker(real, "stream", [*ENTRIES, _atomic.MARKER])
+    return real
+
+
+class _FallbackContract:
+    MARKER = ".effprof-output"
+
+    def check_output_folder(self, target: Any, inputs: Any = ()) -> Path:
+        real = Path(os.path.realpath(os.fspath(target)))
+        if os.path.lexists(real):
+            if not real.is_dir():
+                raise ValueError(f"output path {target} exists and is not a folder")
+            if any(real.iterdir()) and not (real / self.MARKER).is_file():
+                raise ValueError(
+                    f"output folder {target} exists, is not empty and is not an effprof output"
+                )
+        return real
+
+    def _write_marker(self, folder: Path, kind: str, entries: Any) -> None:
+        data = {"effprof_output": 1, "kind": kind, "entries": sorted(entries)}
+        (folder / self.MARKER).write_text(json.dumps(data) + "\n", encoding="utf-8")
+
+
+def _write_report(folder: Path, report: dict) -> None:
+    from effprof.report import to_jsonable
+
+    partial = folder / ".report.json.partial"
+    with open(partial, "w", encoding="utf-8") as fh:
+        json.dump(to_jsonable(report), fh, indent=2, allow_nan=False)
+        fh.write("\n")
+    os.replace(partial, folder / "report.json")
+
+
+# ------------------------------------------------------------------------------------ run
+
+
+def run_stream(args: argparse.Namespace, config: Any, overrides: dict[str, Any], say: Any) -> int:
+    """The ``effprof stream`` command (returns the exit code; errors raise ValueError/OSError)."""
+    from effprof.streaming import StreamEstimator
+
+    source = _Source(args, overrides)
+    estimator = StreamEstimator(
+        config,
+        sample_rate_hz=source.fs_hz,
+        speed_kmh=source.speed_kmh,
+        latency_s=args.latency,
+        vehicle=source.vehicle,
+    )
+    folder = open_stream_folder(args.out, [p for p in source.inputs if p])
+    show = not args.quiet
+    started = last_shown = time.perf_counter()
+    error: BaseException | None = None
+    with open(folder / "profiles.csv", "w", encoding="utf-8", newline="") as csv:
+        csv.write("distance_m,left_m,right_m\n")
+        csv.flush()
+
+        def write(block: Any) -> None:
+            if len(block):
+                data = np.column_stack([block.distance_m, block.left_m, block.right_m])
+                np.savetxt(csv, data, delimiter=",", fmt="%.9g")
+                csv.flush()
+
+        try:
+            for columns in source.blocks():
+                write(
+                    estimator.push(
+                        columns["left"],
+                        columns["right"],
+                        columns.get("noise"),
+                        columns.get("speed"),
+                    )
+                )
+                now = time.perf_counter()
+                if show and now - last_shown >= PROGRESS_EVERY_S:
+                    last_shown = now
+                    _progress(estimator, now - started)
+            write(estimator.flush())
+        except (ValueError, OSError, KeyboardInterrupt) as exc:
+            error = exc
+    elapsed = time.perf_counter() - started
+    report = estimator.report()
+    report["run"] = {**source.description, "fs_hz": source.fs_hz, "vehicle": source.vehicle}
+    report["elapsed_s"] = elapsed
+    report["times_real_time"] = estimator.n_seen / source.fs_hz / elapsed if elapsed > 0 else None
+    if error is not None:
+        report["error"] = str(error) or type(error).__name__
+    _write_report(folder, report)
+    if show:
+        print(file=sys.stderr) if sys.stderr.isatty() else None
+    if error is not None:
+        if isinstance(error, KeyboardInterrupt):
+            raise error
+        raise ValueError(
+            f"{error} (the profile up to {estimator.emitted_to_m or 0:.2f} m is in "
+            f"{Path(args.out) / 'profiles.csv'})"
+        ) from error
+    if args.json:
+        from effprof.report import to_jsonable
+
+        print(json.dumps({"out": str(args.out), "report": to_jsonable(report)}, indent=2))
+        return 0
+    stream = report["stream"]
+    say(
+        args,
+        f"streamed {stream['n_samples']} samples ({stream['duration_s']:.1f} s, "
+        f"{stream['distance_m']:.1f} m) at {report['times_real_time'] or 0:.0f}x real time; "
+        f"latency {estimator.latency_s:g} s",
+    )
+    say(args, f"wrote {args.out}: profiles.csv ({stream['n_points']} points), report.json")
+    for track, stats in report["roughness"].items():
+        if stats:
+            say(
+                args,
+                f"{track}: RMS {stats['rms_m'] * 1e3:.2f} mm, C {stats['C_m3'] * 1e8:.1f} "
+                f"1e-8 m3, W {stats['W']:.2f}, ISO {stats['iso_class']}",
+            )
+    for w in report["warnings"]:
+        say(args, f"warning: {w}")
+    return 0
+
+
+def _progress(estimator: Any, elapsed: float) -> None:
+    seconds = estimator.n_seen / estimator.fs_hz
+    text = (
+        f"effprof stream: {seconds:,.0f} s of data, {estimator.distance_m:,.0f} m, final to "
+        f"{estimator.emitted_to_m or 0:,.0f} m, {seconds / max(elapsed, 1e-9):,.0f}x real time"
+    )
+    if sys.stderr.isatty():
+        print("\r" + text, end="", file=sys.stderr, flush=True)
+    else:
+        print(text, file=sys.stderr, flush=True)
