@@ -517,16 +517,23 @@ def _fs_from_time(t: np.ndarray, column: str, table: Table) -> float:
             "remove duplicates."
         )
     median = float(np.median(steps))
-    deviation = np.abs(steps - median) / median
+    deviation = steps  # in place: the steps are not needed again as such
+    deviation -= median
+    np.abs(deviation, out=deviation)
+    deviation /= median
     if deviation.max() > _TIME_STEP_RTOL:
         bad = int(np.argmax(deviation)) + 1
+        step = float(t[bad] - t[bad - 1])
         raise RunError(
             f"{table.path.name}: time column {column!r} is not uniformly sampled: the step to "
-            f"{table.where(bad)} is {steps[bad - 1]:g} s but the median step is {median:g} s "
+            f"{table.where(bad)} is {step:g} s but the median step is {median:g} s "
             "(missing samples?). Resample to a uniform rate first (e.g. numpy.interp or "
             "scipy.signal.resample_poly) and give the rate with --fs."
         )
-    # least-squares slope: robust to rounding of individual time stamps
-    index = np.arange(t.size)
-    slope = float(np.polyfit(index, t, 1)[0])
+    # least-squares slope: robust to rounding of individual time stamps (closed form: the
+    # Vandermonde matrix of polyfit cost several copies of a long record)
+    n = t.size
+    index = np.arange(n, dtype=np.float64)
+    index -= (n - 1) / 2.0
+    slope = float(np.dot(index, t - t.mean()) / np.dot(index, index))
     return 1.0 / slope
