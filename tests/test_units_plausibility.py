@@ -127,3 +127,20 @@ def test_missing_run_description_suggests_the_closest(tmp_path):
     (tmp_path / "field-road.toml").write_text("[run]\n")
     with pytest.raises(RunError, match="does not exist. Did you mean 'field-road.toml'"):
         read_run(tmp_path / "field_road.toml")
+
+
+def test_estimate_section_sets_config_fields_per_run(tmp_path, columns):
+    write_csv(tmp_path / "run.csv", columns)
+    toml = tmp_path / "run.toml"
+    body = (
+        '[run]\nfile = "run.csv"\nsample_rate_hz = 100\nspeed_kmh = 4.5\n'
+        '[channels]\nleft = "acc_FL"\nright = "acc_FR"\nnoise = "acc_axle"\n'
+    )
+    toml.write_text(body + '[estimate]\nmethod = "integrate"\ndx_m = 0.05\n')
+    run = read_quietly(toml)
+    cfg = pipeline.config_for(run)
+    assert cfg.method == "integrate" and cfg.dx_m == 0.05
+    assert pipeline.config_for(run, {"dx_m": 0.1}).dx_m == 0.1  # the command line wins
+    toml.write_text(body + "[estimate]\ndx = 0.05\n")
+    with pytest.raises(ValueError, match=r"\[estimate\] in .*run.toml: unknown estimate param"):
+        pipeline.config_for(read_quietly(toml))

@@ -266,20 +266,33 @@ def _metavar(name: str, kind: Any) -> str:
     return "N" if kind is int else ("X" if kind is float else "TEXT")
 
 
-def _make_config(args: argparse.Namespace) -> Any:
-    config = _config_class()
-    if config is None:
-        raise _PipelineMissing()
+def _given_config(args: argparse.Namespace) -> dict[str, Any]:
     given = {
         key[len("cfg__") :]: value for key, value in vars(args).items() if key.startswith("cfg__")
     }
     for key, value in given.items():
         if isinstance(value, list) and key.endswith("_cpm"):
             given[key] = tuple(value)
+    return given
+
+
+def _make_config(args: argparse.Namespace) -> Any:
+    config = _config_class()
+    if config is None:
+        raise _PipelineMissing()
     try:
-        return config(**given)
+        return config(**_given_config(args))
     except (ValueError, TypeError) as exc:
         raise _Usage(f"invalid estimation option: {exc}") from exc
+
+
+def _run_config(args: argparse.Namespace, run: Any, config: Any) -> Any:
+    """The run description's [estimate] section under the options given on the command line."""
+    if not (getattr(run, "meta", {}) or {}).get("estimate"):
+        return config
+    from effprof.pipeline import config_for
+
+    return config_for(run, _given_config(args))
 
 
 class _PipelineMissing(Exception):
@@ -548,7 +561,7 @@ def _estimate(args: argparse.Namespace, run: Any, config: Any) -> Any:
     stages = getattr(pipeline, "STAGES", ())
     bar = _progress(args, len(stages), run.name)
     try:
-        return pipeline.estimate(run, config, progress=bar)
+        return pipeline.estimate(run, _run_config(args, run, config), progress=bar)
     finally:
         if bar is not None:
             bar.close()
@@ -761,7 +774,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
     config = _make_config(args)
     run = _read(args, args.run)
-    checks = pipeline.check(run, config)
+    checks = pipeline.check(run, _run_config(args, run, config))
     if args.json:
         _emit_json({"run": run.name, "checks": checks.to_dict()})
         return 0

@@ -177,6 +177,29 @@ class EstimateConfig:
         return cls(**values)
 
 
+def config_for(run: Any, explicit: dict | None = None) -> EstimateConfig:
+    """The run's configuration: defaults, then its run description's ``[estimate]`` section,
+    then ``explicit`` fields (e.g. command-line options). Unknown or invalid ``[estimate]``
+    fields are errors naming the run description."""
+    meta = getattr(run, "meta", {}) or {}
+    values = dict(meta.get("estimate") or {})
+    for key, value in list(values.items()):
+        if isinstance(value, list) and key.endswith("_cpm"):
+            values[key] = tuple(value)
+    where = meta.get("toml") or "the run description"
+    try:
+        base = EstimateConfig.from_dict(values) if values else EstimateConfig()
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"[estimate] in {where}: {exc}") from None
+    if not explicit:
+        return base
+    merged = {**base.to_dict(), **explicit}
+    for key, value in list(merged.items()):
+        if isinstance(value, list) and key.endswith("_cpm"):
+            merged[key] = tuple(value)
+    return EstimateConfig.from_dict(merged)
+
+
 @dataclass
 class Estimate:
     """Result of :func:`estimate` (see the domain contract)."""
@@ -562,10 +585,10 @@ def check(run: Any, config: EstimateConfig | None = None) -> checks_mod.CheckRep
     returns :func:`effprof.checks.check_assumptions` on the displacements; warnings from the
     preprocessing (short record, dropped samples, the run's own) come first in its warnings.
     """
-    cfg = EstimateConfig() if config is None else config
+    names = _check_run(run)
+    cfg = config_for(run) if config is None else config
     if not isinstance(cfg, EstimateConfig):
         raise TypeError(f"config must be an EstimateConfig, got {type(cfg).__name__}")
-    names = _check_run(run)
     warnings: list[str] = list(getattr(run, "meta", {}).get("warnings", []) or [])
     _, _, _, disp, _ = _displacements(run, names, cfg, _Progress(None), warnings)
     report = checks_mod.check_assumptions(disp, names, cfg.n_sources, gaussian_se=cfg.gaussian_se)
@@ -580,7 +603,7 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
     (``set_description`` / ``update``). Validation against the run's reference/truth is done
     automatically when present (see :func:`validate`).
     """
-    cfg = EstimateConfig() if config is None else config
+    cfg = config_for(run) if config is None else config
     if not isinstance(cfg, EstimateConfig):
         raise TypeError(f"config must be an EstimateConfig, got {type(cfg).__name__}")
     step = _Progress(progress)

@@ -101,6 +101,7 @@ def read_run(path: Any, *, progress: bool | None = None, **overrides: Any) -> Ru
         "speed": speed_text,
         "speed_column": run.speed_column or None,
         "simulation": desc.get("simulation", {}),
+        "estimate": dict(desc.get("estimate", {})),
         "warnings": run.warns,
     }
     for message in run.warns:

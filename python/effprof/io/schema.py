@@ -32,7 +32,8 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "reference": ("left", "right", "units"),
     "truth": ("left", "right", "units"),
 }
-FREE_SECTIONS = ("vehicle", "simulation")
+# [estimate]: EstimateConfig fields for this run (checked by effprof.pipeline.config_for)
+FREE_SECTIONS = ("vehicle", "simulation", "estimate")
 
 #: [vehicle] keys (SI): what the inverse filter and the exports read, and what the simulator
 #: writes; anything else is a typo that would silently change nothing (or the result)
