@@ -178,3 +178,28 @@ def test_both_readers_agree(tmp_path, reader):
     run = read(toml)
     np.testing.assert_allclose(run.accel["left"], data["acc_l"], atol=1e-9)
     assert run.fs_hz == pytest.approx(FS)
+
+
+def test_mv_channels_with_their_sensitivity(tmp_path):
+    data = signals()
+    mv = {**data, **{k: data[k] / 9.80665 * 100.0 for k in ("acc_l", "acc_r", "acc_mid")}}
+    write_logger(
+        tmp_path / "log.csv",
+        mv,
+        delimiter=",",
+        decimal=".",
+        encoding="utf-8",
+        units={"time": "s", "acc_l": "mV", "acc_r": "mV", "acc_mid": "mV"},
+    )
+    toml = describe(
+        tmp_path,
+        "",
+        extra_run='time_column = "time"\n',
+        channels="[channels.sensitivity_mv_per_g]\nleft = 100\nright = 100\nnoise = 100\n",
+    )
+    run = read(toml)
+    np.testing.assert_allclose(run.accel["left"], data["acc_l"], atol=1e-6)
+    assert run.meta["units"]["left"] == "mV"
+    toml = describe(tmp_path, "", extra_run='time_column = "time"\n', channels="")
+    with pytest.raises(RunError, match="is in mV: give the accelerometer's sensitivity"):
+        read(toml)

@@ -22,7 +22,15 @@ from effprof.io.readers.csv import CsvOptions
 from effprof.io.run import Run
 from effprof.io.schema import apply_overrides, check_description, load_toml
 from effprof.io.table import Table
-from effprof.io.units import ACCEL_UNITS, PROFILE_UNITS, SPEED_UNITS, TIME_UNITS, resolve_unit
+from effprof.io.units import (
+    ACCEL_UNITS,
+    PROFILE_UNITS,
+    RAW_ACCEL_UNITS,
+    SPEED_UNITS,
+    STANDARD_GRAVITY,
+    TIME_UNITS,
+    resolve_unit,
+)
 
 __all__ = ["read_run"]
 
@@ -252,16 +260,32 @@ class _Assembly:
             unit = resolve_unit(
                 accel_unit_declared,
                 table.units.get(column),
-                ACCEL_UNITS,
+                RAW_ACCEL_UNITS,
                 "m/s2",
                 f"column {column!r}",
                 "[channels] units" if self.toml_path else "--units",
                 self.warns,
             )
             channel_units[role] = unit
+            if unit == "mV":
+                accel[role] = values * (STANDARD_GRAVITY / self._sensitivity(role, column))
+                continue
             accel[role] = values * ACCEL_UNITS[unit]
             self._check_gravity(column, values, unit, accel_unit_declared, table.units.get(column))
         return roles, accel, channel_units
+
+    def _sensitivity(self, role: str, column: str) -> float:
+        """mV per g of the accelerometer on ``role`` ([channels] sensitivity_mv_per_g)."""
+        value = self.desc.get("channels", {}).get("sensitivity_mv_per_g")
+        if isinstance(value, dict):
+            value = value.get(role)
+        if value is None:
+            raise RunError(
+                f"{self.source}: column {column!r} ({role} acceleration) is in mV: give the "
+                "accelerometer's sensitivity, sensitivity_mv_per_g = 100 in [channels] (one "
+                "number, or a table by role: left, right, noise)."
+            )
+        return float(value)
 
     def _check_gravity(
         self, column: str, values: np.ndarray, unit: str, declared: Any, in_file: Any

@@ -28,7 +28,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
         "speed_units",
         "name",
     ),
-    "channels": ("left", "right", "noise", "units"),
+    "channels": ("left", "right", "noise", "units", "sensitivity_mv_per_g"),
     "reference": ("left", "right", "units"),
     "truth": ("left", "right", "units"),
 }
@@ -154,6 +154,9 @@ def check_description(desc: dict, source: str) -> None:
             if section == "run" and key == "csv":
                 check_csv_options(value, source)
                 continue
+            if section == "channels" and key == "sensitivity_mv_per_g":
+                _check_sensitivity(value, source)
+                continue
             if key not in allowed:
                 close = difflib.get_close_matches(key, allowed, n=1)
                 hint = f" Did you mean {close[0]!r}?" if close else ""
@@ -173,6 +176,22 @@ def check_description(desc: dict, source: str) -> None:
                     f"{source}: [{section}] {key} must be a string (a column name, unit or "
                     f"path), got {type(value).__name__} {value!r}."
                 )
+
+
+def _check_sensitivity(value: Any, source: str) -> None:
+    """[channels] sensitivity_mv_per_g: one number for all channels or a table by role."""
+    values = value if isinstance(value, dict) else {"all": value}
+    for role, number in values.items():
+        if role not in ("all", "left", "right", "noise"):
+            raise RunError(
+                f"{source}: [channels] sensitivity_mv_per_g has an unknown role {role!r}; "
+                "use left, right, noise (or one number for all)."
+            )
+        if isinstance(number, bool) or not isinstance(number, (int, float)) or not number > 0:
+            raise RunError(
+                f"{source}: [channels] sensitivity_mv_per_g must be a positive number of mV per "
+                f"g (e.g. 100 for a 100 mV/g accelerometer), got {number!r}."
+            )
 
 
 _CSV_KEYS = ("delimiter", "decimal", "encoding", "skip_rows", "units_row", "comment")

@@ -8,6 +8,8 @@ STANDARD_GRAVITY = 9.80665  # m/s² per g (ISO 80000-3)
 
 # canonical unit -> factor to SI
 ACCEL_UNITS: dict[str, float] = {"m/s2": 1.0, "g": STANDARD_GRAVITY}
+#: accelerometer output in millivolts: the factor comes from the channel's sensitivity (mV/g)
+RAW_ACCEL_UNITS: dict[str, float] = {**ACCEL_UNITS, "mV": float("nan")}
 PROFILE_UNITS: dict[str, float] = {"m": 1.0, "mm": 1e-3}
 TIME_UNITS: dict[str, float] = {"s": 1.0, "ms": 1e-3}
 SPEED_UNITS: dict[str, float] = {"m/s": 1.0, "km/h": 1.0 / 3.6}
@@ -23,6 +25,7 @@ UNIT_ALIASES = {
     "ms-2": "m/s2",
     "ms^-2": "m/s2",
     "g": "g",
+    "mv": "mV",
     "m": "m",
     "mm": "mm",
     "s": "s",
