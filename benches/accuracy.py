@@ -66,6 +66,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "integrate": {"method": "integrate", "inverse_filter": "none"},
 }
 BASELINE = "integrate"  # plain double integration, no inverse filter
+VEHICLE_KEYS = set(simulate.TractorParameters().to_dict())
 QUICK_SKIP = ("sources/none",)  # the paper's method: 3-7x worse everywhere, and slow
 
 
@@ -113,6 +114,10 @@ class Family:
     terrain: Callable[[float], simulate.TerrainSpec]
     profile_file: bool = False  # drive over the terrain written to a CSV profile file
     tuned: bool = False  # the family the current default was developed on
+    # what the run description says about the vehicle: "given" (its own parameters), "none"
+    # (no [vehicle] table: the user does not know them) or "nominal" (the mid-size tractor's
+    # parameters, i.e. wrong ones)
+    vehicle_table: str = "given"
 
 
 def _spec(**kw: Any) -> Callable[[float], simulate.TerrainSpec]:
@@ -148,10 +153,12 @@ FAMILIES: tuple[Family, ...] = (
     ),
     Family(
         "C road/light/patch",
-        "hard road (W 2.1), light tractor on stiff tyres, patch average + 20 % crest flattening",
+        "hard road (W 2.1), light tractor on stiff tyres, patch average + 20 % crest flattening; "
+        "no [vehicle] table",
         "light_stiff",
         simulate.PatchAverageSoil(crest_flattening=0.2),
         lambda length: _hard_road(),
+        vehicle_table="none",
     ),
     Family(
         "D rough/heavy/patch",
@@ -171,10 +178,12 @@ FAMILIES: tuple[Family, ...] = (
     ),
     Family(
         "F patchy/light/elastic",
-        "field W 2.5 with a rough patch and a tramline, light tractor, elasto-plastic grass sod",
+        "field W 2.5 with a rough patch and a tramline, light tractor, elasto-plastic grass sod; "
+        "[vehicle] table of the mid-size tractor (wrong)",
         "light_stiff",
         GRASS.soil,
         _spec(C_m3=1e-6, W=2.5, stretch_kinds=("rough", "tramline")),
+        vehicle_table="nominal",
     ),
 )
 
@@ -271,6 +280,12 @@ def run_cell(
     """Simulate one run, write/read it, estimate with every variant; one record each."""
     sim = _simulate(family, speed, seed, length, fs, tmp)
     run = io.read_run(simulate.write_run(sim, tmp, name=f"run-{seed}"))
+    if family.vehicle_table == "none":
+        run.vehicle = {}
+    elif family.vehicle_table == "nominal":
+        run.vehicle = {k: v for k, v in run.vehicle.items() if k not in VEHICLE_KEYS} | (
+            simulate.get_vehicle("midsize").to_dict()
+        )
     records = []
     for label in variants:
         t0 = time.perf_counter()
