@@ -517,6 +517,8 @@ def roughness(
     min_snr: float = DEFAULT_MIN_SNR,
     confidence: float = DEFAULT_CONFIDENCE,
     noise_note: str = "",
+    max_fit_cpm: float | None = None,
+    max_fit_reason: str = "",
 ) -> Roughness:
     """All roughness statistics of a uniformly sampled profile (metres, step ``dx_m``).
 
@@ -527,7 +529,9 @@ def roughness(
     standard error. The fit band actually used (``fit_band_cpm``) is the longest run of log
     bins inside ``band_cpm`` where the band-pass keeps at least ``passband_min_gain`` of the
     power and the noise-corrected PSD is at least ``min_snr`` times the noise. Intervals are
-    ``confidence`` (two-sided) intervals.
+    ``confidence`` (two-sided) intervals. ``max_fit_cpm`` caps the fit band further (e.g.
+    below the vehicle resonances an inverse filter only approximately undid; say why in
+    ``max_fit_reason``).
     """
     arr, dx = _check_profile(profile, dx_m)
     band = _check_band(band_cpm)
@@ -574,6 +578,12 @@ def roughness(
     bin_lo = bins.n * 10 ** (-0.5 / bins_per_decade)
     bin_hi = bins.n * 10 ** (0.5 / bins_per_decade)
     in_pass = (bin_lo >= lo_pass * 0.999) & (bin_hi <= hi_pass * 1.001)
+    if max_fit_cpm is not None:
+        capped = in_pass & (bin_hi <= max_fit_cpm)
+        if np.count_nonzero(capped) >= MIN_FIT_BINS:
+            in_pass = capped
+        else:
+            max_fit_reason += " (not applied: too few bins below it)"
     usable = in_pass & (bins.g > 0) & (bins.snr >= min_snr)
     run = _usable_run(usable)
     if run is None or run.stop - run.start < MIN_FIT_BINS:
@@ -655,6 +665,8 @@ def roughness(
         "welch_dof": segment_dof,
         "chi2_reduced": chi2_red,
         "snr_in_fit_band": [float(bins.snr[run].min()), float(bins.snr[run].max())],
+        "max_fit_cpm": max_fit_cpm,
+        "max_fit_reason": max_fit_reason or None,
     }
     return Roughness(
         n_cpm=n,

@@ -28,6 +28,9 @@ __all__ = ["track_roughness", "noise_models", "segments", "effective_vs_original
 
 #: Welch segments per roughness segment (a 50 m stretch then resolves 0.05 cycles/m)
 SEGMENT_MIN_WELCH = 4
+#: with an inverse filter applied, the fit stays below this fraction of the lowest inverted
+#: resonance: near and above it the single-mode inverse leaves the body's other modes in
+DYNAMICS_FIT_FRACTION = 0.8
 
 
 def _noise_psd(cfg: Any, noise: noise_model.TrackNoise | None) -> Any:
@@ -49,6 +52,14 @@ def track_roughness(
 ) -> psd.Roughness:
     """Roughness of a band-passed profile on the grid: the band-pass's response divided out,
     the fit kept inside it, and the noise PSD subtracted when a noise model is given."""
+    cap, reason = None, ""
+    if noise is not None and noise.modes:
+        lowest = min(noise.modes, key=lambda m: m.fn_hz)
+        cap = DYNAMICS_FIT_FRACTION * lowest.fn_hz / noise.speed_mps
+        reason = (
+            f"below {DYNAMICS_FIT_FRACTION:g} x the {lowest.name} resonance "
+            f"({lowest.fn_hz:.3g} Hz) that the inverse filter undid with a single-mode model"
+        )
     return psd.roughness(
         y,
         cfg.dx_m,
@@ -61,6 +72,8 @@ def track_roughness(
         noise_psd=_noise_psd(cfg, noise),
         noise_rel_se=noise.rel_se if noise is not None else 0.0,
         noise_note=noise.source if noise is not None else "",
+        max_fit_cpm=cap,
+        max_fit_reason=reason,
     )
 
 
