@@ -1096,6 +1096,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 1
+    except MemoryError:
+        print(
+            f"{PROG}: error: out of memory; free memory, cut the run into shorter records or "
+            "use a larger --dx",
+            file=sys.stderr,
+        )
+        return 1
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130

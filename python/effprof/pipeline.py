@@ -16,6 +16,7 @@ import numpy as np
 from effprof import checks as checks_mod
 from effprof import metrics, noise_model, preprocess, psd, roughness_stats
 from effprof import profile as profile_mod
+from effprof._limits import MAX_ACCEL_MPS2, MAX_PROFILE_M
 
 #: default estimation method and inverse-filter policy, decided by benches/accuracy.py
 DEFAULT_METHOD = "kinematic"
@@ -31,6 +32,50 @@ DEFLATIONS = ("orthogonalization", "regression")
 NOISE_SHRINKAGES = ("wiener", "none")
 #: covariance condition number above which the separation is reduced to the numerical rank
 SINGULAR_CONDITION = 1e10
+
+
+# Bounds of the size-like options: past them an option only costs time or memory (a 1e-9 m grid
+# step, 1e8 PSD bins per decade, 2**63 iterations) without changing the result's meaning. The
+# command line gets its options from these fields, so both share the bounds.
+OPTION_BOUNDS: dict[str, tuple[float, float]] = {
+    "dx_m": (1e-4, 100.0),
+    "detrend_order": (0, 10),
+    "filter_order": (1, 16),
+    "pad_periods": (1e-3, 100.0),
+    "max_iter": (1, 1_000_000),
+    "psd_min_segments": (1, 1000),
+    "psd_bins_per_decade": (1, 1000),
+    "inverse_max_gain": (1e-6, 1e6),
+    "max_lag_m": (0.0, 1e4),
+}
+#: at most one kurtosis sign per channel of the pipeline (left, right, noise)
+MAX_KURTSIGN = 3
+
+
+def _check_bounds(name: str, value: Any) -> None:
+    lo, hi = OPTION_BOUNDS[name]
+    if not lo <= value <= hi:
+        raise ValueError(f"{name} must lie between {lo:g} and {hi:g}, got {value!r}")
+
+
+def _check_kurtsign(value: Any) -> Any:
+    """kurtsign: None, or -1/0/+1 per source (at most MAX_KURTSIGN); checked for every method."""
+    if value is None:
+        return None
+    values = np.asarray(value, dtype=object).ravel() if not np.isscalar(value) else [value]
+    if len(values) == 0 or len(values) > MAX_KURTSIGN:
+        raise ValueError(
+            f"kurtsign must give 1 to {MAX_KURTSIGN} signs (one per source), got {value!r}"
+        )
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise ValueError(f"kurtsign values must be -1, 0 or +1, got {value!r}")
+        if v not in (-1, 0, 1):
+            raise ValueError(
+                f"kurtsign values must be -1 (sub-Gaussian), +1 (super-Gaussian) or 0 (either), "
+                f"got {value!r}"
+            )
+    return value
 
 
 def _band(value: Any, name: str) -> tuple[float, float]:
@@ -128,6 +173,10 @@ class EstimateConfig:
             or self.n_sources < 2
         ):
             raise ValueError(f"n_sources must be None or an integer >= 2, got {self.n_sources!r}")
+        for name in OPTION_BOUNDS:
+            if getattr(self, name) is not None:
+                _check_bounds(name, getattr(self, name))
+        self.kurtsign = _check_kurtsign(self.kurtsign)
         if not 0 < self.antialias_fraction <= 1:
             raise ValueError(f"antialias_fraction must be in (0, 1], got {self.antialias_fraction}")
         for name in ("kinematic_threshold", "gaussian_se", "ef_threshold_rel", "max_lag_m"):
@@ -303,6 +352,11 @@ def _check_run(run: Any) -> list[str]:
             raise ValueError(f"channel {r!r} has shape {a.shape}, time has {t.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"channel {r!r} contains NaN or inf")
+        if a.size and np.max(np.abs(a)) > MAX_ACCEL_MPS2:
+            raise ValueError(
+                f"channel {r!r} reaches {np.max(np.abs(a)):.3g} m/s², beyond {MAX_ACCEL_MPS2:g}: "
+                "accelerations must be in m/s² (convert g or raw counts first)"
+            )
     if np.asarray(run.speed_mps).shape != t.shape:
         raise ValueError("speed_mps must have one value per sample")
     return names
@@ -322,6 +376,11 @@ def _profiles_on_grid(
         raise ValueError(f"{what} profiles must have one value per sample ({x.size})")
     if not np.all(np.isfinite(stack)):
         raise ValueError(f"{what} profiles contain NaN or inf")
+    if stack.size and np.max(np.abs(stack)) > MAX_PROFILE_M:
+        raise ValueError(
+            f"{what} profiles reach {np.max(np.abs(stack)):.3g} m, beyond {MAX_PROFILE_M:g} m: "
+            "profiles must be in metres"
+        )
     stack = preprocess.detrend(stack, cfg.detrend_order)
     _, on_grid, _ = preprocess.resample_to_distance(
         stack, x, cfg.dx_m, antialias_fraction=cfg.antialias_fraction, filter_order=cfg.filter_order
@@ -533,6 +592,9 @@ def _displacements(
     """Accelerations -> band-limited displacements on the distance grid (stages 1-3)."""
     fs = float(run.fs_hz)
     speed = np.asarray(run.speed_mps, dtype=float)
+    with np.errstate(over="ignore"):
+        distance = float(np.sum(speed)) / fs
+    preprocess.check_grid_size(speed.size, distance, cfg.dx_m, rows=len(names))  # before any work
     step("integrate")
     accel = np.vstack([np.asarray(run.accel[r], dtype=float) for r in names])
     disp_t = preprocess.integrate_twice(accel, fs, cfg.detrend_order)

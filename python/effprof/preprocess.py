@@ -237,6 +237,40 @@ class ResampleInfo:
         return asdict(self)
 
 
+#: a distance grid may be at most this many times denser than the samples it interpolates
+#: (more points between two samples add nothing but memory)
+MAX_GRID_POINTS_PER_SAMPLE = 64
+
+
+def check_grid_size(
+    n_samples: int, distance_m: float, step_m: float, *, rows: int = 1, what: str = "dx_m"
+) -> int:
+    """Number of points of a grid of ``step_m`` over ``distance_m``, checked before allocating.
+
+    Raises ValueError (naming the likely cause: sampling rate, speed units, grid step) when the
+    grid would be far denser than the ``n_samples`` samples or would not fit in memory.
+    """
+    from effprof._limits import format_bytes, too_large
+
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        points = float(distance_m) / float(step_m) + 1.0
+    limit = MAX_GRID_POINTS_PER_SAMPLE * max(int(n_samples), 1) + 4096
+    if not math.isfinite(points) or points > limit:
+        raise ValueError(
+            f"the distance grid would have {points:.3g} points for {n_samples} samples "
+            f"({float(distance_m):.3g} m at a step of {float(step_m):.3g} m, "
+            f"{points / max(n_samples, 1):.3g} points per sample): check the sampling rate and "
+            f"the speed (km/h vs m/s) of the run, or use a larger {what}"
+        )
+    n_bytes = points * 8.0 * max(rows, 1) * 3  # the grid, the rows and their filtered copy
+    if too_large(n_bytes):
+        raise ValueError(
+            f"the distance grid of {points:.3g} points needs about {format_bytes(n_bytes)}, more "
+            f"than half the memory available now: use a larger {what} or cut the run"
+        )
+    return int(points)
+
+
 def resample_to_distance(
     signals: np.ndarray,
     distance_m: np.ndarray,
@@ -282,7 +316,9 @@ def resample_to_distance(
     native = float(np.median(np.diff(x)))
     cutoff = None
     x0 = x - x[0]
+    check_grid_size(x.size, x0[-1], dx_m, rows=flat.shape[0])
     if antialias and native < dx_m / 2.0:
+        check_grid_size(x.size, x0[-1], native, rows=flat.shape[0], what="speed variation")
         n_fine = int(math.floor(x0[-1] / native)) + 1
         fine = np.arange(n_fine) * native
         fine_sig = np.vstack([np.interp(fine, x0, row) for row in flat])

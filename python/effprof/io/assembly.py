@@ -15,12 +15,13 @@ from typing import Any
 
 import numpy as np
 
+from effprof._limits import MAX_ACCEL_MPS2, MAX_PROFILE_M
 from effprof.io.errors import RunError, RunWarning
 from effprof.io.memory import is_in_memory, table_from_object
 from effprof.io.readers import open_table
 from effprof.io.readers.csv import CsvOptions
 from effprof.io.run import Run
-from effprof.io.schema import apply_overrides, check_description, load_toml
+from effprof.io.schema import apply_overrides, check_description, load_toml, wanted_columns
 from effprof.io.table import Table
 from effprof.io.units import (
     ACCEL_UNITS,
@@ -77,12 +78,14 @@ def read_run(path: Any, *, progress: bool | None = None, **overrides: Any) -> Ru
     else:
         desc, source, toml_path, overrides = _description(path, overrides)
         data_path = _data_path(desc, source, toml_path, overrides)
+        wanted = wanted_columns(desc)  # NFC-normalises the names in desc
         table = open_table(
             data_path,
             progress=progress,
             csv_options=_csv_options(desc),
             columns=_named_columns(desc),
             time_column=desc.get("run", {}).get("time_column"),
+            wanted=wanted,
         )
         run = _Assembly(desc, source, toml_path, table)
     roles, accel, channel_units = run.accelerations()
@@ -245,7 +248,7 @@ class _Assembly:
                 raise RunError(
                     f'{source}: no {role}-wheel acceleration channel: set {role} = "COLUMN" in '
                     f"[channels], or give {option} COLUMN. Available columns: "
-                    + ", ".join(repr(c) for c in table.columns)
+                    + ", ".join(repr(c) for c in table.names or table.columns)
                     + "."
                 )
             roles[role] = channels[role]
@@ -271,6 +274,11 @@ class _Assembly:
                 accel[role] = values * (STANDARD_GRAVITY / self._sensitivity(role, column))
                 continue
             accel[role] = values * ACCEL_UNITS[unit]
+            units_where = "[channels] units" if self.toml_path else "--units"
+            _check_magnitude(
+                accel[role], MAX_ACCEL_MPS2, "m/s²", column, f"{role} acceleration", table,
+                units_where,
+            )  # fmt: skip
             self._check_gravity(column, values, unit, accel_unit_declared, table.units.get(column))
         return roles, accel, channel_units
 
@@ -339,6 +347,10 @@ class _Assembly:
             )
             units_out[role] = unit
             out[role] = values * PROFILE_UNITS[unit]
+            units_where = f"[{section}] units" if self.toml_path else f"--{section}-units"
+            _check_magnitude(
+                out[role], MAX_PROFILE_M, "m", column, f"{role} {label}", self.table, units_where
+            )
         return out, names, units_out
 
     def sampled_columns(
@@ -407,8 +419,15 @@ class _Assembly:
                     f"{where}: sample_rate_hz must be a positive number, got {fs_value!r}."
                 )
             time_s = np.arange(n) / fs_hz
-        elif table.sample_interval_s:
-            fs_hz = 1.0 / table.sample_interval_s
+        elif table.sample_interval_s is not None:
+            interval = table.sample_interval_s
+            if not (math.isfinite(interval) and interval > 0):
+                raise RunError(
+                    f"{table.path.name}: the TDMS waveform increment (wf_increment) is "
+                    f"{interval:g} s, not a positive sampling interval; give the sampling rate "
+                    "with --fs HZ or sample_rate_hz in [run]."
+                )
+            fs_hz = 1.0 / interval
             self.warns.append(f"sampling rate {fs_hz:g} Hz taken from the TDMS waveform properties")
             time_s = np.arange(n) / fs_hz
         else:
@@ -517,6 +536,19 @@ class _Assembly:
                 raise RunError(f"{source}: [vehicle] {key} must be finite, got {value!r}.")
             vehicle[key] = float(value)
         return vehicle
+
+
+def _check_magnitude(
+    values: np.ndarray, limit: float, unit: str, column: str, what: str, table: Table, where: str
+) -> None:
+    peak = np.abs(values)
+    bad = int(np.argmax(peak))
+    if peak[bad] > limit:
+        raise RunError(
+            f"{table.path.name}: column {column!r} ({what}) reaches {values[bad]:.3g} {unit} at "
+            f"{table.where(bad)}, beyond {limit:g} {unit}: is the unit right ({where}), or is "
+            "this a raw counts column?"
+        )
 
 
 def _check_distinct(names: dict[str, str], section: str, source: str) -> None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import difflib
 import os
+import stat
 import sys
 from collections.abc import Mapping
 from pathlib import Path
@@ -14,8 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from effprof._limits import format_bytes
 from effprof.io.cli_names import CLI_OPTION
 from effprof.io.errors import RunError
+from effprof.io.table import nfc
 
 # roles of the [channels]/[reference]/[truth] sections and the keys each TOML section accepts
 SECTIONS: dict[str, tuple[str, ...]] = {
@@ -106,24 +109,106 @@ EXCLUSIVE = {
 
 NUMERIC_KEYS = {("run", "sample_rate_hz"), ("run", "speed_kmh")}
 
+# a run description is a few hundred bytes; anything beyond this is not one
+_MAX_TOML_BYTES = 1 << 20
+
+_COLUMN_KEYS = (
+    ("run", "time_column"),
+    ("run", "speed_column"),
+    *((section, role) for section in ("channels", "reference", "truth") for role in
+      ("left", "right", "noise")),
+)  # fmt: skip
+
+
+def wanted_columns(desc: dict) -> set[str]:
+    """Every column a run description names (NFC-normalised in ``desc``, as the file's names
+    are); only these are loaded from the data file."""
+    wanted = set()
+    for section, key in _COLUMN_KEYS:
+        content = desc.get(section, {})
+        if isinstance(content.get(key), str) and content[key]:
+            content[key] = nfc(content[key])
+            wanted.add(content[key])
+    return wanted
+
 
 def load_toml(path: Path) -> dict:
     if sys.version_info >= (3, 11):
         import tomllib
     else:  # pragma: no cover - exercised on Python 3.10 only
         import tomli as tomllib
+    # never block (a FIFO opened without O_NONBLOCK waits for a writer) and never read more
+    # than a run description can be (/dev/zero, a huge sparse file)
     try:
-        with open(path, "rb") as handle:
-            return tomllib.load(handle)
-    except tomllib.TOMLDecodeError as exc:
-        raise RunError(f"{path.name} is not valid TOML: {exc}.") from exc
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     except OSError as exc:
         raise RunError(f"cannot read {str(path)!r}: {exc.strerror or exc}.") from exc
+    with os.fdopen(fd, "rb") as handle:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise RunError(
+                f"{str(path)!r} is not a regular file (a FIFO, device or socket); a run "
+                "description must be a .toml text file."
+            )
+        if info.st_size > _MAX_TOML_BYTES:
+            raise RunError(_toml_too_large(path, info.st_size))
+        try:
+            data = handle.read(_MAX_TOML_BYTES + 1)
+        except OSError as exc:
+            raise RunError(f"cannot read {str(path)!r}: {exc.strerror or exc}.") from exc
+    if len(data) > _MAX_TOML_BYTES:
+        raise RunError(_toml_too_large(path, len(data)))
+    if data.startswith(b"\xef\xbb\xbf"):  # a BOM, as some Windows editors write
+        data = data[3:]
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise RunError(
+            f"{str(path)!r} is not UTF-8 text (byte {exc.start} is {data[exc.start]:#04x}); "
+            "save the run description as UTF-8."
+        ) from exc
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise RunError(f"{path.name} is not valid TOML: {exc}.") from exc
+    except RecursionError as exc:
+        raise RunError(
+            f"{path.name}: tables or arrays nested thousands of levels deep; a run "
+            "description has [sections] of plain keys."
+        ) from exc
+    except ValueError as exc:  # e.g. an integer with more digits than Python converts
+        raise RunError(f"{path.name} is not a usable run description: {exc}.") from exc
+
+
+def _toml_too_large(path: Path, size: int) -> str:
+    return (
+        f"{str(path)!r} is {format_bytes(size)}; a run description is a small text file "
+        f"(at most {format_bytes(_MAX_TOML_BYTES)}): is this the right file?"
+    )
+
+
+def _check_numbers(value: Any, where: str) -> None:
+    """Integers too large for a float (1 followed by 400 zeros) are errors, wherever they are."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _check_numbers(item, f"{where} {key}")
+    elif isinstance(value, list):
+        for index, item in enumerate(value):
+            _check_numbers(item, f"{where}[{index}]")
+    elif isinstance(value, int) and not isinstance(value, bool):
+        try:
+            float(value)
+        except OverflowError:
+            raise RunError(
+                f"{where} is an integer of {len(str(abs(value)))} digits, too large for a "
+                "number effprof can use (at most about 1.8e308); fix the value."
+            ) from None
 
 
 def check_description(desc: dict, source: str) -> None:
-    """Typo protection: unknown sections/keys, wrong types."""
+    """Typo protection: unknown sections/keys, wrong types; integers beyond a float's range."""
     for section, content in desc.items():
+        _check_numbers(content, f"{source}: [{section}]")
         if section in FREE_SECTIONS:
             if not isinstance(content, dict):
                 raise RunError(f"{source}: [{section}] must be a table.")

@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import unicodedata
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from effprof._limits import format_bytes, too_large
 from effprof.io.errors import RunError
+
+# an array file's 2-D variable with more channels than this is not listed column by column
+_MAX_LISTED_CHANNELS = 1000
 
 
 @dataclass
@@ -21,6 +27,12 @@ class Table:
     units: dict[str, str]
     first_data_line: int | None = None  # CSV: 1-based file line of the first data row
     sample_interval_s: float | None = None  # TDMS waveform increment, when the file states one
+    # every column the file offers (``columns`` holds only those that were asked for)
+    names: list[str] | None = None
+
+    def __post_init__(self) -> None:
+        if self.names is None:
+            self.names = list(self.columns)
 
     def where(self, index: int) -> str:
         """Human wording for the 0-based sample ``index``."""
@@ -35,9 +47,12 @@ class Table:
         """The column ``name`` (used as ``what``), with a helpful error when it does not exist."""
         if name in self.columns:
             return self.columns[name]
+        name = nfc(name)
+        if name in self.columns:
+            return self.columns[name]
         from effprof.io.schema import close_match
 
-        available = list(self.columns)
+        available = list(self.names or self.columns)
         message = f"{what}: no column {name!r} in {self.path.name}."
         close = close_match(name, available)
         if close:
@@ -70,3 +85,51 @@ def numeric_columns(name: str, value: Any) -> dict[str, np.ndarray]:
             array = array.T
         return {f"{name}_{j + 1}": array[:, j].astype(np.float64) for j in range(array.shape[1])}
     return {}
+
+
+def nfc(name: str) -> str:
+    """Column names compare in Unicode NFC ('é' typed or decomposed is the same name)."""
+    return unicodedata.normalize("NFC", name)
+
+
+def wanted_by(member: str, wanted: Collection[str] | None) -> bool:
+    """Whether a file variable ``member`` provides one of the ``wanted`` columns.
+
+    A variable gives the column of its own name, ``NAME_1``, ``NAME_2``, ... (2-D) and
+    ``NAME.FIELD`` (structs, compound datasets); None wants everything.
+    """
+    if wanted is None:
+        return True
+    for column in wanted:
+        if column == member:
+            return True
+        if column.startswith(member) and len(column) > len(member):
+            rest = column[len(member) :]
+            if rest[0] == "." or (rest[0] == "_" and rest[1:].isdigit()):
+                return True
+    return False
+
+
+def declared_names(name: str, shape: tuple[int, ...]) -> list[str]:
+    """Column names a numeric variable of ``shape`` gives (as :func:`numeric_columns`)."""
+    dims = [d for d in shape if d != 1]
+    if any(d == 0 for d in shape) or not dims:
+        return []
+    if len(dims) == 1:
+        return [name]
+    if len(dims) == 2:
+        channels = min(dims)
+        if channels > _MAX_LISTED_CHANNELS:
+            return [f"{name}_1 ... {name}_{channels}"]
+        return [f"{name}_{j + 1}" for j in range(channels)]
+    return []
+
+
+def check_declared_size(path: Path, member: str, n_bytes: float, what: str) -> None:
+    """Refuse to allocate a variable whose declared size the machine cannot hold."""
+    if too_large(n_bytes):
+        raise RunError(
+            f"{path.name}: {what} {member!r} declares {format_bytes(n_bytes)}, more than half "
+            "the memory available now; is the file corrupt? Otherwise cut the record into "
+            "shorter runs."
+        )

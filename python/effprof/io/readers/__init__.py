@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import difflib
 import os
-from collections.abc import Iterable
+import stat
+from collections.abc import Collection, Iterable
+from csv import Error as CsvError
 from pathlib import Path
 
 import numpy as np
 
+from effprof._limits import format_bytes
 from effprof.io.errors import RunError
 from effprof.io.progress import want_progress
 from effprof.io.readers.csv import CsvOptions, read_csv
@@ -16,7 +19,7 @@ from effprof.io.readers.hdf5 import read_hdf5
 from effprof.io.readers.mat import read_mat
 from effprof.io.readers.npz import read_npz
 from effprof.io.readers.tdms import read_tdms
-from effprof.io.table import Table
+from effprof.io.table import Table, nfc
 
 __all__ = ["TABLE_FORMATS", "open_table", "read_table"]
 
@@ -66,12 +69,18 @@ def open_table(
     csv_options: CsvOptions | None = None,
     columns: Iterable[str] | None = None,
     time_column: str | None = None,
+    wanted: Collection[str] | None = None,
 ) -> Table:
     """The table of a data file, read by the reader of its extension (errors as RunError).
 
     ``csv_options``: how a CSV is written (``[run.csv]``); ``columns``: the columns the run
-    uses (CSV reads only these); ``time_column``: read as seconds or ISO 8601 date-times."""
+    uses (CSV reads only these); ``time_column``: read as seconds or ISO 8601 date-times;
+    ``wanted``: the columns array formats (NPZ, MAT, HDF5, TDMS) load (None: all; their
+    declared sizes are checked first). ``Table.names`` lists every column the file offers;
+    names compare in Unicode NFC."""
     path = Path(os.path.expanduser(os.fspath(path)))
+    if wanted is not None:
+        wanted = {nfc(w) for w in wanted}
     if not path.exists():
         hint = ""
         if path.parent.is_dir():
@@ -90,9 +99,15 @@ def open_table(
             + "."
         )
     try:
-        size = path.stat().st_size
+        st = path.stat()
     except OSError as exc:
         raise RunError(f"cannot read {str(path)!r}: {exc.strerror or exc}.") from exc
+    if not stat.S_ISREG(st.st_mode):
+        raise RunError(
+            f"{str(path)!r} is not a regular file (a FIFO, device or socket); give the "
+            "recorded data file itself."
+        )
+    size = st.st_size
     if size == 0:
         raise RunError(f"data file {str(path)!r} is empty (0 bytes).")
     show = want_progress(progress, size)
@@ -100,26 +115,31 @@ def open_table(
         if fmt == "csv":
             table = read_csv(path, show, csv_options, columns, time_column)
         elif fmt == "mat":
-            table = read_mat(path)
+            table = read_mat(path, wanted)
         elif fmt == "npz":
-            table = read_npz(path)
+            table = read_npz(path, wanted)
         elif fmt == "tdms":
-            table = read_tdms(path)
+            table = read_tdms(path, wanted)
         else:
-            table = read_hdf5(path)
+            table = read_hdf5(path, wanted=wanted)
     except RunError:
         raise
+    except MemoryError as exc:
+        raise RunError(
+            f"not enough memory to read {str(path)!r} ({format_bytes(size)} on disk); free "
+            "memory or cut the record into shorter runs."
+        ) from exc
     except PermissionError as exc:
         raise RunError(f"cannot read {str(path)!r}: permission denied.") from exc
     except OSError as exc:
         raise RunError(
             f"cannot read {str(path)!r} as {fmt.upper()}: {exc}. Is it a {fmt.upper()} file?"
         ) from exc
-    except (ValueError, TypeError, KeyError, EOFError) as exc:
+    except (ValueError, TypeError, KeyError, EOFError, CsvError) as exc:
         raise RunError(
             f"cannot read {str(path)!r} as {fmt.upper()} ({type(exc).__name__}: {exc}). "
             "The file may be truncated or not of this type."
         ) from exc
-    if not table.columns:
+    if not table.names:
         raise RunError(f"{path.name}: no numeric columns found.")
     return table

@@ -6,7 +6,8 @@ from __future__ import annotations
 import csv
 import sys
 import warnings
-from collections.abc import Iterable
+from collections import Counter
+from collections.abc import Collection, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,7 +16,7 @@ import numpy as np
 
 from effprof.io.errors import RunError
 from effprof.io.progress import progress_lines
-from effprof.io.table import Table, is_number
+from effprof.io.table import Table, is_number, nfc
 from effprof.io.units import clean_unit
 
 
@@ -59,9 +60,9 @@ def read_csv(
     if head is None:
         if options != DEFAULT_OPTIONS:
             return _read_with_options_slowly(path, options, time_column)
-        return read_csv_slowly(path, show_progress)
+        return read_csv_slowly(path, show_progress, columns)
     delimiter, names, units, header_lines, data_line = head
-    requested = None if columns is None else set(columns)
+    requested = None if columns is None else {nfc(c) for c in columns}
     if requested is not None and not requested <= set(names):
         requested = None  # a name the file lacks: read all, so the message can list them
     wanted = [n for n in names if requested is None or n in requested] or names
@@ -75,13 +76,14 @@ def read_csv(
     if table is None:
         if options != DEFAULT_OPTIONS:
             return _read_with_options_slowly(path, options, time_column)
-        return read_csv_slowly(path, False)
+        return read_csv_slowly(path, False, requested)
     return Table(
         path,
         "csv",
         table,
         {n: u for n, u in units.items() if n in table},
         first_data_line=data_line,
+        names=names,
     )
 
 
@@ -118,7 +120,10 @@ def _logger_head(
     if header is None:
         return None
     delimiter = options.delimiter or _sniff(header[1], options.decimal)
-    names = [cell.strip() for cell in next(csv.reader([header[1]], delimiter=delimiter))]
+    try:
+        names = [nfc(c.strip()) for c in next(csv.reader([header[1]], delimiter=delimiter))]
+    except csv.Error:  # e.g. a cell beyond the csv module's limit: the careful parser says so
+        return None
     if any(not n or is_number(n) for n in names) or len(set(names)) != len(names):
         return None
     units: dict[str, str] = {}
@@ -126,7 +131,10 @@ def _logger_head(
     second = next_line()
     if second is None:
         return None
-    cells = [c.strip() for c in next(csv.reader([second[1]], delimiter=delimiter))]
+    try:
+        cells = [c.strip() for c in next(csv.reader([second[1]], delimiter=delimiter))]
+    except csv.Error:
+        return None
     filled = [c for c in cells if c]
     numeric = [c for c in filled if is_number(c.replace(options.decimal, "."))]
     is_units = options.units_row if options.units_row is not None else bool(filled) and not numeric
@@ -277,6 +285,15 @@ def _read_numpy(
     if options.decimal != ".":
         # the delimiter is never the decimal sign (sniffed or checked), so this is safe
         body = body.replace(options.decimal, ".")
+    # loadtxt with usecols accepts rows with missing or extra cells, which would shift values
+    # into the wrong columns: every data row must have the header's cell count (a trailing
+    # delimiter allowed)
+    comment, expected = options.comment, len(names) - 1
+    for line in body.splitlines():
+        count = line.count(delimiter)
+        if count != expected and not (count == expected + 1 and line.rstrip().endswith(delimiter)):
+            if line.strip() and not (comment and line.lstrip().startswith(comment)):
+                raise _Irregular("a row with another cell count than the header")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
         data = np.loadtxt(
@@ -330,8 +347,13 @@ def _read_with_options_slowly(path: Path, options: CsvOptions, time_column: str 
         )
     header_line, header = numbered[0]
     delimiter = options.delimiter or _sniff(header, options.decimal)
-    rows = [(n, next(csv.reader([line], delimiter=delimiter))) for n, line in numbered]
-    names = [c.strip() for c in rows[0][1]]
+    rows = []
+    for n, line in numbered:
+        try:
+            rows.append((n, next(csv.reader([line], delimiter=delimiter))))
+        except csv.Error as exc:
+            raise RunError(_csv_error_text(path, exc, n)) from exc
+    names = [nfc(c.strip()) for c in rows[0][1]]
     for j, name in enumerate(names):
         if not name or is_number(name):
             raise RunError(
@@ -413,7 +435,12 @@ def _csv_head(path: Path) -> tuple[str, list[str], dict[str, str], int] | None:
     return delimiter, names, units, skip
 
 
-def read_csv_slowly(path: Path, show_progress: bool) -> Table:
+def read_csv_slowly(
+    path: Path, show_progress: bool, wanted: Collection[str] | None = None
+) -> Table:
+    """The careful parser: every row is checked against the header, the ``wanted`` columns
+    (None: all) are converted, and the first problem is named by row and column."""
+    wanted = None if wanted is None else {nfc(w) for w in wanted}
     size = path.stat().st_size
     try:
         handle = open(path, newline="", encoding="utf-8-sig")  # noqa: SIM115 (closed below)
@@ -433,22 +460,26 @@ def read_csv_slowly(path: Path, show_progress: bool) -> Table:
                     delimiter = candidate
                     break
         lines = progress_lines(handle, size, path.name, show_progress)
+        reader = csv.reader(lines, delimiter=delimiter)
         try:
             rows = list(csv.reader([first], delimiter=delimiter))
-            rows += list(csv.reader(lines, delimiter=delimiter))
+        except csv.Error as exc:
+            raise RunError(_csv_error_text(path, exc, 1)) from exc
+        try:
+            rows += list(reader)
         except UnicodeDecodeError as exc:
             raise RunError(
                 f"{path.name} is not a UTF-8 text file ({exc.reason}); is it really a CSV file?"
             ) from exc
         except csv.Error as exc:
-            raise RunError(f"{path.name}: malformed CSV: {exc}.") from exc
+            raise RunError(_csv_error_text(path, exc, reader.line_num + 1)) from exc
 
     # drop blank lines (often at the end of a file) but remember the file line numbers
     numbered = [(i + 1, row) for i, row in enumerate(rows) if any(cell.strip() for cell in row)]
     if not numbered:
         raise RunError(f"{path.name} holds no header row and no data.")
     header_line, header = numbered[0]
-    names = [cell.strip() for cell in header]
+    names = [nfc(cell.strip()) for cell in header]
     for j, name in enumerate(names):
         if not name:
             raise RunError(
@@ -460,7 +491,7 @@ def read_csv_slowly(path: Path, show_progress: bool) -> Table:
                 f"{path.name}: the first row should be a header of column names, but column "
                 f"{j + 1} holds the number {name!r}. Add a header row (e.g. t,acc_left,...)."
             )
-    duplicates = sorted({n for n in names if names.count(n) > 1})
+    duplicates = sorted(n for n, count in Counter(names).items() if count > 1)
     if duplicates:
         raise RunError(
             f"{path.name}: duplicate column names in the header: "
@@ -494,17 +525,30 @@ def read_csv_slowly(path: Path, show_progress: bool) -> Table:
             )
     columns: dict[str, np.ndarray] = {}
     for j, name in enumerate(names):
+        if wanted is not None and name not in wanted:
+            continue
         cells = [row[j] for _, row in body]
         try:
             values = np.asarray(cells).astype(np.float64)
         except ValueError:
             values = _parse_cells_slowly(path, name, cells, body)
         columns[name] = values
-    table = Table(path, "csv", columns, units, first_data_line=first_data_line)
+    table = Table(path, "csv", columns, units, first_data_line=first_data_line, names=names)
     # lines are only contiguous when no blank lines sit between data rows
     if body[-1][0] - first_data_line != len(body) - 1:
         table.first_data_line = None
     return table
+
+
+def _csv_error_text(path: Path, exc: csv.Error, line: int) -> str:
+    text = str(exc)
+    if "field larger than field limit" in text:
+        return (
+            f"{path.name}: line {line} holds a cell of more than {csv.field_size_limit()} "
+            "characters; a CSV of measurements has short numeric cells: is a line break or a "
+            "closing quote missing, or is this not a CSV table?"
+        )
+    return f"{path.name}: malformed CSV at line {line}: {text}; fix that line."
 
 
 def _parse_cells_slowly(

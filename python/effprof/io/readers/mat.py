@@ -1,8 +1,11 @@
-"""MATLAB .mat files: v5 through SciPy (struct fields become "struct.field" columns); v7.3
+"""MATLAB .mat files: v5 through SciPy (struct fields become "struct.field" columns; only the
+variables giving wanted columns are loaded, after ``whosmat`` declared their shapes); v7.3
 files are HDF5 containers and go to the HDF5 reader."""
 
 from __future__ import annotations
 
+import math
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
@@ -10,7 +13,14 @@ import numpy as np
 
 from effprof.io.errors import RunError
 from effprof.io.readers.hdf5 import read_hdf5
-from effprof.io.table import Table, numeric_columns
+from effprof.io.table import (
+    Table,
+    check_declared_size,
+    declared_names,
+    nfc,
+    numeric_columns,
+    wanted_by,
+)
 
 
 def _mat_columns(prefix: str, value: Any, out: dict[str, np.ndarray]) -> None:
@@ -35,20 +45,53 @@ def _is_hdf5(path: Path) -> bool:
     return False
 
 
-def read_mat(path: Path) -> Table:
+_MAT_ITEMSIZE = {"double": 8, "single": 4, "int8": 1, "uint8": 1, "int16": 2, "uint16": 2,
+                 "int32": 4, "uint32": 4, "int64": 8, "uint64": 8, "logical": 1}  # fmt: skip
+
+
+def read_mat(path: Path, wanted: Collection[str] | None = None) -> Table:
+    """MATLAB v5: only the variables giving ``wanted`` columns are loaded (``variable_names``),
+    after their declared shapes (``whosmat``) have been checked."""
     import scipy.io
 
     if _is_hdf5(path):  # MATLAB v7.3 files are HDF5 containers
-        return read_hdf5(path, fmt="mat-v7.3")
+        return read_hdf5(path, fmt="mat-v7.3", wanted=wanted)
     try:
-        contents = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)
+        declared = scipy.io.whosmat(path)
     except NotImplementedError:
-        return read_hdf5(path, fmt="mat-v7.3")
+        return read_hdf5(path, fmt="mat-v7.3", wanted=wanted)
     except scipy.io.matlab.MatReadError as exc:
         raise RunError(f"cannot read {str(path)!r} as a MATLAB .mat file: {exc}.") from exc
-    columns: dict[str, np.ndarray] = {}
-    for name, value in contents.items():
+    names: list[str] = []
+    load: list[str] = []
+    for name, shape, kind in declared:
         if name.startswith("__"):
             continue
-        _mat_columns(name, value, columns)
-    return Table(path, "mat", columns, {})
+        if kind in _MAT_ITEMSIZE:
+            names.extend(declared_names(nfc(name), tuple(shape)))
+        elif kind == "struct":
+            names.append(f"{name}.<field>")
+        if not wanted_by(nfc(name), wanted):
+            continue
+        if kind in _MAT_ITEMSIZE:
+            n_bytes = math.prod(shape) * max(_MAT_ITEMSIZE[kind], 8)
+            check_declared_size(path, name, n_bytes, "variable")
+        load.append(name)
+    columns: dict[str, np.ndarray] = {}
+    if load:
+        try:
+            contents = scipy.io.loadmat(
+                path, squeeze_me=True, struct_as_record=False, variable_names=load
+            )
+        except NotImplementedError:
+            return read_hdf5(path, fmt="mat-v7.3", wanted=wanted)
+        except scipy.io.matlab.MatReadError as exc:
+            raise RunError(f"cannot read {str(path)!r} as a MATLAB .mat file: {exc}.") from exc
+        for name, value in contents.items():
+            if name.startswith("__"):
+                continue
+            _mat_columns(nfc(name), value, columns)
+    known = set(names)
+    names += [c for c in columns if c not in known]  # struct fields, now known
+    names = [n for n in names if not n.endswith(".<field>") or n[: -len(".<field>")] not in load]
+    return Table(path, "mat", columns, {}, names=names)
