@@ -23,7 +23,7 @@ _EXPORTS = {
     "clear_buffer_cache": "effprof.ica",
     "Run": "effprof.io",
     "read_run": "effprof.io",
-    "EstimateConfig": "effprof.pipeline",
+    "EstimateConfig": "effprof.config",
     "Estimate": "effprof.pipeline",
     "estimate": "effprof.pipeline",
     "validate": "effprof.pipeline",

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import numbers
 import warnings
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 
 __all__ = [
     "ConvergenceWarning",
     "DEFLATIONS",
+    "Deflation",
     "as_data_matrix",
     "check_channels",
     "check_options",
@@ -25,7 +26,8 @@ __all__ = [
     "warn_not_converged",
 ]
 
-DEFLATIONS = ("orthogonalization", "regression")
+Deflation = Literal["orthogonalization", "regression"]
+DEFLATIONS: tuple[Deflation, ...] = get_args(Deflation)
 
 
 class ConvergenceWarning(UserWarning):

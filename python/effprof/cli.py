@@ -50,39 +50,6 @@ _RUN_OPTIONS: tuple[tuple[str, str, str, Any, str], ...] = (
     ("--truth-units", "truth_units", "UNIT", str, "true-profile units: m or mm"),
 )
 
-# help of the EstimateConfig fields (a field missing here still gets an option, named after it)
-_CONFIG_HELP = {
-    "method": "estimation method: kinematic (noise-weighted rigid-axle projection of the three "
-    "channels), subspace (ICA removes noise sources), sources (paper: one ICA source per track), "
-    "integrate (each wheel's own displacement, baseline)",
-    "inverse_filter": "inverse tyre/axle filter: auto (when the band reaches the bounce "
-    "resonance), none, vehicle ([vehicle] parameters) or data (resonances found in the data)",
-    "noise_shrinkage": "wiener (damp frequencies where the measured sensor noise rivals the "
-    "profile) or none (unbiased amplitude)",
-    "band_cpm": "analysis band in cycles/m (integration, band-pass, RMS)",
-    "dx_m": "spatial step of the output distance grid in metres",
-    "detrend_order": "order of the polynomial removed after double integration",
-    "filter_order": "Butterworth filter order (zero-phase)",
-    "pad_periods": "filter padding in periods of the lowest band frequency",
-    "antialias_fraction": "anti-alias cut-off as a fraction of the grid's Nyquist wavenumber",
-    "n_sources": "number of ICA sources (none: one per channel, fewer if singular)",
-    "kurtsign": "kurtosis signs of the sources to extract, e.g. -1,-1,1 (none: any)",
-    "tol": "RobustICA convergence tolerance",
-    "max_iter": "RobustICA maximum iterations per source",
-    "deflation": "RobustICA deflation",
-    "stop_on_small_gradient": "stop RobustICA before stepping along a numerically zero gradient "
-    "(reproducible; --no-stop-on-small-gradient gives the published behaviour)",
-    "kinematic_threshold": "rigid-axle residual above which a source counts as noise",
-    "inverse_max_gain": "largest gain of the inverse filter (regularisation)",
-    "psd_band_cpm": "band of the C/W power-law fit in cycles/m",
-    "psd_min_segments": "minimum number of Welch segments",
-    "psd_bins_per_decade": "log-spaced bins per decade of the fit",
-    "gaussian_se": "kurtosis within this many standard errors of 0 counts as Gaussian",
-    "ef_threshold_rel": "E_f excludes points with |measured| below this fraction of its RMS",
-    "ef_threshold_m": "E_f excludes points with |measured| below this height in metres",
-    "max_lag_m": "largest alignment lag searched, in metres",
-}
-
 # estimation options that get a short alias (the field name without its unit suffix)
 _UNIT_SUFFIXES = ("_cpm", "_m", "_hz", "_s")
 
@@ -145,29 +112,10 @@ class _Usage(Exception):
 
 def _config_class() -> Any:
     try:
-        from effprof.pipeline import EstimateConfig
+        from effprof.config import EstimateConfig
     except ImportError:
         return None
     return EstimateConfig
-
-
-def _choices_for(name: str) -> tuple[str, ...] | None:
-    sources = {
-        "method": ("effprof.profile", "METHODS"),
-        "inverse_filter": ("effprof.pipeline", "INVERSE_FILTERS"),
-        "deflation": ("effprof.pipeline", "DEFLATIONS"),
-        "noise_shrinkage": ("effprof.pipeline", "NOISE_SHRINKAGES"),
-    }
-    if name not in sources:
-        return None
-    import importlib
-
-    module, attr = sources[name]
-    try:
-        value = getattr(importlib.import_module(module), attr, None)
-    except ImportError:
-        return None
-    return tuple(value) if value else None
 
 
 def _none_or(convert: Any) -> Any:
@@ -193,7 +141,7 @@ def _int_list(text: str) -> Any:
 
 
 def _add_config_options(parser: argparse.ArgumentParser, taken: set[str]) -> None:
-    """One option per EstimateConfig field (introspected, so they stay in sync)."""
+    """One option per EstimateConfig field, typed and helped by the field (effprof.config)."""
     config = _config_class()
     group = parser.add_argument_group(
         "estimation options (EstimateConfig fields; defaults in parentheses)"
@@ -223,9 +171,7 @@ def _add_config_options(parser: argparse.ArgumentParser, taken: set[str]) -> Non
         if any(flag in taken for flag in flags):
             continue
         taken.update(flags)
-        help_text = (field.metadata or {}).get("help") or _CONFIG_HELP.get(
-            field.name, f"EstimateConfig.{field.name}"
-        )
+        help_text = field.metadata.get("help") or f"EstimateConfig.{field.name}"
         kwargs: dict[str, Any] = {"dest": f"cfg__{field.name}", "default": argparse.SUPPRESS}
         origin = typing.get_origin(kind)
         args = typing.get_args(kind)
@@ -243,12 +189,11 @@ def _add_config_options(parser: argparse.ArgumentParser, taken: set[str]) -> Non
                 type=element,
                 metavar=("LOW", "HIGH") if len(args or (0, 0)) == 2 else None,
             )
+        elif origin is typing.Literal:
+            kwargs.update(type=str, choices=args, metavar="{" + ",".join(args) + "}")
         elif kind in (int, float, str):
             convert = _none_or(kind) if optional else kind
             kwargs.update(type=convert, metavar=_metavar(field.name, kind))
-            choices = _choices_for(field.name)
-            if choices:
-                kwargs.update(choices=choices, metavar="{" + ",".join(choices) + "}")
         else:
             kwargs.update(type=_none_or(_int_list), metavar="INTS")
         if isinstance(default, tuple):

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 
@@ -143,7 +143,9 @@ def whiten(X: Any, n_components: int | None = None, *, rcond: float = 1e-10) -> 
     )
 
 
-_MODES = ("auto", "datapass", "moments")
+#: how each iteration reaches the fourth-order statistics (see robustica)
+ICAMode = Literal["auto", "datapass", "moments"]
+_MODES: tuple[ICAMode, ...] = get_args(ICAMode)
 
 
 def robustica(
@@ -158,7 +160,7 @@ def robustica(
     dimred: bool = False,
     w_init: Any = None,
     stop_on_small_gradient: bool = False,
-    mode: str = "auto",
+    mode: ICAMode = "auto",
     out: np.ndarray | None = None,
 ) -> RobustICAResult:
     """Separate ``X`` (``channels × samples``) into independent sources by RobustICA.

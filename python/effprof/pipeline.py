@@ -8,7 +8,7 @@ extra display fields.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -17,213 +17,40 @@ from effprof import checks as checks_mod
 from effprof import metrics, noise_model, preprocess, psd, roughness_stats
 from effprof import profile as profile_mod
 from effprof._limits import MAX_ACCEL_MPS2, MAX_PROFILE_M
+from effprof.config import (
+    DEFAULT_INVERSE_FILTER,
+    DEFAULT_METHOD,
+    DEFLATIONS,
+    INVERSE_FILTERS,
+    NOISE_SHRINKAGES,
+    OPTION_BOUNDS,
+    EstimateConfig,
+)
 
-#: default estimation method and inverse-filter policy, decided by benches/accuracy.py
-DEFAULT_METHOD = "kinematic"
-DEFAULT_INVERSE_FILTER = "auto"
-INVERSE_FILTERS = ("auto", "none", "vehicle", "data")
 #: "auto" inverts the tyre/axle dynamics when the band's top reaches this fraction of the bounce
 #: frequency (there the transmissibility already exceeds ~1.3)
 AUTO_INVERSE_FRACTION = 0.5
 #: "auto" takes a resonance found in the data when it lies within this relative distance of the
 #: vehicle parameters' prediction (or when there are no parameters)
 AUTO_MODE_TOLERANCE = 0.3
-DEFLATIONS = ("orthogonalization", "regression")
-NOISE_SHRINKAGES = ("wiener", "none")
 #: covariance condition number above which the separation is reduced to the numerical rank
 SINGULAR_CONDITION = 1e10
 
-
-# Bounds of the size-like options: past them an option only costs time or memory (a 1e-9 m grid
-# step, 1e8 PSD bins per decade, 2**63 iterations) without changing the result's meaning. The
-# command line gets its options from these fields, so both share the bounds.
-OPTION_BOUNDS: dict[str, tuple[float, float]] = {
-    "dx_m": (1e-4, 100.0),
-    "detrend_order": (0, 10),
-    "filter_order": (1, 16),
-    "pad_periods": (1e-3, 100.0),
-    "max_iter": (1, 1_000_000),
-    "psd_min_segments": (1, 1000),
-    "psd_bins_per_decade": (1, 1000),
-    "inverse_max_gain": (1e-6, 1e6),
-    "max_lag_m": (0.0, 1e4),
-}
-#: at most one kurtosis sign per channel of the pipeline (left, right, noise)
-MAX_KURTSIGN = 3
-
-
-def _check_bounds(name: str, value: Any) -> None:
-    lo, hi = OPTION_BOUNDS[name]
-    if not lo <= value <= hi:
-        raise ValueError(f"{name} must lie between {lo:g} and {hi:g}, got {value!r}")
-
-
-def _check_kurtsign(value: Any) -> Any:
-    """kurtsign: None, or -1/0/+1 per source (at most MAX_KURTSIGN); checked for every method."""
-    if value is None:
-        return None
-    values = np.asarray(value, dtype=object).ravel() if not np.isscalar(value) else [value]
-    if len(values) == 0 or len(values) > MAX_KURTSIGN:
-        raise ValueError(
-            f"kurtsign must give 1 to {MAX_KURTSIGN} signs (one per source), got {value!r}"
-        )
-    for v in values:
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-            raise ValueError(f"kurtsign values must be -1, 0 or +1, got {value!r}")
-        if v not in (-1, 0, 1):
-            raise ValueError(
-                f"kurtsign values must be -1 (sub-Gaussian), +1 (super-Gaussian) or 0 (either), "
-                f"got {value!r}"
-            )
-    return value
-
-
-def _band(value: Any, name: str) -> tuple[float, float]:
-    try:
-        lo, hi = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a pair (low, high) in cycles/m, got {value!r}") from None
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-        raise ValueError(f"{name} must satisfy 0 < low < high (cycles/m), got {value!r}")
-    return lo, hi
-
-
-@dataclass
-class EstimateConfig:
-    """All parameters of :func:`estimate`, with defaults (echoed in the report).
-
-    Spatial frequencies are in cycles/m, distances in metres.
-    """
-
-    method: str = DEFAULT_METHOD  # "sources" | "subspace" | "kinematic" | "integrate"
-    # "auto": invert the tyre/axle dynamics when the band's top reaches half the bounce
-    # frequency (resonances found in the data, checked against [vehicle] when given);
-    # "none" | "vehicle" ([vehicle] parameters) | "data" (resonances found in the data)
-    inverse_filter: str = DEFAULT_INVERSE_FILTER
-    band_cpm: tuple[float, float] = (0.05, 2.0)
-    dx_m: float = 0.02
-    # integration / filtering
-    detrend_order: int = 3
-    filter_order: int = 4
-    pad_periods: float = preprocess.DEFAULT_PAD_PERIODS
-    antialias_fraction: float = preprocess.DEFAULT_ANTIALIAS_FRACTION
-    # ICA
-    n_sources: int | None = None
-    kurtsign: Any = None
-    tol: float = 1e-3
-    max_iter: int = 1000
-    deflation: str = "orthogonalization"
-    # The published algorithm steps along a normalised rounding-noise gradient before its
-    # gradient test stops it (robustica.md §7); on near-Gaussian terrain sources that makes the
-    # later sources depend on 1e-12 perturbations of the data. Stopping first is reproducible.
-    stop_on_small_gradient: bool = True
-    # profiles
-    kinematic_threshold: float = profile_mod.DEFAULT_KINEMATIC_THRESHOLD
-    # kinematic method: "wiener" attenuates frequencies where the measured sensor noise,
-    # integrated twice, rivals the estimate; "none" keeps the unbiased projection
-    noise_shrinkage: str = "wiener"
-    inverse_max_gain: float = profile_mod.DEFAULT_MAX_INVERSE_GAIN
-    # statistics
-    psd_band_cpm: tuple[float, float] = psd.DEFAULT_BAND_CPM
-    psd_min_segments: int = psd.DEFAULT_MIN_SEGMENTS
-    psd_bins_per_decade: int = psd.DEFAULT_BINS_PER_DECADE
-    # length of the stretches of roughness_segments in the report (None: none)
-    roughness_segment_m: float | None = 50.0
-    gaussian_se: float = checks_mod.DEFAULT_GAUSSIAN_SE
-    # validation
-    ef_threshold_rel: float = metrics.DEFAULT_EF_THRESHOLD_REL
-    ef_threshold_m: float | None = None
-    max_lag_m: float = metrics.DEFAULT_MAX_LAG_M
-
-    def __post_init__(self) -> None:
-        if self.method not in profile_mod.METHODS:
-            raise ValueError(
-                f"method must be one of {', '.join(profile_mod.METHODS)}, got {self.method!r}"
-            )
-        if self.inverse_filter not in INVERSE_FILTERS:
-            raise ValueError(
-                f"inverse_filter must be one of {', '.join(INVERSE_FILTERS)}, "
-                f"got {self.inverse_filter!r}"
-            )
-        if self.noise_shrinkage not in NOISE_SHRINKAGES:
-            raise ValueError(
-                f"noise_shrinkage must be one of {NOISE_SHRINKAGES}, got {self.noise_shrinkage!r}"
-            )
-        if self.deflation not in DEFLATIONS:
-            raise ValueError(f"deflation must be one of {DEFLATIONS}, got {self.deflation!r}")
-        self.band_cpm = _band(self.band_cpm, "band_cpm")
-        self.psd_band_cpm = _band(self.psd_band_cpm, "psd_band_cpm")
-        for name in ("dx_m", "pad_periods", "antialias_fraction", "inverse_max_gain"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise ValueError(f"{name} must be a positive number, got {value!r}")
-        for name, lo in (
-            ("detrend_order", 0),
-            ("filter_order", 1),
-            ("max_iter", 1),
-            ("psd_min_segments", 1),
-            ("psd_bins_per_decade", 1),
-        ):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
-                raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
-        if self.n_sources is not None and (
-            isinstance(self.n_sources, bool)
-            or not isinstance(self.n_sources, (int, np.integer))
-            or self.n_sources < 2
-        ):
-            raise ValueError(f"n_sources must be None or an integer >= 2, got {self.n_sources!r}")
-        for name in OPTION_BOUNDS:
-            if getattr(self, name) is not None:
-                _check_bounds(name, getattr(self, name))
-        self.kurtsign = _check_kurtsign(self.kurtsign)
-        if not 0 < self.antialias_fraction <= 1:
-            raise ValueError(f"antialias_fraction must be in (0, 1], got {self.antialias_fraction}")
-        for name in ("kinematic_threshold", "gaussian_se", "ef_threshold_rel", "max_lag_m"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise ValueError(f"{name} must be a non-negative number, got {value!r}")
-        if self.roughness_segment_m is not None and not (
-            isinstance(self.roughness_segment_m, (int, float))
-            and not isinstance(self.roughness_segment_m, bool)
-            and math.isfinite(self.roughness_segment_m)
-            and self.roughness_segment_m >= 10
-        ):
-            raise ValueError(
-                "roughness_segment_m must be None (no segments) or a length >= 10 m, got "
-                f"{self.roughness_segment_m!r}"
-            )
-        if self.ef_threshold_m is not None and not float(self.ef_threshold_m) >= 0:
-            raise ValueError(f"ef_threshold_m must be None or >= 0, got {self.ef_threshold_m!r}")
-        if not isinstance(self.tol, (int, float)) or not math.isfinite(self.tol):
-            raise ValueError(f"tol must be a finite number, got {self.tol!r}")
-        if self.band_cpm[1] >= 0.5 / self.dx_m:
-            raise ValueError(
-                f"band upper edge {self.band_cpm[1]:g} cycles/m must lie below the grid's Nyquist "
-                f"wavenumber {0.5 / self.dx_m:g} cycles/m (dx_m = {self.dx_m:g}); use a smaller "
-                "dx_m"
-            )
-
-    def to_dict(self) -> dict:
-        """Plain dict of every parameter (tuples as lists)."""
-        out = {}
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, tuple):
-                value = list(value)
-            elif isinstance(value, np.ndarray):
-                value = value.tolist()
-            out[f.name] = value
-        return out
-
-    @classmethod
-    def from_dict(cls, values: dict) -> EstimateConfig:
-        """Build from a dict (unknown keys are an error naming the key)."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f"unknown estimate parameter(s) {unknown}; known: {sorted(known)}")
-        return cls(**values)
+__all__ = [
+    "DEFAULT_INVERSE_FILTER",
+    "DEFAULT_METHOD",
+    "DEFLATIONS",
+    "INVERSE_FILTERS",
+    "NOISE_SHRINKAGES",
+    "OPTION_BOUNDS",
+    "STAGES",
+    "Estimate",
+    "EstimateConfig",
+    "check",
+    "config_for",
+    "estimate",
+    "validate",
+]
 
 
 def config_for(run: Any, explicit: dict | None = None) -> EstimateConfig:

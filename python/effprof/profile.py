@@ -35,13 +35,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy import optimize, signal
 
+from effprof.config import DEFAULT_INVERSE_MAX_GAIN, DEFAULT_KINEMATIC_THRESHOLD
 from effprof.preprocess import butter_sos
 
-METHODS = ("sources", "subspace", "kinematic", "integrate")
-#: relative kinematic residual above which a source is called noise (see kinematic_residuals)
-DEFAULT_KINEMATIC_THRESHOLD = 0.45
-#: maximum gain of the regularised inverse filter
-DEFAULT_MAX_INVERSE_GAIN = 10.0
+DEFAULT_MAX_INVERSE_GAIN = DEFAULT_INVERSE_MAX_GAIN
 #: default front-axle roll inertia about the pivot when the run gives none (domain.md §6)
 DEFAULT_AXLE_ROLL_INERTIA_KGM2 = 300.0
 
