@@ -34,8 +34,9 @@ from typing import Any
 import numpy as np
 from scipy import integrate
 
-from effprof import pipeline, preprocess, psd
+from effprof import dynamics, preprocess, psd
 from effprof import profile as profile_mod
+from effprof.methods import kinematic
 from effprof.pipeline import EstimateConfig
 
 __all__ = ["DEFAULT_LATENCY_S", "ProfileBlock", "RunningRoughness", "StreamEstimator"]
@@ -531,7 +532,7 @@ class StreamEstimator:
         if self._bias is None:
             self._start_integration(end)
         if "noise" in self._names and self.config.method == "kinematic":
-            levels, _ = pipeline._kinematic_noise_levels(
+            levels, _ = kinematic.kinematic_noise_levels(
                 self._t_acc[:, lo:end], self._names, self.fs_hz, self._t_v[lo:end], self.config
             )
             self._count.noise_blocks += 1
@@ -565,7 +566,7 @@ class StreamEstimator:
         )
         warnings: list[str] = []
         try:
-            found = pipeline._inverse_modes(
+            found = dynamics.inverse_modes(
                 block_run, self.config.inverse_filter, self.fs_hz, warnings
             )
         except ValueError as exc:  # "data": a block too short to identify resonances
@@ -589,7 +590,7 @@ class StreamEstimator:
             )
         assert self._names is not None
         n = self._t_fill
-        return pipeline._kinematic_noise_levels(
+        return kinematic.kinematic_noise_levels(
             self._t_acc[:, :n], self._names, self.fs_hz, self._t_v[:n], self.config
         )
 
@@ -687,7 +688,7 @@ class StreamEstimator:
         warnings: list[str] = []
         if cfg.method == "kinematic":
             levels, note = self._levels()
-            left, right, info = pipeline._kinematic_from_levels(
+            left, right, info = kinematic.kinematic_from_levels(
                 disp, names, levels, note, speed, cfg, warnings
             )
             if info.get("fallback"):
@@ -709,7 +710,7 @@ class StreamEstimator:
             left = left + offsets[0]
             right = right + offsets[1]
         if cfg.inverse_filter != "none":
-            inverse, left, right = pipeline._apply_inverse_filter(
+            inverse, left, right = dynamics.apply_inverse_filter(
                 None, cfg, left, right, speed, self.fs_hz, warnings, self._current_modes()
             )
             self._count.inverse_applied_blocks += bool(inverse.get("applied"))
