@@ -342,6 +342,12 @@ def test_estimate_json_and_options(capsys, toml_run, tmp_path):
     assert report["parameters"]["dx_m"] == 0.05
     assert report["parameters"]["band_cpm"] == [0.05, 1.5]
     assert report["figures"] == {"skipped": "figures not requested"}
+    # --json and report.json share one encoder: the same report, the same text
+    from effprof.serialize import dumps
+
+    written = (tmp_path / "o" / "report.json").read_text(encoding="utf-8")
+    assert json.loads(written) == report
+    assert dumps(report) == written
     # double integration of these clean accelerations reproduces the profiles closely
     for track in ("left", "right"):
         assert report["validation"][track]["rmse_m"] < 2e-3

@@ -26,6 +26,7 @@ import numpy as np
 
 from effprof._atomic import atomic_file, check_output_file
 from effprof.io import Run, RunError, read_run
+from effprof.tables import format_table
 
 __all__ = [
     "BatchResult",
@@ -216,25 +217,6 @@ def _fmt(value: Any, digits: int) -> str:
     except (TypeError, ValueError):
         return str(value)
     return f"{number:.{digits}f}" if math.isfinite(number) else "-"
-
-
-def format_table(
-    headers: Sequence[str], rows: Sequence[Sequence[Any]], *, align: str | None = None
-) -> str:
-    """A plain-text table; ``align`` has one character per column, ``l`` or ``r``."""
-    cells = [[str(h) for h in headers]] + [[str(c) for c in row] for row in rows]
-    widths = [max(len(row[j]) for row in cells) for j in range(len(headers))]
-    align = align or "l" + "r" * (len(headers) - 1)
-    lines = []
-    for index, row in enumerate(cells):
-        parts = [
-            cell.ljust(width) if a == "l" else cell.rjust(width)
-            for cell, width, a in zip(row, widths, align, strict=True)
-        ]
-        lines.append("  ".join(parts).rstrip())
-        if index == 0:
-            lines.append("  ".join("-" * w for w in widths))
-    return "\n".join(lines)
 
 
 def format_table1(rows: Sequence[dict]) -> str:

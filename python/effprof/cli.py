@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
-import math
 import os
 import sys
 import textwrap
@@ -512,33 +510,10 @@ def _estimate(args: argparse.Namespace, run: Any, config: Any) -> Any:
             bar.close()
 
 
-def _jsonable(value: Any) -> Any:
-    import numpy as np
-
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (np.floating, float)):
-        number = float(value)
-        return number if math.isfinite(number) else None
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, os.PathLike):
-        return os.fspath(value)
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        to_dict = getattr(value, "to_dict", None)
-        return _jsonable(to_dict() if callable(to_dict) else dataclasses.asdict(value))
-    return value
-
-
 def _emit_json(data: Any) -> None:
-    json.dump(_jsonable(data), sys.stdout, indent=2, allow_nan=False)
-    sys.stdout.write("\n")
+    from effprof.serialize import dumps
+
+    sys.stdout.write(dumps(data))
 
 
 def _say(args: argparse.Namespace, text: str = "") -> None:
@@ -547,11 +522,9 @@ def _say(args: argparse.Namespace, text: str = "") -> None:
 
 
 def _fmt(value: Any, digits: int = 2, scale: float = 1.0) -> str:
-    try:
-        number = float(value) * scale
-    except (TypeError, ValueError):
-        return "-"
-    return f"{number:.{digits}f}" if math.isfinite(number) else "-"
+    from effprof.tables import format_number
+
+    return format_number(value, digits, scale)
 
 
 def _run_line(run: Any) -> str:
@@ -571,46 +544,9 @@ def _run_line(run: Any) -> str:
 
 
 def _roughness_table(estimate: Any) -> str:
-    from effprof.batch import format_table
+    from effprof.tables import roughness_table
 
-    rough = estimate.roughness
-    labels = (
-        ("reference", "measured (original)"),
-        ("truth", "true effective"),
-        ("", "effective (estimated)"),
-    )
-    rows = []
-    for track in ("left", "right"):
-        for prefix, label in labels:
-            key = f"{prefix}_{track}" if prefix else track
-            stats = rough.get(key)
-            if stats is None:
-                continue
-            rows.append(
-                [
-                    track,
-                    label,
-                    _fmt(stats.rms_m, 2, 1e3),
-                    _fmt(stats.C_m3, 1, 1e8),
-                    _fmt(stats.W, 2),
-                    _fmt(stats.r2, 3),
-                    _fmt(stats.Gd_n0_m3, 1, 1e6),
-                    stats.iso_class,
-                    stats.iso_class_free_w,
-                ]
-            )
-    headers = [
-        "track",
-        "profile",
-        "RMS mm",
-        "C 1e-8 m3",
-        "W",
-        "R2",
-        "Gd(n0) 1e-6 m3",
-        "ISO w=2",
-        "ISO free W",
-    ]
-    return format_table(headers, rows, align="llrrrrrll")
+    return roughness_table(estimate.roughness)
 
 
 def _band_text(estimate: Any) -> str:
@@ -861,7 +797,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 def _cmd_batch(args: argparse.Namespace) -> int:
     from effprof import report as report_mod
     from effprof._atomic import prepare_output_folder
-    from effprof.batch import format_table, run_batch, write_rows_csv
+    from effprof.batch import run_batch, write_rows_csv
+    from effprof.tables import format_table
 
     config = _make_config(args)
     inputs = _input_files(args)

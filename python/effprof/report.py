@@ -9,8 +9,6 @@ effprof output, never when it holds the run's input files.
 
 from __future__ import annotations
 
-import json
-import math
 import os
 import shutil
 from pathlib import Path
@@ -19,32 +17,17 @@ from typing import Any
 import numpy as np
 
 from effprof._atomic import atomic_directory, check_output_folder
+from effprof.serialize import dumps, to_jsonable
+from effprof.tables import format_number, format_table, roughness_table
 
-
-def to_jsonable(value: Any) -> Any:
-    """Convert numpy scalars/arrays, tuples and Paths to JSON types; NaN/inf -> None."""
-    if isinstance(value, dict):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [to_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return to_jsonable(value.tolist())
-    if isinstance(value, (np.bool_, bool)):
-        return bool(value)
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (np.floating, float)):
-        v = float(value)
-        return v if math.isfinite(v) else None
-    if isinstance(value, (np.complexfloating, complex)):
-        return {"re": to_jsonable(value.real), "im": to_jsonable(value.imag)}
-    if isinstance(value, Path):
-        return str(value)
-    if value is None or isinstance(value, (str, int)):
-        return value
-    if hasattr(value, "to_dict"):
-        return to_jsonable(value.to_dict())
-    return str(value)
+__all__ = [
+    "check_output",
+    "format_summary",
+    "input_files",
+    "roughness_comparison",
+    "to_jsonable",
+    "write_outputs",
+]
 
 
 def _write_profiles_csv(path: Path, est: Any) -> None:
@@ -107,8 +90,7 @@ def write_outputs(
         else:
             report["figures"] = {"skipped": "figures not requested"}
         with open(tmp / "report.json", "w", encoding="utf-8") as fh:
-            json.dump(to_jsonable(report), fh, indent=2, allow_nan=False)
-            fh.write("\n")
+            fh.write(dumps(report))
     estimate.report["figures"] = report["figures"]
     return report
 
@@ -144,31 +126,27 @@ def _write_figures(estimate: Any, fig_dir: Path, formats: tuple[str, ...], root:
 def format_summary(estimate: Any) -> str:
     """A printed summary: method, roughness table, validation (when present), warnings."""
     lines = [f"run {estimate.run_name}: method {estimate.method}"]
-    lines.append(
-        f"{'profile':<16} {'RMS mm':>8} {'C 1e-8 m3':>10} {'W':>6} {'R2':>6} "
-        f"{'Gd(n0) 1e-6 m3':>15} {'ISO':>4} {'ISO free W':>10}"
-    )
-    for key, r in estimate.roughness.items():
-        lines.append(
-            f"{key:<16} {r.rms_m * 1e3:>8.2f} {r.C_m3 * 1e8:>10.1f} {r.W:>6.2f} {r.r2:>6.3f} "
-            f"{r.Gd_n0_m3 * 1e6:>15.1f} {r.iso_class:>4} {r.iso_class_free_w:>10}"
-        )
+    lines.append(roughness_table(estimate.roughness))
     band = estimate.config.psd_band_cpm
     lines.append(f"(fit band {band[0]:g}-{band[1]:g} cycles/m; RMS in the analysis band)")
     val = estimate.validation or {}
     rows = [(k, v) for k, v in val.items() if k in ("left", "right")]
     rows += [(f"truth {k}", v) for k, v in (val.get("truth") or {}).items()]
     if rows:
-        lines.append(
-            f"{'vs':<12} {'RMSE mm':>8} {'E_f %':>8} {'excl.':>6} {'nRMSE':>6} {'corr':>6} "
-            f"{'lag m':>6}"
-        )
-        for k, v in rows:
-            lines.append(
-                f"{k:<12} {v['rmse_m'] * 1e3:>8.2f} {v['ef_percent']:>8.2f} "
-                f"{v['ef_excluded']:>6d} {v['nrmse']:>6.3f} {v['correlation']:>6.3f} "
-                f"{v['lag_m']:>6.2f}"
-            )
+        body = [
+            [
+                k,
+                format_number(v["rmse_m"], 2, 1e3),
+                format_number(v["ef_percent"], 2),
+                str(v["ef_excluded"]),
+                format_number(v["nrmse"], 3),
+                format_number(v["correlation"], 3),
+                format_number(v["lag_m"], 2),
+            ]
+            for k, v in rows
+        ]
+        headers = ["vs", "RMSE mm", "E_f %", "excl.", "nRMSE", "corr", "lag m"]
+        lines.append(format_table(headers, body, align="lrrrrrr"))
     for w in estimate.report.get("warnings", []):
         lines.append(f"warning: {w}")
     return "\n".join(lines)
@@ -176,13 +154,6 @@ def format_summary(estimate: Any) -> str:
 
 def roughness_comparison(estimate: Any) -> str:
     """Original (profiler) vs effective comparison of RMS, C and W (paper's grass-field table)."""
-    lines = [f"{'track':<6} {'':<10} {'RMS mm':>8} {'C 1e-8 m3':>10} {'W':>6}"]
-    for track in ("left", "right"):
-        for label, key in (("original", f"reference_{track}"), ("effective", track)):
-            r = estimate.roughness.get(key)
-            if r is None:
-                continue
-            lines.append(
-                f"{track:<6} {label:<10} {r.rms_m * 1e3:>8.2f} {r.C_m3 * 1e8:>10.1f} {r.W:>6.2f}"
-            )
-    return "\n".join(lines)
+    return roughness_table(
+        estimate.roughness, profiles=(("reference", "original"), ("", "effective"))
+    )
