@@ -427,13 +427,9 @@ def _npz(estimate: Any, path: Path) -> Path:
 
 
 def _report_json(estimate: Any, path: Path) -> Path:
-    import json
+    from effprof.serialize import dumps
 
-    from effprof.report import to_jsonable
-
-    path.write_text(
-        json.dumps(to_jsonable(estimate.report), indent=2, allow_nan=False) + "\n", "utf-8"
-    )
+    path.write_text(dumps(estimate.report), "utf-8")
     return path
 
 
