@@ -383,7 +383,8 @@ def check_targets(results: list[dict]) -> list[tuple[str, bool, str]]:
         ref = case["methods"]["effprof.reference"]
         if mine["amari"] is not None and ref["amari"] is not None:
             # Same algorithm: the last iterates differ at the level of the termination tolerance
-            # (rounding-noise steps, robustica.md §7), so "no worse" is judged to 0.1 %.
+            # (rounding-noise steps, docs/algorithm.md, "The published behaviour and the
+            # reproducible stop"), so "no worse" is judged to 0.1 %.
             ok = mine["amari"] <= ref["amari"] * (1 + 1e-3)
             checks.append((f"{name}: Amari <= reference (to 0.1 %)", ok,
                            f"{mine['amari']:.5e} vs {ref['amari']:.5e}"))  # fmt: skip

@@ -2,10 +2,11 @@
 
 ``mode="datapass"`` evaluates the fourth-order statistics of every iteration by two passes over
 the samples; ``mode="moments"`` accumulates the moment tensor in one pass and contracts it
-(robustica.md §6); ``mode="auto"`` picks the tensor for real data with up to 24 channels. All
-must follow the same iterates up to rounding. As in test_core_vs_reference.py, sources whose
-reference result is ill-conditioned (moves under a 1e-13 perturbation, e.g. steps along a
-rounding-noise gradient) are excluded, with every source deflated after them.
+(docs/algorithm.md, "The moment-tensor form"); ``mode="auto"`` picks the tensor for real data
+with up to 24 channels. All must follow the same iterates up to rounding. As in
+test_core_vs_reference.py, sources whose reference result is ill-conditioned (moves under a
+1e-13 perturbation, e.g. steps along a rounding-noise gradient) are excluded, with every source
+deflated after them.
 """
 
 from __future__ import annotations

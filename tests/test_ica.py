@@ -114,9 +114,9 @@ def test_separates_sub_and_super_gaussian_sources(n, complex_):
 def test_every_deflation_separates(deflation, dimred):
     mixture = make_mixture(7, 4, 5000, kinds=("uniform", "laplace", "sine", "student5"))
     # With the published stopping rule the last source of regression without dimension
-    # reduction is decided by a step along rounding noise (robustica.md §7): its Amari index
-    # moves between 0.03 and 0.07 with the summation order. Separation quality is a property of
-    # the algorithm, so measure it with the reproducible stop.
+    # reduction is decided by a step along rounding noise (docs/algorithm.md, the reproducible
+    # stop): its Amari index moves between 0.03 and 0.07 with the summation order. Separation
+    # quality is a property of the algorithm, so measure it with the reproducible stop.
     result = ica.robustica(
         mixture.x, deflation=deflation, dimred=dimred, stop_on_small_gradient=True
     )

@@ -63,7 +63,8 @@ def test_effective_vs_original(patchy_estimate):
     evo = patchy_estimate.report["effective_vs_original"]
     for track in ("left", "right"):
         e = evo[track]
-        # soft sod and tyre enveloping: lower RMS and C, higher W (domain.md §5)
+        # soft sod and tyre enveloping: lower RMS and C, higher W (docs/domain.md, "The effective
+        # profile")
         assert e["change"]["rms_ratio"] < 1 and e["change"]["C_ratio"] < 1
         assert e["change"]["W_change"] > 0
         transfer = np.asarray(e["spectra"]["transfer"])

@@ -60,7 +60,7 @@ def robustica(
     mode: Literal["auto", "datapass", "moments"] = "auto",
     out: NDArray[np.float64] | NDArray[np.complex128] | None = None,
 ) -> RobustICADict:
-    """RobustICA (Zarzoso & Comon 2010) by deflation; see robustica.md for the algorithm.
+    """RobustICA (Zarzoso & Comon 2010) by deflation; docs/algorithm.md describes it.
 
     ``mode``: ``"datapass"`` (two fused passes over the samples per iteration), ``"moments"``
     (one pass accumulating the moment tensor, then iterations independent of ``T``; real data

@@ -1,4 +1,5 @@
-"""Checks of the separation method's assumptions (domain.md §2.2), reported, never skipped.
+"""Checks of the separation method's assumptions, reported, never skipped (docs/domain.md,
+"Assumption checks").
 
 Independence of the tracks (covariance and correlation of every pair, left/right highlighted),
 non-Gaussianity (kurtosis ``Kurt = E{s⁴} − 3 (E{s²})²`` on centred data and the normalised

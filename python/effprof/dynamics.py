@@ -40,7 +40,8 @@ __all__ = [
 DEFAULT_MAX_INVERSE_GAIN = DEFAULT_INVERSE_MAX_GAIN
 
 
-#: default front-axle roll inertia about the pivot when the run gives none (domain.md §6)
+#: default front-axle roll inertia about the pivot when the run gives none (docs/domain.md,
+#: "Vehicle parameters")
 DEFAULT_AXLE_ROLL_INERTIA_KGM2 = 300.0
 
 

@@ -1,4 +1,5 @@
-"""Error measures between an estimated profile y and a measured profile s (domain.md §3).
+"""Error measures between an estimated profile y and a measured profile s (docs/domain.md,
+"Error measures").
 
 Both profiles must be on the same uniform distance grid and band-limited the same way (the
 pipeline does both); :func:`compare` aligns them by the cross-correlation lag first.

@@ -722,7 +722,7 @@ def validation_figure(
     return _save(fig, base.parent, base.name, formats, dpi, inputs)
 
 
-#: the paper's Table 1 (hard field road, 2.56-5.41 km/h, both tracks; domain.md)
+#: the paper's Table 1 (hard field road, 2.56-5.41 km/h, both tracks; docs/domain.md)
 _PAPER_TABLE1 = {"rmse_mm": (3.7, 5.4), "ef_percent": (5.6, 8.9)}
 
 

@@ -4,10 +4,10 @@ Conventions: signals are float64 arrays, one channel per row for 2-D input, samp
 last axis. Frequencies are in Hz for time-domain signals and in cycles/m for signals on a
 distance grid; the functions only see "samples per unit" (``fs``) and "cycles per unit".
 
-Double integration follows domain.md §7: exact cumulative (trapezoidal) integration twice,
-removal of a low-order polynomial trend, then a zero-phase band-pass. High-pass filtering between
-the integration stages or dividing by -omega^2 over a finite record produces large transients
-at the record ends, so neither is done here.
+Double integration follows docs/domain.md ("From accelerations to displacements"): exact
+cumulative (trapezoidal) integration twice, removal of a low-order polynomial trend, then a
+zero-phase band-pass. High-pass filtering between the integration stages or dividing by -omega^2
+over a finite record produces large transients at the record ends, so neither is done here.
 """
 
 from __future__ import annotations

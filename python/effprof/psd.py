@@ -1,4 +1,5 @@
-"""Roughness statistics from the spatial PSD (domain.md §4): Welch PSD, C/W fit, ISO 8608.
+"""Roughness statistics from the spatial PSD: Welch PSD, C/W fit, ISO 8608 (docs/domain.md,
+"Roughness statistics").
 
 ``G(n)`` is the one-sided displacement PSD in m³ (m² per cycle/m) over spatial frequency ``n``
 in cycles/m. The power law ``G(n) = C n^-W`` is fitted by least squares on log10 G vs log10 n

@@ -3,7 +3,7 @@
 This module restates, line by line, the RobustICA algorithm of V. Zarzoso and P. Comon, "Robust
 independent component analysis by iterative maximization of the kurtosis contrast with algebraic
 optimal step size", IEEE Trans. Neural Networks 21(2), 248-261, 2010, as specified in
-``shared/spec/robustica.md`` (which follows the authors' 2010 reference implementation). It is
+docs/algorithm.md (which follows the authors' 2010 reference implementation). It is
 written for clarity, not speed: plain per-iteration array code. The tests use it as the oracle
 for the Rust core behind :func:`effprof.ica.robustica`; both have the same signatures, return
 the same dataclasses and raise the same errors.
