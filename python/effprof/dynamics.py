@@ -280,6 +280,19 @@ def apply_inverse_filter(
     v_mean = float(np.mean(speed))
     if modes_origin is None:
         modes_origin = inverse_modes(run, cfg.inverse_filter, fs, warnings)
+        if cfg.inverse_filter == "auto":
+            from effprof import mode_check  # it builds on this module's modes
+
+            refined, check = mode_check.refine_modes(
+                np.asarray(run.accel["left"], dtype=float),
+                np.asarray(run.accel["right"], dtype=float),
+                fs,
+                v_mean,
+                modes_origin[0],
+                cfg.inverse_max_gain,
+            )
+            info["spectral_check"] = check
+            modes_origin = (refined, modes_origin[1] + "; checked by spectral smoothness")
     modes, origin = modes_origin
     info["modes_from"] = origin
     info["modes"] = [m.to_dict() for m in modes]
