@@ -203,3 +203,37 @@ def test_mv_channels_with_their_sensitivity(tmp_path):
     toml = describe(tmp_path, "", extra_run='time_column = "time"\n', channels="")
     with pytest.raises(RunError, match="is in mV: give the accelerometer's sensitivity"):
         read(toml)
+
+
+def gnss_log(path, start, seconds, rate=10.0, kmh=4.5, stop=None):
+    n = int(seconds * rate) + 1
+    times = [str(start + np.timedelta64(int(1000 * i / rate), "ms")) for i in range(n)]
+    speeds = np.full(n, kmh)
+    if stop is not None:
+        speeds[int(stop[0] * rate) : int(stop[1] * rate)] = 0.0
+    lines = ["utc,speed", "UTC,km/h"] + [f"{t},{v:.3f}" for t, v in zip(times, speeds, strict=True)]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def test_gnss_speed_in_its_own_file_and_time_base(tmp_path):
+    data = signals()
+    start = np.datetime64("2024-05-01T10:15:00.000")
+    stamps = [str(start + np.timedelta64(int(20 * i), "ms")) for i in range(N)]
+    write_logger(
+        tmp_path / "log.csv", data, delimiter=",", decimal=".", encoding="utf-8", times=stamps
+    )
+    # the GNSS log starts 2 s earlier and runs at 10 Hz; the tractor stops for 5 s
+    gnss_log(tmp_path / "gnss.csv", start - np.timedelta64(2, "s"), 35.0, stop=(12.0, 17.0))
+    toml = describe(tmp_path, "", extra_run='time_column = "time"\n')
+    text = toml.read_text().replace("speed_kmh = 4.0\n", "")
+    toml.write_text(text + '[speed]\nfile = "gnss.csv"\ntime_column = "utc"\ncolumn = "speed"\n')
+    run = read(toml)
+    assert run.speed_mps[0] == pytest.approx(1.25)
+    stopped = run.speed_mps < 0.05
+    assert 0.1 < stopped.mean() < 0.2 and stopped[int(12 * FS)]
+    assert any("stands still" in w and "dropped from the distance grid" in w for w in run.warnings)
+    # a speed log that ends before the run does is an error naming both spans
+    gnss_log(tmp_path / "gnss.csv", start, 20.0)
+    with pytest.raises(RunError, match=r"\[speed\] data cover 0.000-20.000 s but the run spans"):
+        read(toml)

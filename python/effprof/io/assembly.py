@@ -175,6 +175,9 @@ def _named_columns(desc: dict) -> list[str] | None:
     for section in ("reference", "truth"):
         names += [desc.get(section, {}).get(role) for role in ("left", "right")]
     names += [run_section.get("time_column"), run_section.get("speed_column")]
+    speed = desc.get("speed", {})
+    if speed and not speed.get("file"):  # [speed] columns of the run's own file
+        names += [speed.get("time_column"), speed.get("column")]
     return [n for n in names if isinstance(n, str) and n]
 
 
@@ -435,6 +438,7 @@ class _Assembly:
                 f"{source}: no sampling rate: set sample_rate_hz or time_column in [run], or "
                 "give --fs HZ or --time-column COLUMN."
             )
+        self.time_s = time_s
         return fs_hz, time_s
 
     def speed(self, n: int, speed_values: np.ndarray | None) -> tuple[np.ndarray, str]:
@@ -442,6 +446,14 @@ class _Assembly:
         table, where, source = self.table, self.where, self.source
         speed_kmh = self.run_section.get("speed_kmh")
         speed_column = self.speed_column
+        if self.desc.get("speed"):
+            if speed_kmh is not None or speed_column:
+                raise RunError(
+                    f"{source}: the speed is given twice: a [speed] section and "
+                    f"{'speed_kmh' if speed_kmh is not None else 'speed_column'} in [run]; "
+                    "keep one."
+                )
+            return self._speed_from_source(n)
         if speed_values is not None:
             assert speed_column is not None
             speed_unit = resolve_unit(
@@ -495,6 +507,81 @@ class _Assembly:
         raise RunError(
             f"{source}: no speed: set speed_kmh or speed_column in [run], or give --speed-kmh "
             "KMH or --speed-column COLUMN (m/s)."
+        )
+
+    def _speed_from_source(self, n: int) -> tuple[np.ndarray, str]:
+        """[speed]: a speed column on its own time base (another file, e.g. a GNSS log at
+        10 Hz, or a gappy column of the run's own file), interpolated onto the run's samples."""
+        source, section = self.source, self.desc["speed"]
+        for key in ("time_column", "column"):
+            if not section.get(key):
+                raise RunError(f'{source}: [speed] needs {key} = "COLUMN".')
+        time_column, column = section["time_column"], section["column"]
+        if section.get("file"):
+            path = Path(os.path.expanduser(section["file"]))
+            if self.toml_path is not None and not path.is_absolute():
+                path = self.toml_path.parent / path
+            table = open_table(path, columns=[time_column, column], time_column=time_column)
+        else:
+            table = self.table
+        t = np.asarray(table.column(time_column, "[speed] time"), dtype=np.float64)
+        v = np.asarray(table.column(column, "[speed] speed"), dtype=np.float64)
+        keep = np.isfinite(t) & np.isfinite(v)  # a speed column with gaps is fine
+        t, v = t[keep], v[keep]
+        if t.size < 2:
+            raise RunError(f"{table.path.name}: [speed] column {column!r} has fewer than 2 values.")
+        if np.any(np.diff(t) <= 0):
+            raise RunError(
+                f"{table.path.name}: [speed] time column {time_column!r} is not strictly "
+                "increasing; sort the rows or remove duplicates."
+            )
+        unit = resolve_unit(
+            section.get("units"),
+            table.units.get(column),
+            SPEED_UNITS,
+            "m/s",
+            f"[speed] column {column!r}",
+            "[speed] units",
+            self.warns,
+        )
+        v = v * SPEED_UNITS[unit]
+        run_origin = self.table.time_origins_ns.get(self.time_column or "")
+        speed_origin = table.time_origins_ns.get(time_column)
+        if (run_origin is None) != (speed_origin is None) and table is not self.table:
+            raise RunError(
+                f"{source}: the run's time column and [speed] time column {time_column!r} are "
+                "not on the same kind of clock (one holds date-times, the other seconds); give "
+                "both as date-times or both as seconds of one clock."
+            )
+        if run_origin is not None and speed_origin is not None:
+            t = t + (speed_origin - run_origin) / 1e9
+        time_s = self.time_s
+        step = float(np.median(np.diff(t)))
+        if t[0] > time_s[0] + 1.5 * step or t[-1] < time_s[-1] - 1.5 * step:
+            raise RunError(
+                f"{table.path.name}: the [speed] data cover {t[0]:.3f}-{t[-1]:.3f} s but the "
+                f"run spans {time_s[0]:.3f}-{time_s[-1]:.3f} s (on the run's clock); record "
+                "the speed over the whole run, or cut the run to the speed's span."
+            )
+        if np.any(v < 0):
+            raise RunError(
+                f"{table.path.name}: [speed] column {column!r} is negative; effprof needs "
+                "forward travel (speed >= 0)."
+            )
+        speed_mps = np.interp(time_s, t, v)
+        if not np.mean(speed_mps) > 0:
+            raise RunError(f"{table.path.name}: [speed] column {column!r} is zero throughout.")
+        stopped = float(np.mean(speed_mps <= 0.05))
+        if stopped > 0:
+            self.warns.append(
+                f"the vehicle stands still (below 0.05 m/s) for {100 * stopped:.1f} % of the "
+                "samples; those stretches add no distance and are dropped from the distance grid"
+            )
+        self._check_speed_column(column, speed_mps, unit, table)
+        rate = 1.0 / step
+        return speed_mps, (
+            f"[speed] column {column!r} ({unit}) of {table.path.name}, {rate:.3g} Hz, "
+            "interpolated onto the run's samples"
         )
 
     def _check_speed_column(

@@ -34,6 +34,8 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "channels": ("left", "right", "noise", "units", "sensitivity_mv_per_g"),
     "reference": ("left", "right", "units"),
     "truth": ("left", "right", "units"),
+    # speed from another source (e.g. GNSS), on its own time base
+    "speed": ("file", "time_column", "column", "units"),
 }
 # [estimate]: EstimateConfig fields for this run (checked by effprof.pipeline.config_for)
 FREE_SECTIONS = ("vehicle", "simulation", "estimate")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import unicodedata
 from collections.abc import Collection
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +29,9 @@ class Table:
     sample_interval_s: float | None = None  # TDMS waveform increment, when the file states one
     # every column the file offers (``columns`` holds only those that were asked for)
     names: list[str] | None = None
+    # date-time columns (read as seconds from their first value): that first value, ns since
+    # the epoch, so two files' clocks can be aligned
+    time_origins_ns: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.names is None:

@@ -56,6 +56,19 @@ def read_csv(
     cell-by-cell parser, which finds and names the offending row and column. A time column of
     ISO 8601 date-times becomes seconds from its first value."""
     options = options or DEFAULT_OPTIONS
+    _ORIGINS.clear()
+    table = _read_csv(path, show_progress, options, columns, time_column)
+    table.time_origins_ns = {k: v for k, v in _ORIGINS.items() if k in table.columns}
+    return table
+
+
+def _read_csv(
+    path: Path,
+    show_progress: bool,
+    options: CsvOptions,
+    columns: Iterable[str] | None,
+    time_column: str | None,
+) -> Table:
     head = _logger_head(path, options)
     if head is None:
         if options != DEFAULT_OPTIONS:
@@ -250,8 +263,13 @@ def _read_pyarrow(
     return out
 
 
+#: first value (ns since the epoch) of each date-time column read in this thread, by name
+_ORIGINS: dict[str, int] = {}
+
+
 def _seconds_from_times(values: np.ndarray, name: str) -> np.ndarray:
-    """ISO 8601 date-times (or numbers as text) -> seconds from the first value."""
+    """ISO 8601 date-times (or numbers as text) -> seconds from the first value (which is
+    kept in ``_ORIGINS[name]`` for the table)."""
     if values.dtype.kind == "M":
         times = values.astype("datetime64[ns]")
     else:
@@ -264,7 +282,9 @@ def _seconds_from_times(values: np.ndarray, name: str) -> np.ndarray:
             times = text.astype("datetime64[ns]")
         except ValueError as exc:
             raise _Irregular(f"column {name!r}: {exc}") from None
-    return (times - times[0]).astype(np.int64) / 1e9
+    ticks = times.astype(np.int64)
+    _ORIGINS[name] = int(ticks[0])
+    return (ticks - ticks[0]) / 1e9
 
 
 def _read_numpy(
