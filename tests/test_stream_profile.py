@@ -331,3 +331,20 @@ def test_cli_stream_errors_and_output_contract(runs, tmp_path, monkeypatch, caps
     )
     assert "no speed" in err()
     assert not any((tmp_path / n).exists() for n in "xyzv")
+
+
+@pytest.mark.skipif(
+    "StreamSeparator" not in __import__("effprof").__all__,
+    reason="effprof.StreamSeparator is not in this build",
+)
+def test_cli_sources(runs, tmp_path, monkeypatch):
+    run, _ = runs["hard_field_road"]
+    frames = _raw(run)[:30000]
+    out = tmp_path / "src"
+    args = ["stream", "-", "--format", "f32", "--fs", str(FS), "--speed-kmh", "5", "-q"]
+    assert _main([*args, "--sources", "-o", str(out)], monkeypatch, frames.tobytes()) == 0
+    report = json.loads((out / "report.json").read_text())
+    k = report["sources"]["n_sources"]
+    sources = np.fromfile(out / "sources.f64", dtype="<f8").reshape(-1, k)
+    assert sources.shape[0] == len(frames) and report["sources"]["ready"]
+    assert np.all(np.isfinite(sources[-1000:]))
