@@ -38,6 +38,7 @@ RUNS = (
     ("corn_stubble_field", 8.0, 0.0, 32),
 )
 QUICK_RUNS = (RUNS[1], RUNS[4], RUNS[6])
+SHORT_RUNS = (RUNS[1], RUNS[2], RUNS[4], RUNS[6])
 
 
 def stream_run(run: io.Run, latency_s: float, rng: np.random.Generator) -> tuple:
@@ -71,11 +72,12 @@ def agreement(d: np.ndarray, streamed: np.ndarray, batch: np.ndarray) -> tuple[f
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--runs", choices=("all", "short"), default="all")
     parser.add_argument("--length", type=float, default=250.0, help="metres per run (250)")
     parser.add_argument("--latencies", type=float, nargs="+", default=None)
     parser.add_argument("--json", default=str(Path(__file__).with_suffix(".json")))
     args = parser.parse_args()
-    runs = QUICK_RUNS if args.quick else RUNS
+    runs = QUICK_RUNS if args.quick else (SHORT_RUNS if args.runs == "short" else RUNS)
     latencies = args.latencies or ([30.0, 10.0, 3.0] if args.quick else [60, 30, 20, 10, 3, 1])
     rows = []
     tmp = Path(tempfile.mkdtemp(prefix="effprof-stream-bench-"))

@@ -4,11 +4,12 @@
    ``StreamEstimator`` in chunks of 4096 samples, at the default latency and at 10 s; the batch
    ``effprof.estimate`` of one repetition is timed in the same process as the baseline.
 2. The command: raw float64 frames generated on the fly and piped into
-   ``effprof stream - --format f64`` until ``--gigabytes`` have gone through; the frames are
+   ``effprof stream - --format f64`` until ``--gigabytes`` have gone through. The frames are
    those of a 1 kHz 32-channel logger of which three channels are the accelerometers (the
-   others ``skip``), so 4 GB is 4.3 hours of driving (15.6 million samples per channel). The command's resident memory is sampled as
-   the stream goes (``/proc/PID/status``) and its peak taken from ``getrusage``; nothing is kept
-   on disk but the command's output, removed at the end.
+   others ``skip``), so 4 GB is 4.3 hours of driving (15.6 million samples per channel). The
+   command's resident memory is sampled as the stream goes (``/proc/PID/status``) and its peak
+   taken from ``getrusage``; nothing is kept on disk but the command's output, removed at the
+   end.
 
     python benches/stream_throughput.py                 # 4 GB
     python benches/stream_throughput.py --gigabytes 0.5
@@ -74,7 +75,7 @@ def through_command(accel: np.ndarray, gigabytes: float, out_dir: Path) -> dict:
     frames = np.zeros((accel.shape[1], LOGGER_CHANNELS), dtype="<f8")
     frames[:, :3] = accel.T
     frames[:, 3:] = np.random.default_rng(0).normal(size=(accel.shape[1], LOGGER_CHANNELS - 3))
-    payload = frames.tobytes()
+    payload = memoryview(frames.tobytes())
     total = int(gigabytes * 1e9)
     channels = ",".join(["left", "right", "noise"] + ["skip"] * (LOGGER_CHANNELS - 3))
     cmd = [

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import select
 import sys
 import tempfile
 import time
@@ -107,9 +108,20 @@ def _raw_blocks(fh: IO[bytes], dtype: np.dtype, n_cols: int, source: str) -> Ite
     buffer = bytearray(frame * READ_SAMPLES)
     view = memoryview(buffer)
     read = getattr(fh, "readinto1", None) or fh.readinto  # type: ignore[attr-defined]
+    try:
+        fd: int | None = fh.fileno()
+    except (AttributeError, OSError, ValueError):
+        fd = None
     have = 0
     while True:
         got = read(view[have:])
+        # a pipe hands over 64 KiB at a time: read on while more is already waiting, so a
+        # fast producer is processed in large blocks and a slow one without delay
+        while got and fd is not None and have + got < len(view) and _pending(fd):
+            more = read(view[have + got :])
+            if not more:
+                break
+            got += more
         if not got:
             if have:
                 raise ValueError(
@@ -127,6 +139,13 @@ def _raw_blocks(fh: IO[bytes], dtype: np.dtype, n_cols: int, source: str) -> Ite
             rest = have - whole
             view[:rest] = view[whole:have]
             have = rest
+
+
+def _pending(fd: int) -> bool:
+    try:
+        return bool(select.select([fd], [], [], 0)[0])
+    except (OSError, ValueError):
+        return False
 
 
 def _npy_blocks(path: Path, n_cols: int) -> Iterator[np.ndarray]:
