@@ -196,8 +196,10 @@ class _ModeMean:
     def __init__(self) -> None:
         self.sums: dict[str, list[float]] = {}
         self.origin = ""
+        self.blocks = 0
 
     def add(self, modes: list[profile_mod.Mode], origin: str) -> None:
+        self.blocks += 1
         for m in modes:
             acc = self.sums.setdefault(m.name, [0.0, 0.0, 0.0])
             acc[0] += m.fn_hz
@@ -209,6 +211,7 @@ class _ModeMean:
         return [
             profile_mod.Mode(name, s[0] / s[2], s[1] / s[2], f"mean of {int(s[2])} blocks")
             for name, s in self.sums.items()
+            if 2 * s[2] >= self.blocks  # a mode found in at least half of the blocks
         ]
 
 
@@ -573,6 +576,19 @@ class StreamEstimator:
             self._warn([f"inverse filter: {exc}"])
             return [], "none found"
         self._warn(warnings)
+        if self.config.inverse_filter == "auto" and n >= 64:
+            # the batch's last step of "auto": each mode checked against the spectra
+            from effprof import mode_check
+
+            modes, _ = mode_check.refine_modes(
+                block_run.accel["left"],
+                block_run.accel["right"],
+                self.fs_hz,
+                float(np.mean(self._t_v[:n])),
+                found[0],
+                self.config.inverse_max_gain,
+            )
+            found = (modes, found[1] + "; checked by spectral smoothness")
         return found
 
     def _current_modes(self) -> tuple[list, str]:
