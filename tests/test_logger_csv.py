@@ -237,3 +237,34 @@ def test_gnss_speed_in_its_own_file_and_time_base(tmp_path):
     gnss_log(tmp_path / "gnss.csv", start, 20.0)
     with pytest.raises(RunError, match=r"\[speed\] data cover 0.000-20.000 s but the run spans"):
         read(toml)
+
+
+def test_encoder_distance_column_with_a_stop(tmp_path):
+    data = signals()
+    speed = np.full(N, 1.25)
+    speed[500:750] = 0.0  # 5 s standing
+    distance = np.floor(np.cumsum(speed) / FS * 100) / 100  # a 1 cm encoder
+    write_logger(
+        tmp_path / "log.csv",
+        {**data, "odo": distance},
+        delimiter=",",
+        decimal=".",
+        encoding="utf-8",
+    )
+    toml = describe(tmp_path, "", extra_run='time_column = "time"\ndistance_column = "odo"\n')
+    toml.write_text(toml.read_text().replace("speed_kmh = 4.0\n", ""))
+    run = read(toml)
+    assert run.distance_m == pytest.approx(distance[-1] - distance[0], rel=0.01)
+    assert run.speed_mps[100] == pytest.approx(1.25, rel=0.05) and run.speed_mps[600] < 0.05
+    assert any("stands still" in w for w in run.warnings)
+    backwards = distance.copy()
+    backwards[900] -= 1.0
+    write_logger(
+        tmp_path / "log.csv",
+        {**data, "odo": backwards},
+        delimiter=",",
+        decimal=".",
+        encoding="utf-8",
+    )
+    with pytest.raises(RunError, match="distance column 'odo' goes back"):
+        read(toml)

@@ -35,6 +35,13 @@ _RUN_OPTIONS: tuple[tuple[str, str, str, Any, str], ...] = (
         str,
         "speed column units: m/s or km/h ([run] speed_units; default: the units row, else m/s)",
     ),
+    (
+        "--distance-column",
+        "distance_column",
+        "COLUMN",
+        str,
+        "distance travelled (encoder, m) instead of a speed ([run] distance_column)",
+    ),
     ("--name", "name", "NAME", str, "run name ([run] name; default: the data file's stem)"),
     ("--left", "left", "COLUMN", str, "left wheel-centre acceleration ([channels] left)"),
     ("--right", "right", "COLUMN", str, "right wheel-centre acceleration ([channels] right)"),

@@ -25,6 +25,7 @@ from effprof.io.schema import apply_overrides, check_description, load_toml, wan
 from effprof.io.table import Table
 from effprof.io.units import (
     ACCEL_UNITS,
+    DISTANCE_UNITS,
     PROFILE_UNITS,
     RAW_ACCEL_UNITS,
     SPEED_UNITS,
@@ -175,6 +176,7 @@ def _named_columns(desc: dict) -> list[str] | None:
     for section in ("reference", "truth"):
         names += [desc.get(section, {}).get(role) for role in ("left", "right")]
     names += [run_section.get("time_column"), run_section.get("speed_column")]
+    names.append(run_section.get("distance_column"))
     speed = desc.get("speed", {})
     if speed and not speed.get("file"):  # [speed] columns of the run's own file
         names += [speed.get("time_column"), speed.get("column")]
@@ -446,6 +448,14 @@ class _Assembly:
         table, where, source = self.table, self.where, self.source
         speed_kmh = self.run_section.get("speed_kmh")
         speed_column = self.speed_column
+        distance_column = self.run_section.get("distance_column")
+        if distance_column:
+            if speed_kmh is not None or speed_column or self.desc.get("speed"):
+                raise RunError(
+                    f"{where}: give the travel once: distance_column, or a speed (speed_kmh, "
+                    "speed_column or [speed]), not both."
+                )
+            return self._speed_from_distance(n, distance_column)
         if self.desc.get("speed"):
             if speed_kmh is not None or speed_column:
                 raise RunError(
@@ -507,6 +517,54 @@ class _Assembly:
         raise RunError(
             f"{source}: no speed: set speed_kmh or speed_column in [run], or give --speed-kmh "
             "KMH or --speed-column COLUMN (m/s)."
+        )
+
+    def _speed_from_distance(self, n: int, column: str) -> tuple[np.ndarray, str]:
+        """A distance (encoder) column: the speed is its smoothed time derivative (over 0.2 s,
+        so an encoder's counting steps do not read as stops)."""
+        from scipy.ndimage import uniform_filter1d
+
+        table = self.table
+        values = self.used(column, "distance")
+        if values.size != n:
+            raise RunError(
+                f"{table.path.name}: distance column {column!r} has {values.size} values, the "
+                f"channels {n}; every column must hold the same samples."
+            )
+        unit = resolve_unit(
+            None,
+            table.units.get(column),
+            DISTANCE_UNITS,
+            "m",
+            f"distance column {column!r}",
+            self.where,
+            self.warns,
+        )
+        x = values * DISTANCE_UNITS[unit]
+        back = np.diff(x) < 0
+        if back.any():
+            bad = int(np.argmax(back)) + 1
+            raise RunError(
+                f"{table.path.name}: distance column {column!r} goes back ({x[bad - 1]:g} -> "
+                f"{x[bad]:g} m) at {table.where(bad)}; effprof needs forward travel (a "
+                "distance that never decreases: an encoder counting up)."
+            )
+        if not x[-1] > x[0]:
+            raise RunError(f"{table.path.name}: distance column {column!r} never increases.")
+        fs_hz = 1.0 / float(np.median(np.diff(self.time_s)))
+        window = max(1, int(round(0.2 * fs_hz)))
+        speed_mps = np.gradient(uniform_filter1d(x, window, mode="nearest"), self.time_s)
+        np.clip(speed_mps, 0.0, None, out=speed_mps)
+        stopped = float(np.mean(speed_mps <= 0.05))
+        if stopped > 0:
+            self.warns.append(
+                f"the vehicle stands still (below 0.05 m/s) for {100 * stopped:.1f} % of the "
+                "samples; those stretches add no distance and are dropped from the distance grid"
+            )
+        self._check_speed_column(column, speed_mps, "m/s", table)
+        return speed_mps, (
+            f"from distance column {column!r} ({unit}), {x[-1] - x[0]:.1f} m: its time "
+            "derivative over 0.2 s"
         )
 
     def _speed_from_source(self, n: int) -> tuple[np.ndarray, str]:

@@ -9,6 +9,7 @@ CLI_OPTION = {
     "speed_kmh": "--speed-kmh",
     "speed_column": "--speed-column",
     "speed_units": "--speed-units",
+    "distance_column": "--distance-column",
     "name": "--name",
     "left": "--left",
     "right": "--right",

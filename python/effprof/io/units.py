@@ -11,6 +11,7 @@ ACCEL_UNITS: dict[str, float] = {"m/s2": 1.0, "g": STANDARD_GRAVITY}
 #: accelerometer output in millivolts: the factor comes from the channel's sensitivity (mV/g)
 RAW_ACCEL_UNITS: dict[str, float] = {**ACCEL_UNITS, "mV": float("nan")}
 PROFILE_UNITS: dict[str, float] = {"m": 1.0, "mm": 1e-3}
+DISTANCE_UNITS: dict[str, float] = {"m": 1.0, "mm": 1e-3, "km": 1e3}
 TIME_UNITS: dict[str, float] = {"s": 1.0, "ms": 1e-3}
 SPEED_UNITS: dict[str, float] = {"m/s": 1.0, "km/h": 1.0 / 3.6}
 
@@ -27,6 +28,7 @@ UNIT_ALIASES = {
     "g": "g",
     "mv": "mV",
     "m": "m",
+    "km": "km",
     "mm": "mm",
     "s": "s",
     "sec": "s",
