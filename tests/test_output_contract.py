@@ -298,3 +298,57 @@ def test_atomic_file_refuses_a_folder_and_an_input(tmp_path):
         with atomic_file(data, inputs=[data]):
             pass
     assert data.read_text() == "a,b\n"
+
+
+# -------------------------------------------------------------------------------- exports
+
+
+@pytest.fixture(scope="module")
+def estimate_from_files(runs):
+    from effprof import pipeline
+    from effprof.io import read_run
+
+    run = read_run(runs / "synthetic-3.6.toml", progress=False)
+    return pipeline.estimate(run, pipeline.EstimateConfig(method="integrate"))
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".npz", ".mat", ".crg", ".json", ".parquet"])
+def test_save_replaces_only_files_effprof_wrote(estimate_from_files, tmp_path, suffix):
+    if suffix == ".parquet":
+        pytest.importorskip("pyarrow")
+    options = {"track_width_m": 1.8} if suffix == ".crg" else {}
+    target = tmp_path / f"profiles{suffix}"
+    for _ in range(2):  # written, then its own file replaced
+        estimate_from_files.save(target, **options)
+        assert target.stat().st_size > 0
+    foreign = tmp_path / f"thesis{suffix}"
+    foreign.write_bytes(b"four years of work")
+    with pytest.raises(OutputRefused, match="not written by effprof"):
+        estimate_from_files.save(foreign, **options)
+    assert foreign.read_bytes() == b"four years of work"
+    assert leftovers(tmp_path) == [] and not [p for p in tmp_path.iterdir() if p.name[0] == "."]
+
+
+def test_save_never_overwrites_the_input(estimate_from_files, runs):
+    data = runs / "synthetic-3.6.csv"
+    before = data.read_bytes()
+    with pytest.raises(OutputRefused, match="input"):
+        estimate_from_files.save(data)
+    assert data.read_bytes() == before
+
+
+def test_export_writers_refuse_foreign_files(estimate_from_files, tmp_path):
+    from effprof import export
+
+    for name, write in [
+        ("a.crg", lambda p: export.write_crg(estimate_from_files, p, track_width_m=1.8)),
+        ("a.mat", lambda p: export.write_mat(estimate_from_files, p)),
+        ("a_psd.csv", lambda p: export.write_psd_csv(estimate_from_files, p)),
+    ]:
+        path = tmp_path / name
+        path.write_text("mine")
+        with pytest.raises(OutputRefused):
+            write(path)
+        assert path.read_text() == "mine"
+    written = export.write_psd_csv(estimate_from_files, tmp_path / "psd.csv")
+    assert export.write_psd_csv(estimate_from_files, tmp_path / "psd.csv") == written

@@ -37,7 +37,7 @@ import os
 import shutil
 import stat
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import IO, Any
@@ -309,7 +309,9 @@ def _replace_dir(new: Path, target: Path, shown: Path, inputs: list[Any]) -> Non
     raise OutputRefused(f"output folder {shown} keeps changing while effprof replaces it: retry")
 
 
-def _has_signature(path: Path, signature: bytes, size: int) -> bool:
+def _owned(path: Path, signature: Signature, size: int) -> bool:
+    if callable(signature):
+        return bool(signature(path))
     window = 1 << 16
     with open(path, "rb") as fh:
         head = fh.read(window)
@@ -321,16 +323,21 @@ def _has_signature(path: Path, signature: bytes, size: int) -> bool:
     return False
 
 
+Signature = bytes | Callable[[Path], bool]
+
+
 def check_output_file(
     path: str | os.PathLike[str],
     *,
     inputs: Iterable[Any] = (),
-    signature: bytes | None = None,
+    signature: Signature | None = None,
 ) -> Path:
     """Check that a single output file may be written at ``path``; its real path.
 
     Refused: an input file, anything but a regular file, and (when ``signature`` is given) an
-    existing non-empty file that does not carry it (not written by effprof).
+    existing non-empty file that does not carry it (not written by effprof). ``signature`` is
+    bytes found in the first or last 64 KiB of every file of that kind effprof writes, or a
+    predicate on the path.
     """
     real = _real(path)
     _check_inputs(real, inputs, "output file")
@@ -342,7 +349,7 @@ def check_output_file(
         raise OutputRefused(
             f"output path {path} exists and is not a regular file: choose another file name"
         )
-    if signature is not None and st.st_size > 0 and not _has_signature(real, signature, st.st_size):
+    if signature is not None and st.st_size > 0 and not _owned(real, signature, st.st_size):
         raise OutputRefused(
             f"output file {path} exists and was not written by effprof; it is never replaced: "
             "choose another file name, or move or remove it yourself"
@@ -356,7 +363,7 @@ def atomic_file(
     *,
     binary: bool = False,
     inputs: Iterable[Any] = (),
-    signature: bytes | None = None,
+    signature: Signature | None = None,
 ) -> Iterator[IO[Any]]:
     """Open a temporary sibling of ``path`` for writing; rename it onto ``path`` on success.
 

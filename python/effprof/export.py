@@ -218,6 +218,8 @@ def write_psd_csv(estimate: Any, path: str | os.PathLike) -> list[Path]:
     ``<stem>_fit.csv`` beside it (C, W, R², band, ISO class per profile); returns both."""
     path = Path(path)
     fit_path = path.with_name(f"{path.stem}_fit.csv")
+    _check_target(path, "psd.csv", estimate)
+    _check_target(fit_path, "psd_fit.csv", estimate)
     path.write_text(_psd_csv_text(estimate), encoding="utf-8")
     fit_path.write_text(_psd_fit_csv_text(estimate), encoding="utf-8")
     return [path, fit_path]
@@ -308,10 +310,13 @@ def write_crg(
     """Write the two effective profiles as an OpenCRG road surface (module docstring).
 
     ``track_width_m``: distance between the wheel tracks (default: the run's ``[vehicle]
-    track_width_m``; an error names it when neither is given).
+    track_width_m``; an error names it when neither is given). An existing file is replaced
+    only when effprof wrote it (the output contract of :mod:`effprof._atomic`).
     """
     path = Path(path)
-    path.write_bytes(crg_bytes(estimate, track_width_m))
+    content = crg_bytes(estimate, track_width_m)
+    _check_target(path, ".crg", estimate)
+    path.write_bytes(content)
     return path
 
 
@@ -341,6 +346,7 @@ def write_mat(estimate: Any, path: str | os.PathLike) -> Path:
     data.update({k: attrs[k] for k in ("run", "method", "effprof_version", "dx_m")})
     data["band_cpm"] = np.asarray(attrs["band_cpm"], dtype=float)
     path = Path(path)
+    _check_target(path, ".mat", estimate)
     with open(path, "wb") as handle:
         savemat(handle, data, do_compression=True, oned_as="column")
     return path
@@ -358,6 +364,7 @@ def write_parquet(estimate: Any, path: str | os.PathLike) -> Path:
     metadata = {b"effprof": json.dumps(_attrs(estimate)).encode("utf-8")}
     table = table.replace_schema_metadata(metadata)
     path = Path(path)
+    _check_target(path, ".parquet", estimate)
     pq.write_table(table, path)
     return path
 
@@ -373,8 +380,9 @@ def save(estimate: Any, path: str | os.PathLike, **options: Any) -> Path:
     """Write ``estimate`` to ``path`` in the format its extension names: ``.csv`` (profiles),
     ``.npz``, ``.mat``, ``.crg`` (OpenCRG; ``track_width_m=`` option), ``.parquet``, ``.nc``
     (netCDF via xarray) or ``.json`` (the report). Written under a temporary name and renamed
-    into place, so ``path`` is complete or untouched; an existing file is replaced (a folder
-    is not)."""
+    into place, so ``path`` is complete or untouched. An existing file is replaced only when
+    effprof wrote it, never when it is the run's input (:mod:`effprof._atomic`); a folder is
+    never replaced."""
     import tempfile
 
     path = Path(path)
@@ -399,6 +407,7 @@ def save(estimate: Any, path: str | os.PathLike, **options: Any) -> Path:
         raise ValueError(
             f"{path} is a folder; give a file name such as {path / 'profiles'}{suffix}"
         )
+    _check_target(path, suffix, estimate)
     fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent or ".")
     os.close(fd)
     staged = Path(name)
@@ -410,6 +419,37 @@ def save(estimate: Any, path: str | os.PathLike, **options: Any) -> Path:
         staged.unlink(missing_ok=True)
         raise
     return path
+
+
+def _is_effprof_mat(path: Path) -> bool:
+    from scipy.io import whosmat
+
+    try:
+        return any(name == "effprof_version" for name, _, _ in whosmat(path))
+    except Exception:  # noqa: BLE001 - unreadable: not a file effprof wrote
+        return False
+
+
+# how each kind of export file effprof writes can be recognised (its replacement is allowed)
+_SIGNATURES: dict[str, Any] = {
+    ".csv": b"distance_m,",
+    ".npz": b"distance_m.npy",
+    ".mat": _is_effprof_mat,
+    ".crg": b"effprof",
+    ".parquet": b"effprof",
+    ".nc": b"effprof_version",
+    ".json": b'"effprof_version"',
+    "psd.csv": b"n_cpm,",
+    "psd_fit.csv": b"profile,C_m3,W",
+}
+
+
+def _check_target(path: Path, kind: str, estimate: Any) -> None:
+    """The output contract for one export file (raises effprof._atomic.OutputRefused)."""
+    from effprof._atomic import check_output_file
+    from effprof.report import input_files
+
+    check_output_file(path, inputs=input_files(estimate), signature=_SIGNATURES[kind])
 
 
 def _umask() -> int:
