@@ -427,10 +427,10 @@ def test_batch_writes_run_directories_and_summary(capsys, run_dir, tmp_path):
         "--no-figures",
     )
     assert code == 0, err
-    assert (out_dir / "synthetic-3.6" / "report.json").exists()
-    assert (out_dir / "synthetic-5.4" / "profiles.csv").exists()
-    summary = (out_dir / "summary.csv").read_text().splitlines()
-    assert len(summary) == 3 and summary[0].startswith("run,directory,speed_kmh,method")
+    assert (out_dir / "runs" / "synthetic-3.6" / "report.json").exists()
+    assert (out_dir / "runs" / "synthetic-5.4" / "profiles.csv").exists()
+    table = (out_dir / "campaign.csv").read_text().splitlines()
+    assert len(table) == 3 and table[0].startswith("run,status,error,output,mean_speed_kmh")
 
 
 def test_validate_figure_option(capsys, run_dir, tmp_path):

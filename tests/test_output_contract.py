@@ -229,8 +229,8 @@ def test_demo_replaces_its_own_output(tmp_path):
 # ---------------------------------------------------------------------------------- batch
 
 
-def batch(capsys, out: Path, *runs: Path) -> tuple[int, str]:
-    code = main(["batch", *map(str, runs), "-o", str(out), *FAST])
+def batch(capsys, out: Path, *runs: Path, options: tuple[str, ...] = ()) -> tuple[int, str]:
+    code = main(["batch", *map(str, runs), "-o", str(out), *FAST, *options])
     err = capsys.readouterr().err
     assert "Traceback" not in err
     return code, err
@@ -242,10 +242,11 @@ def test_batch_refuses_foreign_and_input_folders(capsys, runs, tmp_path):
     out.mkdir()
     (out / "thesis.txt").write_text("x")
     code, err = batch(capsys, out, runs / "synthetic-3.6.toml")
-    assert code == 1 and str(out) in err and (out / "thesis.txt").read_text() == "x"
+    # a refused folder is a usage error for batch (exit 1 would promise a complete table)
+    assert code == 2 and str(out) in err and (out / "thesis.txt").read_text() == "x"
     assert sorted(p.name for p in out.iterdir()) == ["thesis.txt"]
     for folder in (runs, runs.parent):
-        assert batch(capsys, folder, runs / "synthetic-3.6.toml")[0] == 1
+        assert batch(capsys, folder, runs / "synthetic-3.6.toml")[0] == 2
     assert digest(runs.parent) == before
 
 
@@ -253,12 +254,20 @@ def test_batch_reruns_into_its_own_folder_and_keeps_foreign_run_folders(capsys, 
     out = tmp_path / "results"
     assert batch(capsys, out, runs / "synthetic-3.6.toml", runs / "synthetic-5.4.toml")[0] == 0
     assert json.loads((out / MARKER).read_text())["kind"] == "batch"
-    (out / "synthetic-5.4" / "notes.txt").write_text("mine")
-    code, err = batch(capsys, out, runs / "synthetic-3.6.toml", runs / "synthetic-5.4.toml")
-    assert code == 1 and "notes.txt" in err  # that run refused, the other replaced
-    assert (out / "synthetic-5.4" / "notes.txt").read_text() == "mine"
-    assert (out / "synthetic-3.6" / "report.json").is_file()
-    assert leftovers(out) == []
+    (out / "runs" / "synthetic-5.4" / "notes.txt").write_text("mine")
+    # changed parameters: both runs are redone; the one whose folder holds a user's file is
+    # refused (recorded as an error), the other replaced
+    code, err = batch(
+        capsys,
+        out,
+        runs / "synthetic-3.6.toml",
+        runs / "synthetic-5.4.toml",
+        options=("--dx", "0.025"),
+    )
+    assert code == 1 and "notes.txt" in err
+    assert (out / "runs" / "synthetic-5.4" / "notes.txt").read_text() == "mine"
+    assert (out / "runs" / "synthetic-3.6" / "report.json").is_file()
+    assert leftovers(out) == [] and leftovers(out / "runs") == []
 
 
 # ---------------------------------------------------------------------- single output files

@@ -248,16 +248,17 @@ def write_rows_csv(
     columns: Sequence[str] | None = None,
     *,
     inputs: Iterable[str | os.PathLike] = (),
+    signature: bytes | None = None,
 ) -> Path:
     """Write rows (dicts) to a CSV file atomically (temporary file, then rename).
 
-    An existing file is replaced only when it starts with the same header line (an earlier
-    table of this kind), never when it is one of ``inputs``: otherwise
+    An existing file is replaced only when it carries ``signature`` (default: the same header
+    line, i.e. an earlier table of this kind), never when it is one of ``inputs``: otherwise
     :class:`effprof._atomic.OutputRefused` (a ValueError).
     """
     path = Path(path)
     columns = list(columns or (rows[0].keys() if rows else TABLE1_COLUMNS))
-    header = (",".join(columns) + "\r\n").encode()
+    header = signature or (",".join(columns) + "\r\n").encode()
     check_output_file(path, inputs=inputs, signature=header)
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_file(path, inputs=inputs, signature=header) as out:

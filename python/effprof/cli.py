@@ -92,8 +92,15 @@ examples:
   effprof psd grass-field.toml --psd-band 0.1 2 --json""",
     "batch": """\
 examples:
+  effprof batch campaign.csv -o results/ --group-by field,speed_kmh
+  effprof batch campaign.csv -o results/ --workers 8 --no-figures
+  effprof batch campaign.csv -o results/ --scheduler tcp://10.0.0.5:8786
   effprof batch runs/*.toml -o results/
-  effprof batch a.csv b.csv --left acc_l --right acc_r --fs 500 --speed-kmh 4 -o results/""",
+  effprof batch a.csv b.csv --left acc_l --right acc_r --fs 500 --speed-kmh 4 -o results/
+
+campaign.csv: a header row with 'run' (run TOML relative to the manifest) and any metadata:
+  run,field,speed_kmh,tyre_kpa,repeat
+  runs/road-3.toml,road,3,120,1""",
     "demo": """\
 examples:
   effprof demo
@@ -428,13 +435,51 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub = command(
         "batch",
-        "estimate many runs into one directory with a summary table",
-        "Estimate every run into OUT/<run name>/ (each written completely or not at "
-        "all) and write OUT/summary.csv.\n\n" + _RUN_HELP,
+        "process a measurement campaign (many runs) in parallel into one table",
+        "Estimate and validate every run of a campaign: a manifest CSV (column 'run' = each "
+        "run's TOML path relative to the manifest, every other column metadata copied into the "
+        "results) or a list of runs. Writes OUT/campaign.csv (one row per run, in manifest "
+        "order, with status and error), OUT/campaign.json, the grouped summary OUT/campaign-"
+        "summary.{csv,txt} (paper's Table 1 layout), OUT/figures/ and each run's estimate "
+        "output under OUT/runs/<name>/. Runs execute in local worker processes (one thread "
+        "each) or on a Dask cluster (--scheduler). Finished runs are recorded as they finish; "
+        "rerunning the command skips runs whose results are current (same input bytes, "
+        "parameters and effprof version) and retries failed or changed ones, so an interrupted "
+        "batch resumes. Exit code 0 when every run is ok, 1 when some failed (the table is "
+        "still complete), 2 for usage errors.\n\n" + _RUN_HELP,
     )
-    sub.add_argument("runs", nargs="+", metavar="RUN", help="run descriptions or data files")
-    sub.add_argument("-o", "--out", required=True, metavar="OUT", help="output directory")
-    sub.add_argument("--no-figures", action="store_true", help="do not draw figures")
+    sub.add_argument(
+        "runs", nargs="+", metavar="RUN", help="a manifest (.csv with a 'run' column) or runs"
+    )
+    sub.add_argument("-o", "--out", required=True, metavar="OUT", help="campaign folder")
+    sub.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="local worker processes (the number of cores)",
+    )
+    sub.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="run on the Dask cluster of this scheduler (e.g. tcp://host:8786; effprof[dask])",
+    )
+    sub.add_argument(
+        "--group-by",
+        metavar="COLUMNS",
+        default=None,
+        help="metadata columns of the grouped summary, comma separated (all runs together)",
+    )
+    sub.add_argument("--no-figures", action="store_true", help="no per-run or summary figures")
+    sub.add_argument(
+        "--formats",
+        nargs="+",
+        default=["png", "svg"],
+        metavar="FMT",
+        choices=["png", "svg", "pdf"],
+        help="figure formats (png svg)",
+    )
     _add_config_options(sub, _add_run_options(sub))
     sub.set_defaults(handler=_cmd_batch)
 
@@ -802,115 +847,70 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_batch(args: argparse.Namespace) -> int:
-    from effprof import report as report_mod
-    from effprof._atomic import prepare_output_folder
-    from effprof.batch import run_batch, write_rows_csv
-    from effprof.tables import format_table
+    from effprof.campaign import (
+        FolderError,
+        ManifestError,
+        MissingDask,
+        SchedulerUnavailable,
+        run_campaign,
+    )
 
     config = _make_config(args)
-    inputs = _input_files(args)
-    out = prepare_output_folder(args.out, inputs=inputs, kind="batch")
-    used_names: set[str] = set()
-    summary: list[dict] = []
-
-    def write(result: Any) -> None:
-        if not result.ok:
-            return
-        name = _safe_name(result.name)
-        base, k = name, 2
-        while name in used_names:
-            name, k = f"{base}-{k}", k + 1
-        used_names.add(name)
-        try:
-            report_mod.write_outputs(
-                result.estimate,
-                out / name,
-                figures=not args.no_figures,
-                inputs=[*inputs, *report_mod.input_files(result.estimate)],
-            )
-        except (OSError, ValueError) as exc:
-            result.error = f"writing {out / name}: {exc}"
-            return
-        summary.append(_summary_row(result, name))
-
-    results = run_batch(
-        args.runs,
-        config,
-        overrides=_overrides(args),
-        validate=True,
-        progress=None if not args.quiet else False,
-        on_result=write,
-    )
-    failed = [r for r in results if not r.ok]
-    if summary:
-        write_rows_csv(summary, out / "summary.csv", inputs=inputs)
-    if args.json:
-        _emit_json(
-            {"out": str(out), "runs": summary, "errors": {str(r.path): r.error for r in failed}}
+    if args.workers is not None and args.scheduler is not None:
+        raise _Usage("--workers is for local processes; with --scheduler the cluster decides")
+    group_by = [c.strip() for c in (args.group_by or "").split(",") if c.strip()]
+    try:
+        result = run_campaign(
+            args.runs,
+            args.out,
+            config=config,
+            overrides=_overrides(args),
+            workers=args.workers,
+            scheduler=args.scheduler,
+            group_by=group_by,
+            figures=not args.no_figures,
+            formats=tuple(args.formats),
+            progress=None if not args.quiet else False,
         )
-    elif summary:
-        headers = [
-            "run",
-            "speed km/h",
-            "method",
-            "RMS L mm",
-            "RMS R mm",
-            "C L 1e-8",
-            "C R 1e-8",
-            "W L",
-            "W R",
-            "ISO L/R",
-            "RMSE L mm",
-            "RMSE R mm",
-        ]
-        body = [
-            [
-                s["run"],
-                _fmt(s["speed_kmh"]),
-                s["method"],
-                _fmt(s["left_rms_mm"]),
-                _fmt(s["right_rms_mm"]),
-                _fmt(s["left_C_1e-8_m3"], 1),
-                _fmt(s["right_C_1e-8_m3"], 1),
-                _fmt(s["left_W"]),
-                _fmt(s["right_W"]),
-                f"{s['left_iso_class']}/{s['right_iso_class']}",
-                _fmt(s["left_rmse_mm"]),
-                _fmt(s["right_rmse_mm"]),
-            ]
-            for s in summary
-        ]
-        _say(args, format_table(headers, body, align="lrlrrrrrrlrr"))
-        _say(args, f"wrote {len(summary)} run directories and {out / 'summary.csv'}")
-    for result in failed:
-        print(f"{PROG}: error: {result.path}: {result.error}", file=sys.stderr)
-    return 1 if failed else 0
+    except (ManifestError, FolderError, MissingDask, SchedulerUnavailable) as exc:
+        raise _Usage(str(exc)) from exc
+    except KeyboardInterrupt:
+        print(
+            f"{PROG}: finished runs are recorded in {args.out}; rerun the same command to resume",
+            file=sys.stderr,
+        )
+        raise
+    out = Path(args.out)
+    if args.json:
+        import json
+
+        _emit_json(json.loads((out / "campaign.json").read_text(encoding="utf-8")))
+    else:
+        counts = ", ".join(f"{n} {status}" for status, n in sorted(result.counts.items()))
+        _say(
+            args,
+            f"{len(result.rows)} runs: {counts} ({result.skipped} current results kept, "
+            f"{result.processed} processed in {result.elapsed_s:.1f} s)",
+        )
+        _say(args, result.summary_text)
+        written = "campaign.csv, campaign.json, campaign-summary.csv, campaign-summary.txt, runs/"
+        if result.figures:
+            written += ", figures/"
+        _say(args, f"wrote {out}: {written}")
+    for row in result.rows:
+        if row["status"] == "error":
+            print(f"{PROG}: error: {row['run']}: {row['error']}", file=sys.stderr)
+    return result.exit_code
 
 
-def _safe_name(name: str) -> str:
-    cleaned = "".join(c if c.isalnum() or c in "-_.+" else "_" for c in name).strip(".")
-    return cleaned or "run"
-
-
-def _summary_row(result: Any, directory: str) -> dict:
-    est = result.estimate
-    row: dict[str, Any] = {
-        "run": result.name,
-        "directory": directory,
-        "speed_kmh": result.speed_kmh,
-        "method": est.method,
-    }
-    for track in ("left", "right"):
-        stats = est.roughness.get(track)
-        row[f"{track}_rms_mm"] = stats.rms_m * 1e3
-        row[f"{track}_C_1e-8_m3"] = stats.C_m3 * 1e8
-        row[f"{track}_W"] = stats.W
-        row[f"{track}_iso_class"] = stats.iso_class
-        metrics = (result.validation or {}).get(track) or {}
-        rmse = metrics.get("rmse_m")
-        row[f"{track}_rmse_mm"] = float(rmse) * 1e3 if rmse is not None else float("nan")
-        row[f"{track}_ef_percent"] = metrics.get("ef_percent", float("nan"))
-    return row
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
 
 
 def _cmd_stream(args: argparse.Namespace) -> int:
