@@ -250,13 +250,15 @@ def test_killed_workers_lose_no_result_and_a_crashing_run_is_recorded(campaign, 
         task=crash_on_r03,
     )
     assert killed
-    assert result.exit_code == 1 and result.counts == {"ok": len(names) - 1, "error": 1}
-    reference = {r["run"]: r for r in local["table"]}
-    for row in _table(tmp_path / "out"):
+    rows = _table(tmp_path / "out")
+    assert len(rows) == len(names) + 1  # r00 is listed twice
+    assert result.exit_code == 1 and result.counts == {"ok": len(rows) - 1, "error": 1}
+    reference = {(r["run"], r["repeat"]): r for r in local["table"]}
+    for row in rows:
         if row["run"].endswith("r03.toml"):
             assert row["status"] == "error" and "worker process died" in row["error"]
         else:
-            assert row == reference[row["run"]]
+            assert row == reference[row["run"], row["repeat"]]
 
 
 def test_rerun_skips_finished_runs(campaign, local):
