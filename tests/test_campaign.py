@@ -351,6 +351,26 @@ def test_runs_read_through_urls(campaign, local, monkeypatch):
     assert report["run"]["file"] == (campaign["root"] / "runs" / "r07.npz").as_uri()
 
 
+def test_each_runs_estimate_section_applies_under_the_fixed_options(
+    campaign, tmp_path, monkeypatch
+):
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "RAYON_NUM_THREADS"):
+        monkeypatch.setenv(name, os.environ.get(name, ""))
+    source = campaign["root"] / "runs" / "r07.toml"
+    data = source.with_suffix(".npz")
+    toml = tmp_path / "r07.toml"
+    toml.write_text(
+        source.read_text().replace('"r07.npz"', json.dumps(str(data)))
+        + '\n[estimate]\ndx_m = 0.025\nmethod = "integrate"\n'
+    )
+    own = process_run(RunJob(0, str(toml), figures=False))
+    fixed = process_run(RunJob(0, str(toml), config={"dx_m": 0.03}, figures=False))
+    for outcome, dx in ((own, 0.025), (fixed, 0.03)):
+        assert outcome.status == "ok", outcome.error
+        parameters = json.loads(outcome.files["report.json"])["parameters"]
+        assert parameters["dx_m"] == dx and parameters["method"] == "integrate"
+
+
 # ------------------------------------------------------------------------- usage, exit 2
 
 

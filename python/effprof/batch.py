@@ -97,7 +97,9 @@ def run_batch(
 
     Args:
         paths: run descriptions (TOML) or data files (then ``overrides`` must describe them).
-        config: an :class:`effprof.pipeline.EstimateConfig` (None: defaults).
+        config: an :class:`effprof.pipeline.EstimateConfig` for every run, or a mapping of
+            the fields given explicitly (None: none), which override each run description's
+            ``[estimate]`` section (:func:`effprof.pipeline.config_for`).
         overrides: run-description overrides applied to every run (see :func:`effprof.io.read_run`).
         validate: compare with the reference (and truth) when the run has one.
         require_reference: record an error for runs without a reference or truth profile.
@@ -122,7 +124,12 @@ def run_batch(
                     "[reference] section to the run description or give --reference-left and "
                     "--reference-right"
                 )
-            result.estimate = pipeline.estimate(result.run, config)
+            run_config = (
+                config
+                if isinstance(config, pipeline.EstimateConfig)
+                else pipeline.config_for(result.run, dict(config or {}))
+            )
+            result.estimate = pipeline.estimate(result.run, run_config)
             if validate and (result.run.reference is not None or result.run.truth is not None):
                 existing = getattr(result.estimate, "validation", None)
                 result.validation = existing if existing else pipeline.validate(result.estimate)

@@ -855,7 +855,7 @@ def _cmd_batch(args: argparse.Namespace) -> int:
         run_campaign,
     )
 
-    config = _make_config(args)
+    _make_config(args)  # invalid options: a usage error before anything starts
     if args.workers is not None and args.scheduler is not None:
         raise _Usage("--workers is for local processes; with --scheduler the cluster decides")
     group_by = [c.strip() for c in (args.group_by or "").split(",") if c.strip()]
@@ -863,7 +863,7 @@ def _cmd_batch(args: argparse.Namespace) -> int:
         result = run_campaign(
             args.runs,
             args.out,
-            config=config,
+            config=_given_config(args),  # each run's [estimate] fills in the rest
             overrides=_overrides(args),
             workers=args.workers,
             scheduler=args.scheduler,

@@ -103,13 +103,13 @@ def _keys(manifest: Manifest) -> list[str]:
 
 
 def _parameters_fingerprint(
-    config: Any, overrides: Mapping[str, Any], figures: bool, formats: Sequence[str]
+    config: Mapping[str, Any], overrides: Mapping[str, Any], figures: bool, formats: Sequence[str]
 ) -> str:
     from effprof import __version__
 
     text = json.dumps(
         {
-            "config": config.to_dict(),
+            "config": config,
             "overrides": dict(overrides),
             "figures": bool(figures),
             "formats": list(formats) if figures else [],
@@ -153,7 +153,10 @@ def run_campaign(
         runs: a manifest (path, or :class:`Manifest`) or run paths (a single ``.csv`` with a
             ``run`` column is read as a manifest).
         out: the campaign folder (new, empty, or an earlier campaign's: resumed).
-        config: :class:`effprof.pipeline.EstimateConfig` (None: defaults).
+        config: estimation parameters for every run: an
+            :class:`effprof.pipeline.EstimateConfig` (all fields fixed), or a mapping of the
+            fields to fix (the others come from each run description's ``[estimate]`` section,
+            else the defaults); None: ``{}``.
         overrides: run-description overrides for every run (see :func:`effprof.io.read_run`).
         workers: local worker processes (None: the number of cores); ignored with ``scheduler``.
         scheduler: a Dask scheduler address (or a ``distributed.Client``): run there instead.
@@ -179,7 +182,10 @@ def run_campaign(
             f"--group-by {', '.join(unknown)}: not a metadata column of the manifest (columns: "
             f"{', '.join(manifest.metadata_columns) or 'none'})"
         )
-    config = EstimateConfig() if config is None else config
+    if isinstance(config, EstimateConfig):
+        config = config.to_dict()
+    config = dict(config or {})
+    EstimateConfig.from_dict(config)  # invalid fields: ValueError before anything starts
     overrides = {k: v for k, v in dict(overrides or {}).items() if v is not None}
     if overrides.get("file") and not inputs.is_url(str(overrides["file"])):
         overrides["file"] = os.path.abspath(os.path.expanduser(str(overrides["file"])))
@@ -217,7 +223,7 @@ class _Plan:
     """Everything decided before the first run starts."""
 
     manifest: Manifest
-    config: Any
+    config: dict[str, Any]  # the EstimateConfig fields fixed for every run
     overrides: dict[str, Any]
     figures: bool
     formats: tuple[str, ...]
@@ -232,7 +238,7 @@ class _Plan:
             spec.row,
             spec.location,
             self.overrides,
-            self.config.to_dict(),
+            self.config,
             self.figures,
             self.formats,
         )
@@ -398,7 +404,10 @@ def _finish(folder: CampaignFolder, result: CampaignResult, plan: _Plan) -> None
         "effprof_version": __version__,
         "manifest": plan.manifest.source,
         "group_by": group_by,
-        "parameters": plan.config.to_dict(),
+        "parameters": plan.config,
+        "parameters_note": "EstimateConfig fields fixed for every run; the others come from "
+        "each run description's [estimate] section, else the defaults (each run's report.json "
+        "has its full parameters)",
         "overrides": dict(plan.overrides),
         "counts": result.counts,
         "complete": not result.interrupted and "pending" not in result.counts,

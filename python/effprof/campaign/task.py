@@ -39,7 +39,8 @@ class RunJob:
     row: int
     location: str  # absolute local path or URL of the run description / data file
     overrides: Mapping[str, Any] = field(default_factory=dict)
-    config: Mapping[str, Any] = field(default_factory=dict)  # EstimateConfig.to_dict()
+    # EstimateConfig fields given explicitly; the rest from the run's [estimate] and defaults
+    config: Mapping[str, Any] = field(default_factory=dict)
     figures: bool = True
     formats: tuple[str, ...] = ("png", "svg")
 
@@ -102,9 +103,8 @@ def _process(job: RunJob) -> RunOutcome:
     from effprof.batch import run_batch
     from effprof.campaign.inputs import data_location, is_url, local_copy
     from effprof.campaign.table import result_values
-    from effprof.pipeline import EstimateConfig
 
-    config = EstimateConfig.from_dict(dict(job.config))
+    config = dict(job.config)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         with local_copy(job.location, job.overrides) as (path, overrides):
