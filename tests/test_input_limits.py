@@ -205,6 +205,21 @@ def test_rows_with_a_missing_cell_are_never_shifted(tmp_path, monkeypatch, reade
         read_run(toml)
 
 
+def test_logger_csv_duplicate_and_overlong_rows_are_errors(tmp_path):
+    csv_path = small_csv(tmp_path / "run.csv", header="t;acc_left;acc_right;acc_left")
+    lines = csv_path.read_text().splitlines()
+    lines = [lines[0]] + [line.replace(",", ";") + ";0" for line in lines[1:]]
+    csv_path.write_text("\n".join(lines) + "\n")
+    text = 'sample_rate_hz = 100\nspeed_kmh = 3\n[run.csv]\ndelimiter = ";"\n' + CHANNELS
+    with pytest.raises(RunError, match="duplicate column names.*'acc_left'"):
+        read_run(description(tmp_path, text))
+    lines[0] = "t;acc_left;acc_right;other"
+    lines[5] = lines[5] + ";7"
+    csv_path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(RunError, match="line 6 has 5 cells but the header"):
+        read_run(description(tmp_path, text))
+
+
 def test_unused_text_column_does_not_fail_the_read(tmp_path):
     csv_path = small_csv(tmp_path / "run.csv", header="t,acc_left,acc_right")
     lines = csv_path.read_text().splitlines()

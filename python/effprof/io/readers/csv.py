@@ -381,7 +381,20 @@ def _read_with_options_slowly(path: Path, options: CsvOptions, time_column: str 
                 f"column {j + 1} is {name!r}; set skip_rows in [run.csv] to the number of "
                 "lines before the header."
             )
+    duplicates = sorted(n for n, count in Counter(names).items() if count > 1)
+    if duplicates:  # the later column would silently replace the earlier
+        raise RunError(
+            f"{path.name}: duplicate column names in the header (line {header_line}): "
+            + ", ".join(repr(n) for n in duplicates)
+            + "; give every column its own name."
+        )
     body = rows[1:]
+    for line_no, row in body:
+        if len(row) > len(names) and any(cell.strip() for cell in row[len(names) :]):
+            raise RunError(  # cells beyond the header would shift nothing but are lost data
+                f"{path.name}: line {line_no} has {len(row)} cells but the header (line "
+                f"{header_line}) has {len(names)} columns; check the delimiter in [run.csv]."
+            )
     units: dict[str, str] = {}
     if body and options.units_row is not False:
         cells = [c.strip() for c in body[0][1]]
