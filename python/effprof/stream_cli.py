@@ -272,8 +272,6 @@ def open_stream_folder(out: str | os.PathLike[str], inputs: list[Any]) -> Path:
     """
     from effprof import _atomic
 
-    if not hasattr(_atomic, "check_output_folder"):  # until the output-folder contract lands
-        _atomic = _FallbackContract()  # type: ignore[assignment]
     real = _atomic.check_output_folder(out, inputs=inputs)
     if os.path.lexists(real) and any(real.iterdir()):
         # an earlier effprof output: moved aside under a temporary name, checked again there
@@ -293,25 +291,6 @@ def open_stream_folder(out: str | os.PathLike[str], inputs: list[Any]) -> Path:
     real.mkdir(parents=True, exist_ok=True)
     _atomic._write_marker(real, "stream", [*ENTRIES, _atomic.MARKER])
     return real
-
-
-class _FallbackContract:
-    MARKER = ".effprof-output"
-
-    def check_output_folder(self, target: Any, inputs: Any = ()) -> Path:
-        real = Path(os.path.realpath(os.fspath(target)))
-        if os.path.lexists(real):
-            if not real.is_dir():
-                raise ValueError(f"output path {target} exists and is not a folder")
-            if any(real.iterdir()) and not (real / self.MARKER).is_file():
-                raise ValueError(
-                    f"output folder {target} exists, is not empty and is not an effprof output"
-                )
-        return real
-
-    def _write_marker(self, folder: Path, kind: str, entries: Any) -> None:
-        data = {"effprof_output": 1, "kind": kind, "entries": sorted(entries)}
-        (folder / self.MARKER).write_text(json.dumps(data) + "\n", encoding="utf-8")
 
 
 def _write_report(folder: Path, report: dict) -> None:
