@@ -22,8 +22,14 @@ FS = 500.0
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     out = {}
-    for preset, kmh in (("hard_field_road", 5.41), ("grass_field", 3.58)):
-        sim = simulate.simulate_run(preset, speed_kmh=kmh, length_m=110.0, seed=5, fs_hz=FS)
+    for preset, kmh, variation in (
+        ("hard_field_road", 5.41, 0.0),
+        ("grass_field", 3.58, 0.0),
+        ("corn_stubble_field", 6.0, 0.15),  # varying speed: the detrend must be in time
+    ):
+        sim = simulate.simulate_run(
+            preset, speed_kmh=kmh, length_m=110.0, seed=5, fs_hz=FS, speed_variation=variation
+        )
         run = io.read_run(simulate.write_run(sim, tmp_path_factory.mktemp(preset)))
         out[preset] = (run, pipeline.estimate(run))
     return out
@@ -54,7 +60,7 @@ def _random_chunks(n, seed, high=6000):
     return list(rng.integers(1, high, size=n // 2 + 10))
 
 
-@pytest.mark.parametrize("preset", ["hard_field_road", "grass_field"])
+@pytest.mark.parametrize("preset", ["hard_field_road", "grass_field", "corn_stubble_field"])
 def test_streamed_profiles_agree_with_batch(runs, preset):
     run, batch = runs[preset]
     est, blocks, (d, left, right) = _stream(run, _random_chunks(run.speed_mps.size, 1))
@@ -331,20 +337,3 @@ def test_cli_stream_errors_and_output_contract(runs, tmp_path, monkeypatch, caps
     )
     assert "no speed" in err()
     assert not any((tmp_path / n).exists() for n in "xyzv")
-
-
-@pytest.mark.skipif(
-    "StreamSeparator" not in __import__("effprof").__all__,
-    reason="effprof.StreamSeparator is not in this build",
-)
-def test_cli_sources(runs, tmp_path, monkeypatch):
-    run, _ = runs["hard_field_road"]
-    frames = _raw(run)[:30000]
-    out = tmp_path / "src"
-    args = ["stream", "-", "--format", "f32", "--fs", str(FS), "--speed-kmh", "5", "-q"]
-    assert _main([*args, "--sources", "-o", str(out)], monkeypatch, frames.tobytes()) == 0
-    report = json.loads((out / "report.json").read_text())
-    k = report["sources"]["n_sources"]
-    sources = np.fromfile(out / "sources.f64", dtype="<f8").reshape(-1, k)
-    assert sources.shape[0] == len(frames) and report["sources"]["ready"]
-    assert np.all(np.isfinite(sources[-1000:]))

@@ -52,11 +52,13 @@ def _check_positive(value: float, name: str) -> float:
     return value
 
 
-def detrend(x: np.ndarray, order: int = 1) -> np.ndarray:
+def detrend(x: np.ndarray, order: int = 1, *, abscissa: np.ndarray | None = None) -> np.ndarray:
     """Remove a least-squares polynomial trend of degree ``order`` along the last axis.
 
     A Legendre basis on [-1, 1] keeps the fit well conditioned for long records and high
-    orders. ``order=0`` removes the mean.
+    orders. ``order=0`` removes the mean. ``abscissa`` (one increasing value per sample, e.g.
+    the sample times of a signal on a distance grid): the trend is a polynomial in it instead
+    of in the sample index.
     """
     arr = _as_signal(x, "x", min_samples=2)
     if not isinstance(order, (int, np.integer)) or order < 0:
@@ -64,7 +66,13 @@ def detrend(x: np.ndarray, order: int = 1) -> np.ndarray:
     n = arr.shape[-1]
     if order >= n:
         raise ValueError(f"detrend order {order} needs more than {order} samples, got {n}")
-    u = np.linspace(-1.0, 1.0, n)
+    if abscissa is None:
+        u = np.linspace(-1.0, 1.0, n)
+    else:
+        t = np.asarray(abscissa, dtype=float)
+        if t.shape != (n,) or not np.all(np.isfinite(t)) or not t[-1] > t[0]:
+            raise ValueError(f"abscissa must be {n} finite increasing values, got {t.shape}")
+        u = 2.0 * (t - t[0]) / (t[-1] - t[0]) - 1.0
     basis = np.polynomial.legendre.legvander(u, int(order))  # (n, order+1)
     flat = arr.reshape(-1, n)
     coef, *_ = np.linalg.lstsq(basis, flat.T, rcond=None)

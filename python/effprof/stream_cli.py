@@ -31,7 +31,7 @@ ROLES = ("left", "right", "noise", "speed", "skip")
 FORMATS = {"f32": np.dtype("<f4"), "f64": np.dtype("<f8")}
 #: samples per block read from a raw or .npy input
 READ_SAMPLES = 65536
-ENTRIES = ("profiles.csv", "report.json", ".report.json.partial", "sources.f64")
+ENTRIES = ("profiles.csv", "report.json", ".report.json.partial")
 PROGRESS_EVERY_S = 2.0
 
 EXAMPLES = """\
@@ -64,13 +64,6 @@ def add_arguments(sub: argparse.ArgumentParser) -> None:
         metavar="S",
         help="seconds after the front axle passed a point until its profile is final "
         f"({DEFAULT_LATENCY_S:g}; shorter agrees less with 'effprof estimate')",
-    )
-    sub.add_argument(
-        "--sources",
-        action="store_true",
-        help="also separate the acceleration channels online (effprof.StreamSeparator, "
-        "defaults) and write the sources to OUT/sources.f64 (little-endian float64, "
-        "interleaved, one frame per input sample; NaN before the separator is ready)",
     )
     sub.add_argument(
         "--format",
@@ -318,18 +311,7 @@ def run_stream(args: argparse.Namespace, config: Any, overrides: dict[str, Any],
         latency_s=args.latency,
         vehicle=source.vehicle,
     )
-    separator = None
-    if args.sources:
-        try:
-            from effprof import StreamSeparator
-        except (ImportError, AttributeError):
-            raise ValueError(
-                "--sources needs effprof.StreamSeparator, which this installation lacks"
-            ) from None
-        n_acc = len([r for r in source.roles if r in ("left", "right", "noise")])
-        separator = StreamSeparator(n_acc)
     folder = open_stream_folder(args.out, [p for p in source.inputs if p])
-    sources_file = open(folder / "sources.f64", "wb") if separator is not None else None
     show = not args.quiet
     started = last_shown = time.perf_counter()
     error: BaseException | None = None
@@ -345,13 +327,6 @@ def run_stream(args: argparse.Namespace, config: Any, overrides: dict[str, Any],
 
         try:
             for columns in source.blocks():
-                if separator is not None and sources_file is not None:
-                    acc = np.vstack(
-                        [columns[r] for r in ("left", "right", "noise") if r in columns]
-                    )
-                    sources = separator.push(acc)
-                    sources_file.write(np.ascontiguousarray(sources.T, dtype="<f8").tobytes())
-                    sources_file.flush()
                 write(
                     estimator.push(
                         columns["left"],
@@ -367,26 +342,11 @@ def run_stream(args: argparse.Namespace, config: Any, overrides: dict[str, Any],
             write(estimator.flush())
         except (ValueError, OSError, KeyboardInterrupt) as exc:
             error = exc
-        finally:
-            if sources_file is not None:
-                sources_file.close()
     elapsed = time.perf_counter() - started
     report = estimator.report()
     report["run"] = {**source.description, "fs_hz": source.fs_hz, "vehicle": source.vehicle}
     report["elapsed_s"] = elapsed
     report["times_real_time"] = estimator.n_seen / source.fs_hz / elapsed if elapsed > 0 else None
-    if separator is not None:
-        report["sources"] = {
-            "file": "sources.f64",
-            "format": "little-endian float64, interleaved, one frame of n_sources values per "
-            "input sample (NaN before the separator was ready)",
-            "separated": "the acceleration channels "
-            + ", ".join(r for r in ("left", "right", "noise") if r in source.roles),
-            "n_sources": int(separator.n_sources),
-            "n_seen": int(separator.n_seen),
-            "ready": bool(separator.ready),
-            "mixing": np.asarray(separator.mixing).tolist() if separator.ready else None,
-        }
     if error is not None:
         report["error"] = str(error) or type(error).__name__
     _write_report(folder, report)

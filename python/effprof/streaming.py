@@ -319,9 +319,11 @@ class StreamEstimator:
         self._vel = np.zeros(n_channels)
         self._dis = np.zeros(n_channels)
         self._a_prev = np.zeros(n_channels)
-        self._s_dv = np.empty((n_channels + 1, self._s_cap))  # displacements, speed
+        # displacements, speed, time (the batch detrends in time: with a varying speed a
+        # polynomial in time is not one in distance)
+        self._s_dv = np.empty((n_channels + 2, self._s_cap))
         self._s_x = np.empty(self._s_cap)
-        self._g = np.empty((n_channels + 1, self._g_cap))  # displacements, speed on the grid
+        self._g = np.empty((n_channels + 2, self._g_cap))  # the same on the grid
 
     # ------------------------------------------------------------------------------ properties
 
@@ -495,6 +497,7 @@ class StreamEstimator:
         vel = self._vel[:, None] + integrate.cumulative_trapezoid(a, dx=dt, axis=-1, initial=0.0)
         dis = self._dis[:, None] + integrate.cumulative_trapezoid(vel, dx=dt, axis=-1, initial=0.0)
         self._a_prev, self._vel, self._dis = a[:, -1].copy(), vel[:, -1].copy(), dis[:, -1].copy()
+        first = self._integrated
         self._integrated += v.size
         # samples where the vehicle does not advance are dropped (as the batch resampling does)
         prev = np.concatenate([[self._s_kept_x], x[:-1]])
@@ -506,8 +509,9 @@ class StreamEstimator:
         if self._s_n + n_keep > self._s_cap:
             self._compact_samples(n_keep)
         sl = slice(self._s_n, self._s_n + n_keep)
-        self._s_dv[:-1, sl] = dis[:, 1:][:, keep]
-        self._s_dv[-1, sl] = v[keep]
+        self._s_dv[:-2, sl] = dis[:, 1:][:, keep]
+        self._s_dv[-2, sl] = v[keep]
+        self._s_dv[-1, sl] = (first + np.flatnonzero(keep)) / self.fs_hz
         self._s_x[sl] = x[keep]
         self._s_n += n_keep
         self._s_kept_x = float(x[keep][-1])
@@ -699,7 +703,7 @@ class StreamEstimator:
         nch = len(names)
         window = self._g[:, lo:hi]
         speed = window[nch]
-        disp = preprocess.detrend(window[:nch], cfg.detrend_order)
+        disp = preprocess.detrend(window[:nch], cfg.detrend_order, abscissa=window[nch + 1])
         disp = preprocess.bandpass(disp, 1.0 / dx, cfg.band_cpm, cfg.filter_order, cfg.pad_periods)
         warnings: list[str] = []
         if cfg.method == "kinematic":
