@@ -2,8 +2,10 @@
 
 Run as a script (not a test)::
 
-    python benches/accuracy.py            # 6 families x 5 speeds x 2 seeds, 200 m (~15 min)
-    python benches/accuracy.py --quick    # 6 families x 3 speeds x 1 seed, 100 m (~3 min)
+    python benches/accuracy.py            # 6 families x 5 speeds x 2 seeds, 200 m (~25 min)
+    python benches/accuracy.py --quick    # 6 families x 3 speeds x 1 seed, 100 m (~3.5 min)
+
+Both write benches/accuracy.json and benches/accuracy.txt (``--out``, ``--text``).
 
 A method is judged on every *model family* (vehicle x soil/tyre model x terrain), never on the
 one it was tuned on alone: the ranking uses the worst case and the mean over all families and
@@ -593,7 +595,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--length", type=float, default=None, help="run length in m (200)")
     parser.add_argument("--fs", type=float, default=500.0, help="DAQ rate in Hz (500)")
     parser.add_argument("--out", type=Path, default=Path(__file__).with_name("accuracy.json"))
-    parser.add_argument("--text", type=Path, default=None, help="also write the tables here")
+    parser.add_argument(
+        "--text",
+        type=Path,
+        default=Path(__file__).with_name("accuracy.txt"),
+        help="also write the tables here (default benches/accuracy.txt)",
+    )
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument("--records", action="store_true", help="keep every run's record in JSON")
     args = parser.parse_args(argv)
