@@ -1,27 +1,30 @@
 """Effective profiles of a stream, block by block, with a fixed latency (``effprof stream``).
 
-:class:`StreamEstimator` runs the batch stages of :func:`effprof.pipeline.estimate` (the
-kinematic method) on overlapping blocks of the stream (overlap-save): every ``hop`` samples, at
-fixed absolute sample positions, the block of the last samples (``context_m`` metres of
-history before the first point still to be emitted, up to the newest sample) goes through the
-same functions as a whole record does — double integration and detrending
-(:func:`~effprof.preprocess.integrate_twice`), time → distance resampling with the sampled speed
-(:func:`~effprof.preprocess.resample_to_distance`, on the stream's one absolute grid), the
-zero-phase band-pass (:func:`~effprof.preprocess.bandpass`), the noise-weighted rigid-axle
-projection with Wiener shrinkage and the inverse tyre/axle filter where the batch pipeline would
-apply it — and only the stretch the vehicle passed at least ``lookahead`` seconds ago is kept.
-Each grid point is therefore final (never revised) at most ``latency_s`` after the front axle
-passed it, and the output does not depend on how the stream was cut into chunks.
+:class:`StreamEstimator` runs the stages of :func:`effprof.pipeline.estimate` (the kinematic
+method) on the stream: the double integration continues sample by sample (cumulative
+trapezoid, after removing the mean acceleration of the first noise block as the batch removes
+the record's mean); the moving samples go to the stream's one absolute distance grid through
+:func:`~effprof.preprocess.resample_to_distance` on short overlapping blocks (the points the
+anti-alias low-pass can no longer change); and every ``hop`` samples, at fixed absolute sample
+positions, the last ``context_m`` metres of the grid before the first point still to be emitted
+go through the same functions as a whole record does — :func:`~effprof.preprocess.detrend`
+(in time, as the batch), the zero-phase :func:`~effprof.preprocess.bandpass`, the
+noise-weighted rigid-axle projection with Wiener shrinkage and the inverse tyre/axle filter
+where the batch would apply it (overlap-save). Only the stretch the front axle passed at least
+``lookahead`` samples ago is kept, so each grid point is final (never revised) at most
+``latency_s`` after the axle passed it, and the output does not depend on how the stream was
+cut into chunks. Each block keeps its own mean (the stages centre their input; per block that
+would put steps between blocks).
 
-The sensor noise levels that weight the projection are a running mean over fixed blocks of
-``NOISE_BLOCK_PERIODS`` Welch segments (each sample used once), as the batch pipeline estimates
-them over the whole record. Roughness statistics (Welch PSD of the final profile, C, W, ISO 8608
-class, RMS) are updated from the emitted stretches with fixed segments of ``psd_segment_m``.
+The sensor noise levels that weight the projection and the resonances of the inverse filter are
+running means over fixed blocks (each sample used once). Roughness statistics (Welch PSD of the
+final profile, C, W, ISO 8608 class, RMS) are updated from the emitted stretches with fixed
+segments of ``psd_segment_m``.
 
-Memory is bounded: the buffers hold at most ``max_window_s`` seconds of samples, whatever the
-stream's length. ``benches/stream_profiles.py`` measures the agreement with the batch estimate by
-latency (``DEFAULT_LATENCY_S`` was chosen there), ``benches/stream_throughput.py`` the speed and
-peak memory of ``effprof stream``.
+Memory is bounded: every buffer is allocated at the first chunk with a size set by the rate,
+the latency and ``max_window_s``, whatever the stream's length. ``benches/stream_profiles.py``
+measures the agreement with the batch estimate by latency (``DEFAULT_LATENCY_S`` was chosen
+there), ``benches/stream_throughput.py`` the speed and peak memory of ``effprof stream``.
 """
 
 from __future__ import annotations
@@ -41,8 +44,9 @@ from effprof.pipeline import EstimateConfig
 
 __all__ = ["DEFAULT_LATENCY_S", "ProfileBlock", "RunningRoughness", "StreamEstimator"]
 
-#: default latency (s): the smallest latency at which every run of benches/stream_profiles.py
-#: (three presets, 2-10 km/h) met correlation >= 0.99 and RMS difference <= 10 % vs batch
+#: default latency (s): the smallest latency tested (60, 30, 10, 3, 1 s) at which every run of
+#: benches/stream_profiles.py (three presets, 2-10 km/h, one varying speed) met correlation
+#: >= 0.99 and RMS difference <= 10 % vs batch; 30 s failed at 2 km/h (0.994, 12 %)
 DEFAULT_LATENCY_S = 60.0
 #: share of the latency between two block computations (the rest is the block's lookahead)
 HOP_FRACTION = 0.25
