@@ -80,7 +80,7 @@ def dask_round_trip(client, n: int) -> float:
     client.submit(trivial, -1, pure=False).result()
     start = time.perf_counter()
     futures = [client.submit(trivial, i, pure=False) for i in range(n)]
-    for future in as_completed(futures):
+    for future in as_completed(futures, loop=client.loop):
         future.result()
     return (time.perf_counter() - start) / n
 
@@ -151,6 +151,11 @@ def main() -> int:
         if client is not None:
             extra = (summary["dask-2"]["wall_s"] - summary["local-2"]["wall_s"]) / args.runs
             document["dask_overhead_per_run_s"] = extra
+            # in steady state (the cluster's workers are warm, the local ones start per batch)
+            document["dask_steady_overhead_per_run_s"] = (
+                60 / summary["dask-2"]["steady_runs_per_min"]
+                - 60 / summary["local-2"]["steady_runs_per_min"]
+            )
             document["dask_trivial_task_s"] = dask_round_trip(client, 200)
     finally:
         if client is not None:
@@ -171,7 +176,8 @@ def main() -> int:
     if "dask_overhead_per_run_s" in document:
         print(
             f"Dask overhead per run: {document['dask_overhead_per_run_s'] * 1e3:.0f} ms vs 2 local "
-            f"workers; trivial task round trip {document['dask_trivial_task_s'] * 1e3:.1f} ms"
+            f"workers (wall), {document['dask_steady_overhead_per_run_s'] * 1e3:.0f} ms steady; "
+            f"trivial task round trip {document['dask_trivial_task_s'] * 1e3:.1f} ms"
         )
     print(f"load average during the benchmark: {document['load_average']}")
     Path(args.json).write_text(json.dumps(document, indent=2) + "\n")
