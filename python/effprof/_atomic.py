@@ -96,7 +96,7 @@ def _check_inputs(target: Path, inputs: Iterable[Any], what: str) -> None:
             )
 
 
-def _read_marker(folder: Path) -> dict | None:
+def _read_marker(folder: Path) -> dict[str, Any] | None:
     marker = folder / MARKER
     try:
         if not stat.S_ISREG(os.lstat(marker).st_mode) or os.lstat(marker).st_size > 1 << 24:
@@ -375,7 +375,7 @@ def atomic_file(
     fd, tmp = tempfile.mkstemp(prefix=f".{real.name}.", dir=real.parent)
     try:
         os.chmod(tmp, 0o666 & ~_umask())
-        with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"newline": ""})) as f:
+        with os.fdopen(fd, "wb" if binary else "w", newline=None if binary else "") as f:
             yield f
         check_output_file(path, inputs=inputs, signature=signature)
         os.replace(tmp, real)

@@ -10,18 +10,20 @@ from typing import Literal, TypedDict, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+__all__ = ["__version__", "whiten", "robustica", "clear_buffer_cache", "simd_path"]
+
 __version__: str
 
 _Scalar = TypeVar("_Scalar", np.float64, np.complex128)
 
-WhiteningTuple = tuple[
+_WhiteningTuple = tuple[
     NDArray[_Scalar],  # mean (n,)
     NDArray[_Scalar],  # matrix M = Λ^{-1/2} U^H, (m, n)
     NDArray[_Scalar],  # dewhitening B = U Λ^{1/2}, (n, m)
     NDArray[np.float64],  # eigenvalues (n,), descending
 ]
 
-class RobustICADict(TypedDict):
+class _RobustICADict(TypedDict):
     sources: NDArray[np.float64] | NDArray[np.complex128]  # (k, T)
     mixing: NDArray[np.float64] | NDArray[np.complex128]  # (n, k)
     n_iter: NDArray[np.int64]  # (k,)
@@ -59,7 +61,7 @@ def robustica(
     rcond: float = 1e-10,
     mode: Literal["auto", "datapass", "moments"] = "auto",
     out: NDArray[np.float64] | NDArray[np.complex128] | None = None,
-) -> RobustICADict:
+) -> _RobustICADict:
     """RobustICA (Zarzoso & Comon 2010) by deflation; docs/algorithm.md describes it.
 
     ``mode``: ``"datapass"`` (two fused passes over the samples per iteration), ``"moments"``

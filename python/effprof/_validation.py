@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numbers
 import warnings
-from typing import Any, Literal, get_args
+from typing import Any, Literal, cast, get_args
 
 import numpy as np
 
@@ -213,7 +213,7 @@ def check_n_components(n_components: Any, n_channels: int, name: str = "n_compon
             f"{name}={n_components} is out of range: it must be between 1 and the number of "
             f"channels ({n_channels})"
         )
-    return n_components
+    return cast("int", n_components)
 
 
 def check_rcond(rcond: Any) -> float:
@@ -223,7 +223,7 @@ def check_rcond(rcond: Any) -> float:
     rcond = float(rcond)
     if not (0.0 <= rcond < 1.0):
         raise ValueError(f"rcond={rcond!r} must be a finite number in [0, 1), e.g. 1e-10")
-    return rcond
+    return cast("float", rcond)
 
 
 def _check_flag(value: Any, name: str) -> bool:

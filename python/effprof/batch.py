@@ -20,7 +20,7 @@ import sys
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -62,7 +62,7 @@ class BatchResult:
     path: Path
     run: Run | None = None
     estimate: Any = None
-    validation: dict | None = None
+    validation: dict[str, Any] | None = None
     error: str | None = None
 
     @property
@@ -84,7 +84,7 @@ class BatchResult:
 
 
 def run_batch(
-    paths: Iterable[str | os.PathLike],
+    paths: Iterable[str | os.PathLike[str]],
     config: Any = None,
     *,
     overrides: Mapping[str, Any] | None = None,
@@ -111,10 +111,10 @@ def run_batch(
     """
     from effprof import pipeline
 
-    paths = [Path(p) for p in paths]
+    run_paths = [Path(p) for p in paths]
     overrides = dict(overrides or {})
     results = []
-    for path in _progress(paths, progress):
+    for path in _progress(run_paths, progress):
         result = BatchResult(path=path)
         try:
             result.run = read_run(path, progress=False, **overrides)
@@ -147,10 +147,12 @@ def _progress(items: Sequence[Path], progress: bool | None) -> Iterable[Path]:
         return items
     from tqdm import tqdm
 
-    return tqdm(items, desc="runs", unit="run", file=sys.stderr)
+    return cast("Iterable[Path]", tqdm(items, desc="runs", unit="run", file=sys.stderr))
 
 
-def validation_pairs(validation: Mapping | None) -> Iterator[tuple[str, str, dict]]:
+def validation_pairs(
+    validation: Mapping[str, Any] | None,
+) -> Iterator[tuple[str, str, dict[str, Any]]]:
     """Yield ``(against, track, metrics)`` from a validation dict.
 
     Accepts the flat layout (``{"left": {...}, "right": {...}, "truth_left": {...}}``) and the
@@ -175,7 +177,7 @@ def validation_pairs(validation: Mapping | None) -> Iterator[tuple[str, str, dic
                         yield prefix, track, dict(value)
 
 
-def table1_rows(results: Iterable[BatchResult]) -> list[dict]:
+def table1_rows(results: Iterable[BatchResult]) -> list[dict[str, Any]]:
     """Rows of the Table-1 layout: one per run, track and comparison (SI -> mm for RMSE)."""
     rows = []
     for result in results:
@@ -202,7 +204,7 @@ def table1_rows(results: Iterable[BatchResult]) -> list[dict]:
     return rows
 
 
-def _sort_speed(row: dict) -> float:
+def _sort_speed(row: dict[str, Any]) -> float:
     speed = row["speed_kmh"]
     return speed if math.isfinite(speed) else math.inf
 
@@ -226,7 +228,7 @@ def _fmt(value: Any, digits: int) -> str:
     return f"{number:.{digits}f}" if math.isfinite(number) else "-"
 
 
-def format_table1(rows: Sequence[dict]) -> str:
+def format_table1(rows: Sequence[dict[str, Any]]) -> str:
     """Table-1 layout: speed, track, RMSE (mm), E_f (%), plus nRMSE, correlation and lag."""
     show_against = len({r["against"] for r in rows}) > 1
     headers = ["run", "speed km/h", "track"] + (["vs"] if show_against else [])
@@ -250,11 +252,11 @@ def format_table1(rows: Sequence[dict]) -> str:
 
 
 def write_rows_csv(
-    rows: Sequence[dict],
-    path: str | os.PathLike,
+    rows: Sequence[dict[str, Any]],
+    path: str | os.PathLike[str],
     columns: Sequence[str] | None = None,
     *,
-    inputs: Iterable[str | os.PathLike] = (),
+    inputs: Iterable[str | os.PathLike[str]] = (),
     signature: bytes | None = None,
 ) -> Path:
     """Write rows (dicts) to a CSV file atomically (temporary file, then rename).

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any, cast
 
 import numpy as np
 from scipy import signal
@@ -114,7 +115,7 @@ class CheckReport:
             lines.append(f"warning: {w}")
         return "\n".join(lines)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-friendly dict."""
         cond = self.condition_number
         return {
@@ -145,7 +146,7 @@ def kurtosis(x: np.ndarray) -> np.ndarray:
     c = arr - arr.mean(axis=-1, keepdims=True)
     m2 = np.mean(c**2, axis=-1)
     m4 = np.mean(c**4, axis=-1)
-    return m4 - 3.0 * m2**2
+    return cast("np.ndarray", m4 - 3.0 * m2**2)
 
 
 def normalized_kurtosis(x: np.ndarray) -> np.ndarray:
@@ -155,7 +156,7 @@ def normalized_kurtosis(x: np.ndarray) -> np.ndarray:
     m2 = np.mean(c**2, axis=-1)
     if np.any(m2 == 0):
         raise ValueError("normalised kurtosis undefined for a constant signal")
-    return (np.mean(c**4, axis=-1) - 3.0 * m2**2) / m2**2
+    return cast("np.ndarray", (np.mean(c**4, axis=-1) - 3.0 * m2**2) / m2**2)
 
 
 def check_assumptions(

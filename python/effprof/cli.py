@@ -15,7 +15,7 @@ import typing
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 __all__ = ["build_parser", "main"]
 
@@ -527,7 +527,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def _input_files(args: argparse.Namespace, run: Any = None, paths: Sequence[str] = ()) -> list:
+def _input_files(args: argparse.Namespace, run: Any = None, paths: Sequence[str] = ()) -> list[Any]:
     """Every file a command reads (outputs may never be, contain or replace one of them)."""
     found = [*paths, getattr(args, "run", None), getattr(args, "run__file", None)]
     found += list(getattr(args, "runs", None) or ())
@@ -689,7 +689,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _written_text(report: dict) -> str:
+def _written_text(report: dict[str, Any]) -> str:
     """What write_outputs wrote (it returns the report, with the figures entry filled in)."""
     text = "profiles.csv, profiles.npz, report.json"
     if report.get("exports"):
@@ -1000,7 +1000,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _subparser(parser: argparse.ArgumentParser, name: str) -> argparse.ArgumentParser:
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
-            return action.choices.get(name, parser)
+            return cast("argparse.ArgumentParser", action.choices.get(name, parser))
     return parser
 
 

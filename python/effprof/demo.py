@@ -17,7 +17,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from effprof._atomic import atomic_directory
 
@@ -46,7 +46,7 @@ DEMO_RUNS = (
 )
 
 
-def _progress(total: int, enabled: bool):
+def _progress(total: int, enabled: bool) -> Any:
     from tqdm import tqdm
 
     return tqdm(total=total, desc="demo", unit="step", file=sys.stderr, disable=not enabled)
@@ -116,7 +116,7 @@ def run_demo(
         batch.write_rows_csv(rough_rows, staging / "roughness.csv")
         (staging / "summary.txt").write_text(text + "\n")
         table_figures = _table1_figure(rows, staging) if figures else []
-        payload = {
+        payload: dict[str, Any] = {
             "method": config.method,
             "length_m": length,
             "runs": [r.name for r in results],
@@ -130,10 +130,10 @@ def run_demo(
         bar.close()
     payload["out_dir"] = str(target)
     payload["summary"] = text
-    return report.to_jsonable(payload)
+    return cast("dict[str, Any]", report.to_jsonable(payload))
 
 
-def _table1_figure(rows: list[dict], staging: Path) -> list[Path]:
+def _table1_figure(rows: list[dict[str, Any]], staging: Path) -> list[Path]:
     """RMSE and E_f bars per speed and track (against the profiler, as in the paper)."""
     try:
         from effprof.plots import validation_figure
@@ -176,7 +176,11 @@ def roughness_rows(results: list[Any]) -> list[dict[str, Any]]:
 
 
 def summary_text(
-    results: list[Any], rows: list[dict], rough_rows: list[dict], method: str, length: float
+    results: list[Any],
+    rows: list[dict[str, Any]],
+    rough_rows: list[dict[str, Any]],
+    method: str,
+    length: float,
 ) -> str:
     """The printed demo summary: Table-1 analogue and roughness comparison."""
     from effprof import batch

@@ -64,7 +64,7 @@ class Mode:
     zeta: float
     source: str  # how it was obtained
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
@@ -75,7 +75,7 @@ def transmissibility(f_hz: np.ndarray, mode: Mode) -> np.ndarray:
     return num / (1.0 - r**2 + 2j * mode.zeta * r)
 
 
-def _vehicle_value(vehicle: dict, key: str, default: float | None = None) -> float:
+def _vehicle_value(vehicle: dict[str, Any], key: str, default: float | None = None) -> float:
     if key in vehicle:
         value = float(vehicle[key])
     elif default is not None:
@@ -90,7 +90,7 @@ def _vehicle_value(vehicle: dict, key: str, default: float | None = None) -> flo
     return value
 
 
-def vehicle_modes(vehicle: dict) -> list[Mode]:
+def vehicle_modes(vehicle: dict[str, Any]) -> list[Mode]:
     """Bounce and axle-roll modes of the front end from vehicle parameters (SI).
 
     Bounce: the front share of the mass (``front_bounce_mass_kg``, else ``body_mass_kg ×
@@ -222,7 +222,7 @@ def inverse_filter(
     return out["bounce"] + out["roll"], out["bounce"] - out["roll"]
 
 
-def inverse_modes(run: Any, kind: str, fs: float, warnings: list[str]) -> tuple[list, str]:
+def inverse_modes(run: Any, kind: str, fs: float, warnings: list[str]) -> tuple[list[Any], str]:
     """Modes for the inverse filter: from [vehicle] parameters or identified in the data."""
     if kind == "vehicle":
         return vehicle_modes(dict(getattr(run, "vehicle", {}) or {})), "vehicle"
@@ -270,11 +270,11 @@ def apply_inverse_filter(
     speed: np.ndarray,
     fs: float,
     warnings: list[str],
-    modes_origin: tuple[list, str] | None = None,
-) -> tuple[dict, np.ndarray, np.ndarray]:
+    modes_origin: tuple[list[Any], str] | None = None,
+) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
     """The inverse tyre/axle filter where ``cfg.inverse_filter`` asks for it; ``modes_origin``
     (modes, where from) when already known (a stream), else found by :func:`inverse_modes`."""
-    info: dict = {"kind": cfg.inverse_filter, "applied": False}
+    info: dict[str, Any] = {"kind": cfg.inverse_filter, "applied": False}
     if cfg.inverse_filter == "none":
         return info, left, right
     v_mean = float(np.mean(speed))

@@ -146,7 +146,7 @@ def to_xarray(estimate: Any) -> Any:
         coords[dim] = xr.Variable(
             dim, n, attrs={"units": "cycles/m", "long_name": "spatial frequency"}
         )
-        summary = {
+        summary: dict[str, Any] = {
             k: v
             for k, v in stats.to_dict(include_spectrum=False).items()
             if isinstance(v, (int, float, str)) and not isinstance(v, bool)
@@ -213,7 +213,7 @@ def _psd_fit_csv_text(estimate: Any) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_psd_csv(estimate: Any, path: str | os.PathLike) -> list[Path]:
+def write_psd_csv(estimate: Any, path: str | os.PathLike[str]) -> list[Path]:
     """Write ``path`` (the :func:`psd_table` columns; empty cells outside a fit band) and
     ``<stem>_fit.csv`` beside it (C, W, R², band, ISO class per profile); returns both."""
     path = Path(path)
@@ -225,7 +225,7 @@ def write_psd_csv(estimate: Any, path: str | os.PathLike) -> list[Path]:
     return [path, fit_path]
 
 
-def _vehicle(estimate_or_run: Any) -> dict:
+def _vehicle(estimate_or_run: Any) -> dict[str, Any]:
     vehicle = getattr(estimate_or_run, "vehicle", None)
     if vehicle is None:
         vehicle = getattr(getattr(estimate_or_run, "run", None), "vehicle", None)
@@ -305,7 +305,7 @@ def crg_bytes(estimate: Any, track_width_m: float | None = None) -> bytes:
 
 
 def write_crg(
-    estimate: Any, path: str | os.PathLike, *, track_width_m: float | None = None
+    estimate: Any, path: str | os.PathLike[str], *, track_width_m: float | None = None
 ) -> Path:
     """Write the two effective profiles as an OpenCRG road surface (module docstring).
 
@@ -320,7 +320,7 @@ def write_crg(
     return path
 
 
-def write_mat(estimate: Any, path: str | os.PathLike) -> Path:
+def write_mat(estimate: Any, path: str | os.PathLike[str]) -> Path:
     """Write a MATLAB ``.mat`` (v5, compressed): ``distance_m`` and the profile columns as
     column vectors, the PSDs (``psd_<profile>_n_cpm``, ``psd_<profile>_m3``), and a struct
     ``roughness`` and the strings ``run``, ``method``, ``effprof_version``."""
@@ -352,7 +352,7 @@ def write_mat(estimate: Any, path: str | os.PathLike) -> Path:
     return path
 
 
-def write_parquet(estimate: Any, path: str | os.PathLike) -> Path:
+def write_parquet(estimate: Any, path: str | os.PathLike[str]) -> Path:
     """Write the profiles as Apache Parquet (``distance_m`` and the profile columns, float64;
     run name, method, grid step and band in the schema metadata). Needs ``effprof[parquet]``."""
     import json
@@ -376,7 +376,7 @@ def _profiles_csv(estimate: Any, path: Path) -> Path:
     return path
 
 
-def save(estimate: Any, path: str | os.PathLike, **options: Any) -> Path:
+def save(estimate: Any, path: str | os.PathLike[str], **options: Any) -> Path:
     """Write ``estimate`` to ``path`` in the format its extension names: ``.csv`` (profiles),
     ``.npz``, ``.mat``, ``.crg`` (OpenCRG; ``track_width_m=`` option), ``.parquet``, ``.nc``
     (netCDF via xarray) or ``.json`` (the report). Written under a temporary name and renamed
@@ -497,7 +497,7 @@ def check_exports(estimate_or_run: Any, names: Iterable[str]) -> None:
             _track_width(estimate_or_run, None)
 
 
-def write_exports(estimate: Any, folder: str | os.PathLike, names: Iterable[str]) -> list[str]:
+def write_exports(estimate: Any, folder: str | os.PathLike[str], names: Iterable[str]) -> list[str]:
     """Write the named exports (:data:`EXPORTS`) into ``folder``; returns the file names."""
     folder = Path(folder)
     written: list[str] = []

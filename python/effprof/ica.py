@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass
-from typing import Any, Literal, get_args
+from typing import Any, Literal, cast, get_args
 
 import numpy as np
 
@@ -77,7 +77,7 @@ class Whitening:
                 f"X must have shape ({self.mean.shape[0]}, samples) like the data the whitening "
                 f"was computed from; got shape {array.shape}"
             )
-        return self.matrix @ (array - self.mean[:, np.newaxis])
+        return cast("np.ndarray", self.matrix @ (array - self.mean[:, np.newaxis]))
 
 
 @dataclass(frozen=True)
@@ -114,7 +114,7 @@ class RobustICAResult:
         fourth = np.mean(np.abs(y) ** 4, axis=1)
         pseudo = np.abs(np.mean(y * y, axis=1)) ** 2
         with np.errstate(invalid="ignore", divide="ignore"):
-            return (fourth - 2.0 * power**2 - pseudo) / power**2
+            return cast("np.ndarray", (fourth - 2.0 * power**2 - pseudo) / power**2)
 
 
 def whiten(X: Any, n_components: int | None = None, *, rcond: float = 1e-10) -> Whitening:
@@ -217,6 +217,9 @@ def robustica(
         raise ValueError(f"mode must be one of {', '.join(map(repr, _MODES))}, got {mode!r}")
     # NaN/inf and constant channels are diagnosed by the core within its first pass (a separate
     # scan here cost two more passes over the data).
+    optional: dict[str, Any] = {} if mode == "auto" else {"mode": mode}
+    if out is not None:
+        optional["out"] = out
     raw = _core.robustica(
         x,
         n_sources=options["n_sources"],
@@ -229,12 +232,11 @@ def robustica(
         w_init=options["w_init"],
         stop_on_small_gradient=options["stop_on_small_gradient"],
         # the core's default is "auto"; passed only when chosen, so stand-ins stay compatible
-        **({} if mode == "auto" else {"mode": mode}),
-        **({} if out is None else {"out": out}),
+        **optional,
     )
-    whitening = raw["whitening"]
-    if whitening is not None:
-        mean, matrix, dewhitening, eigenvalues = whitening
+    whitening: Whitening | None = None
+    if raw["whitening"] is not None:
+        mean, matrix, dewhitening, eigenvalues = raw["whitening"]
         whitening = Whitening(
             mean=np.asarray(mean),
             matrix=np.asarray(matrix),
@@ -550,12 +552,12 @@ class RobustICA:
         extracting = result.extracting
         if self.deflation == "orthogonalization":
             if result.whitening is not None:
-                return extracting.conj().T @ result.whitening.matrix
-            return extracting.conj().T
+                return cast("np.ndarray", extracting.conj().T @ result.whitening.matrix)
+            return cast("np.ndarray", extracting.conj().T)
         # regression deflation changes the data between sources; the sources are still linear
         # in the centred data, so the unmixing matrix is their least-squares fit
         xc = x - result.mean[:, np.newaxis]
-        return result.sources @ xc.conj().T @ np.linalg.pinv(xc @ xc.conj().T)
+        return cast("np.ndarray", result.sources @ xc.conj().T @ np.linalg.pinv(xc @ xc.conj().T))
 
     def transform(self, X: Any) -> Any:
         """Sources of ``X`` (``n_samples × n_features``), shape ``(n_samples, k)``."""
@@ -580,7 +582,7 @@ class RobustICA:
                 f"X has {array.shape[1]} columns, but the model has {self.mixing_.shape[1]} sources"
             )
         _check_finite(array)
-        return array @ self.mixing_.T + self.mean_
+        return cast("np.ndarray", array @ self.mixing_.T + self.mean_)
 
     # ----------------------------------------------------------------- feature names, output
 
@@ -638,7 +640,7 @@ def _not_fitted_error(message: str) -> Exception:
         from sklearn.exceptions import NotFittedError as SklearnNotFittedError
     except ImportError:
         return NotFittedError(message)
-    return SklearnNotFittedError(message)
+    return cast("Exception", SklearnNotFittedError(message))
 
 
 def _is_sparse(X: Any) -> bool:

@@ -8,6 +8,7 @@ pipeline does both); :func:`compare` aligns them by the cross-correlation lag fi
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from scipy import signal
@@ -133,7 +134,7 @@ def compare(
     max_lag_m: float = DEFAULT_MAX_LAG_M,
     ef_threshold_m: float | None = None,
     ef_threshold_rel: float = DEFAULT_EF_THRESHOLD_REL,
-) -> dict:
+) -> dict[str, Any]:
     """Align y to s and compute every error measure; the validation dict of the contract.
 
     The E_f threshold is ``ef_threshold_m`` if given, else ``ef_threshold_rel × RMS(s)`` of the

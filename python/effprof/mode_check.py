@@ -12,6 +12,8 @@ smoother.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from scipy import signal
 
@@ -56,7 +58,7 @@ def refine_modes(
     speed_mps: float,
     modes: list[Mode],
     max_gain: float,
-) -> tuple[list[Mode], dict]:
+) -> tuple[list[Mode], dict[str, Any]]:
     """Check each mode of the inverse filter against the wheels' own acceleration spectra.
 
     In-phase (bounce) and anti-phase (roll) acceleration spectra from 0.5 Hz (or the band's

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -74,7 +74,7 @@ class TrackNoise:
             base = np.where(
                 n > 0, self.accel_psd * v / (2 * math.pi * np.maximum(n, 1e-300) * v) ** 4, 0.0
             )
-        return base * self.inverse_gain_sq(n)
+        return cast("np.ndarray", base * self.inverse_gain_sq(n))
 
     def to_dict(self) -> dict[str, Any]:
         """Plain description for the report."""

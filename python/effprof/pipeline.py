@@ -80,11 +80,11 @@ class Estimate:
     truth: dict[str, np.ndarray] | None
     displacements: np.ndarray
     channel_names: list[str]
-    separation: dict | None
+    separation: dict[str, Any] | None
     checks: checks_mod.CheckReport
     roughness: dict[str, psd.Roughness]
-    validation: dict[str, dict] | None
-    report: dict = field(default_factory=dict)
+    validation: dict[str, dict[str, Any]] | None
+    report: dict[str, Any] = field(default_factory=dict[str, Any])
     run: Any = None  # the io.Run this came from (not serialised)
 
     @property
@@ -272,7 +272,7 @@ def validate(
     max_lag_m: float | None = None,
     ef_threshold_rel: float | None = None,
     ef_threshold_m: float | None = None,
-) -> dict:
+) -> dict[str, Any]:
     """Error measures of the estimate vs the profiler reference (keys "left"/"right") and vs the
     simulator's truth (under "truth"), on the same grid and band; stored in the estimate.
 
@@ -288,7 +288,7 @@ def validate(
         )
     estimates = {"left": est.left_m, "right": est.right_m}
 
-    def _vs(target: dict[str, np.ndarray]) -> dict:
+    def _vs(target: dict[str, np.ndarray]) -> dict[str, Any]:
         return {
             r: metrics.compare(
                 estimates[r],
@@ -302,7 +302,7 @@ def validate(
             if r in target
         }
 
-    out: dict = {}
+    out: dict[str, Any] = {}
     if est.reference:
         out.update(_vs(est.reference))
     if est.truth:

@@ -102,7 +102,7 @@ def _save(
     return paths
 
 
-def _metadata(fmt: str) -> dict:
+def _metadata(fmt: str) -> dict[str, Any]:
     # reproducible files: no creation date in SVG/PDF; the creator names effprof
     from effprof import __version__
 
@@ -116,7 +116,7 @@ def _metadata(fmt: str) -> dict:
 
 def write_figures(
     estimate: Any,
-    fig_dir: str | os.PathLike,
+    fig_dir: str | os.PathLike[str],
     formats: Iterable[str] = ("png", "svg"),
     *,
     dpi: int = 150,
@@ -280,7 +280,7 @@ def _draw_profiles(Figure: Any, estimate: Any) -> Any:
     return fig
 
 
-def _metrics_text(metrics: dict) -> str:
+def _metrics_text(metrics: dict[str, Any]) -> str:
     parts = []
     if _finite(metrics.get("rmse_m")):
         parts.append(f"RMSE {metrics['rmse_m'] * 1e3:.2f} mm")
@@ -319,12 +319,12 @@ def plot_psd(estimate: Any, track: str = "left", *, ax: Any = None) -> Any:
     track = _check_track(track)
     ax = _new_axes(ax, (6, 5))
     roughness = getattr(estimate, "roughness", None) or {}
-    curves = [
+    candidates = [
         ("estimate", "effective (estimated)", roughness.get(track)),
         ("reference", "measured (profiler)", roughness.get(f"reference_{track}")),
         ("truth", "true effective", roughness.get(f"truth_{track}")),
     ]
-    curves = [c for c in curves if c[2] is not None]
+    curves = [(key, label, stats) for key, label, stats in candidates if stats is not None]
     if not curves:
         raise ValueError(f"the estimate has no roughness statistics for the {track} track")
     bands = [tuple(stats.band_cpm) for _, _, stats in curves]
@@ -503,7 +503,9 @@ def _draw_segments(Figure: Any, estimate: Any) -> Any:
 
 def _draw_effective_vs_original(Figure: Any, estimate: Any) -> Any:
     """Spectra of the effective (estimated) and original (profiler) profiles and their ratio."""
-    evo = (getattr(estimate, "report", None) or {}).get("effective_vs_original")
+    evo: dict[str, Any] = (getattr(estimate, "report", None) or {}).get(
+        "effective_vs_original"
+    ) or {}
     tracks = [t for t in _TRACKS if evo and "spectra" in evo.get(t, {})]
     if not tracks:
         return None
@@ -663,12 +665,12 @@ def _draw_checks(Figure: Any, estimate: Any) -> Any:
 
 
 def validation_figure(
-    rows: Sequence[dict],
-    path: str | os.PathLike,
+    rows: Sequence[dict[str, Any]],
+    path: str | os.PathLike[str],
     formats: Iterable[str] = ("png",),
     *,
     dpi: int = 150,
-    inputs: Iterable[str | os.PathLike] = (),
+    inputs: Iterable[str | os.PathLike[str]] = (),
 ) -> list[Path]:
     """Bar chart of RMSE (mm) and E_f (%) per run and track, from Table-1 rows.
 
@@ -726,10 +728,10 @@ def validation_figure(
 _PAPER_TABLE1 = {"rmse_mm": (3.7, 5.4), "ef_percent": (5.6, 8.9)}
 
 
-def _group_label(row: dict, by_speed: bool = False) -> str:
+def _group_label(row: dict[str, Any], by_speed: bool = False) -> str:
     """The speed (what Table 1 compares) when it tells the runs apart, else the run name with
     its speed below."""
-    speed = row.get("speed_kmh")
+    speed: Any = row.get("speed_kmh")
     name = str(row.get("run", ""))
     if not _finite(speed):
         return name
@@ -738,7 +740,7 @@ def _group_label(row: dict, by_speed: bool = False) -> str:
     return f"{name}\n{float(speed):.2f} km/h"
 
 
-def _lookup(rows: Sequence[dict], group: str, track: str, key: str) -> float:
+def _lookup(rows: Sequence[dict[str, Any]], group: str, track: str, key: str) -> float:
     for r in rows:
         label = (_group_label(r, True), _group_label(r, False))
         if group in label and r.get("track") == track and _finite(r.get(key)):

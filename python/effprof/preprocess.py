@@ -15,6 +15,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import asdict, dataclass
+from typing import Any, cast
 
 import numpy as np
 from scipy import integrate, signal
@@ -76,10 +77,10 @@ def detrend(x: np.ndarray, order: int = 1, *, abscissa: np.ndarray | None = None
     basis = np.polynomial.legendre.legvander(u, int(order))  # (n, order+1)
     flat = arr.reshape(-1, n)
     coef, *_ = np.linalg.lstsq(basis, flat.T, rcond=None)
-    return (flat - (basis @ coef).T).reshape(arr.shape)
+    return cast("np.ndarray", (flat - (basis @ coef).T).reshape(arr.shape))
 
 
-def butter_sos(kind: str, cutoff, fs: float, order: int = 4) -> np.ndarray:
+def butter_sos(kind: str, cutoff: Any, fs: float, order: int = 4) -> np.ndarray:
     """Butterworth filter in second-order sections.
 
     ``kind`` is "lowpass", "highpass" (``cutoff`` a float) or "bandpass" (``cutoff`` a pair),
@@ -103,13 +104,13 @@ def butter_sos(kind: str, cutoff, fs: float, order: int = 4) -> np.ndarray:
     if kind == "bandpass" and not edges[0] < edges[1]:
         raise ValueError(f"band-pass edges must be increasing, got {cutoff!r}")
     wn = (float(edges[0]), float(edges[1])) if kind == "bandpass" else float(edges[0])
-    return _butter_sos(kind, wn, fs, int(order)).copy()
+    return cast("np.ndarray", _butter_sos(kind, wn, fs, int(order)).copy())
 
 
 @functools.lru_cache(maxsize=64)
 def _butter_sos(kind: str, wn: float | tuple[float, float], fs: float, order: int) -> np.ndarray:
     # designs repeat for every block of a stream (effprof.streaming); cached, returned as copies
-    return signal.butter(order, wn, btype=kind, fs=fs, output="sos")
+    return cast("np.ndarray", signal.butter(order, wn, btype=kind, fs=fs, output="sos"))
 
 
 def _padlen(n: int, fs: float, lowest_hz: float, pad_periods: float) -> int:
@@ -137,8 +138,8 @@ def zero_phase(
     arr = _as_signal(x, "x")
     padlen = _padlen(arr.shape[-1], fs, lowest, pad_periods)
     if padlen < 1:
-        return signal.sosfiltfilt(sos, arr, axis=-1, padtype=None)
-    return signal.sosfiltfilt(sos, arr, axis=-1, padtype="odd", padlen=padlen)
+        return cast("np.ndarray", signal.sosfiltfilt(sos, arr, axis=-1, padtype=None))
+    return cast("np.ndarray", signal.sosfiltfilt(sos, arr, axis=-1, padtype="odd", padlen=padlen))
 
 
 def bandpass(
@@ -228,7 +229,7 @@ def distance_from_speed(time_s: np.ndarray, speed_mps: np.ndarray) -> np.ndarray
             f"speed is negative at sample {i} ({v[i]:g} m/s): reversing is not supported; "
             "cut the run to the forward-driving part"
         )
-    return integrate.cumulative_trapezoid(v, t, initial=0.0)
+    return cast("np.ndarray", integrate.cumulative_trapezoid(v, t, initial=0.0))
 
 
 @dataclass
@@ -241,7 +242,7 @@ class ResampleInfo:
     dropped_stationary_samples: int
     total_distance_m: float
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
@@ -354,7 +355,9 @@ def resample_to_distance(
     return grid, out, info
 
 
-def band_hz_from_cpm(band_cpm: tuple[float, float], speed_mps: np.ndarray | float) -> dict:
+def band_hz_from_cpm(
+    band_cpm: tuple[float, float], speed_mps: np.ndarray | float
+) -> dict[str, Any]:
     """Temporal frequencies (Hz) of a spatial band at the run's min/mean/max speed (for reports)."""
     v = np.atleast_1d(np.asarray(speed_mps, dtype=float))
     lo, hi = float(band_cpm[0]), float(band_cpm[1])

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any, cast
 
 import numpy as np
 from scipy import optimize, signal, stats
@@ -232,7 +233,7 @@ class Roughness:
     segment_length_m: float = float("nan")
     n_segments: int = 0
     warnings: list[str] = field(default_factory=list)
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict[str, Any])
     fit_band_cpm: tuple[float, float] = DEFAULT_BAND_CPM
     confidence: float = DEFAULT_CONFIDENCE
     C_m3_ci: tuple[float, float] = (float("nan"), float("nan"))
@@ -243,7 +244,7 @@ class Roughness:
     psd_corrected_m3: np.ndarray | None = None
     noise_psd_m3: np.ndarray | None = None
     rms_uncorrected_m: float = float("nan")
-    corrections: dict = field(default_factory=dict)
+    corrections: dict[str, Any] = field(default_factory=dict[str, Any])
 
     def summary(self) -> str:
         """RMS, fit C/W/R², ISO 8608 class in three lines (:mod:`effprof.summary`)."""
@@ -261,7 +262,7 @@ class Roughness:
 
         return roughness_html(self)
 
-    def to_dict(self, include_spectrum: bool = True) -> dict:
+    def to_dict(self, include_spectrum: bool = True) -> dict[str, Any]:
         """JSON-friendly dict (floats and lists)."""
         out = {
             "band_cpm": list(self.band_cpm),
@@ -328,7 +329,7 @@ def passband_power(
     lo, hi = _check_band(band_cpm, "passband_cpm")
     sos = signal.butter(filter_order, (lo, hi), btype="bandpass", fs=1.0 / dx_m, output="sos")
     _, h = signal.sosfreqz(sos, worN=np.asarray(n_cpm, dtype=float), fs=1.0 / dx_m)
-    return np.abs(h) ** 4
+    return cast("np.ndarray", np.abs(h) ** 4)
 
 
 def welch_dof(n_segments: int) -> float:

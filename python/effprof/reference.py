@@ -24,7 +24,7 @@ points are the roots of a quartic, found algebraically.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -94,7 +94,7 @@ def _canonical_phase(vectors: np.ndarray) -> np.ndarray:
     """Scale each column so that its entry of largest modulus (first on ties) is real > 0."""
     rows = np.argmax(np.abs(vectors), axis=0)
     pivots = vectors[rows, np.arange(vectors.shape[1])]
-    return vectors * (np.abs(pivots) / pivots)[np.newaxis, :]
+    return cast("np.ndarray", vectors * (np.abs(pivots) / pivots)[np.newaxis, :])
 
 
 # --------------------------------------------------------------------------------------------

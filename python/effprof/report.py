@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import os
 import shutil
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -37,7 +38,7 @@ def _write_profiles_csv(path: Path, est: Any) -> None:
     np.savetxt(path, data, delimiter=",", header=header, comments="", fmt="%.9g")
 
 
-def _write_profiles_npz(path: Path, est: Any) -> None:
+def _write_profiles_npz(path: Path | BinaryIO, est: Any) -> None:
     arrays = {
         "distance_m": est.distance_m,
         "left_m": est.left_m,
@@ -59,13 +60,13 @@ def _write_profiles_npz(path: Path, est: Any) -> None:
 
 def write_outputs(
     estimate: Any,
-    out_dir: str | os.PathLike,
+    out_dir: str | os.PathLike[str],
     *,
     figures: bool = True,
     formats: tuple[str, ...] = ("png", "svg"),
-    inputs: tuple[str | os.PathLike, ...] | None = None,
+    inputs: Sequence[str | os.PathLike[str]] | None = None,
     exports: tuple[str, ...] = (),
-) -> dict:
+) -> dict[str, Any]:
     """Write OUT/profiles.csv, OUT/profiles.npz, OUT/report.json and OUT/figures/*, plus the
     ``exports`` named (see :data:`effprof.export.EXPORTS`: ``crg``, ``mat``, ``psd``, ``parquet``).
 
@@ -104,7 +105,7 @@ def input_files(estimate: Any) -> tuple[str, ...]:
     return tuple(dict.fromkeys(str(p) for p in found if p))
 
 
-def check_output(out_dir: str | os.PathLike, inputs: Any = ()) -> None:
+def check_output(out_dir: str | os.PathLike[str], inputs: Any = ()) -> None:
     """Refuse early (before estimating) an ``out_dir`` that :func:`write_outputs` would refuse."""
     check_output_folder(out_dir, inputs=inputs)
 

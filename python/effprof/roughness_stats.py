@@ -17,7 +17,7 @@ effective-profile filter, as the estimate sees it) and the change of RMS, C and 
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -38,7 +38,10 @@ def _noise_psd(cfg: Any, noise: noise_model.TrackNoise | None) -> Any:
         return None
 
     def noise_psd(n: np.ndarray) -> np.ndarray:
-        return noise.psd(n) * psd.passband_power(n, cfg.dx_m, cfg.band_cpm, cfg.filter_order)
+        return cast(
+            "np.ndarray",
+            noise.psd(n) * psd.passband_power(n, cfg.dx_m, cfg.band_cpm, cfg.filter_order),
+        )
 
     return noise_psd
 
@@ -79,13 +82,13 @@ def track_roughness(
 
 def noise_models(
     method: str,
-    info: dict,
+    info: dict[str, Any],
     accel: np.ndarray,
     names: list[str],
     fs: float,
     speed: np.ndarray,
     cfg: Any,
-    inverse_info: dict,
+    inverse_info: dict[str, Any],
 ) -> tuple[dict[str, noise_model.TrackNoise] | None, str]:
     """Noise model of each estimated track, or None with the reason."""
     v_mean = float(np.mean(speed))
@@ -93,7 +96,7 @@ def noise_models(
     if inverse_info.get("applied"):
         modes = [profile_mod.Mode(**m) for m in inverse_info.get("modes", [])]
     if method == "kinematic" and "weights" in info and "accel_noise_psd" in info:
-        levels = np.asarray(info["accel_noise_psd"], dtype=float)
+        levels: np.ndarray | None = np.asarray(info["accel_noise_psd"], dtype=float)
         out = {}
         for track in ("left", "right"):
             w = np.asarray(info["weights"][track], dtype=float)
@@ -123,7 +126,9 @@ def noise_models(
     }, "measured"
 
 
-def _segment_entry(start: float, end: float, r: psd.Roughness | None, error: str = "") -> dict:
+def _segment_entry(
+    start: float, end: float, r: psd.Roughness | None, error: str = ""
+) -> dict[str, Any]:
     entry: dict[str, Any] = {"start_m": start, "end_m": end}
     if r is None:
         entry["error"] = error

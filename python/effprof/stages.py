@@ -319,8 +319,8 @@ def roughness_by_profile(
         if d:
             for r, y in d.items():
                 rough[f"{prefix}_{r}"] = roughness(y, cfg)
-    for r in rough.values():
-        warnings.extend(f"roughness: {w}" for w in r.warnings)  # same text per profile: once
+    for stats in rough.values():
+        warnings.extend(f"roughness: {w}" for w in stats.warnings)  # same text per profile: once
     warnings.extend(implausible_roughness(rough, cfg, run))
     return rough
 
@@ -331,7 +331,7 @@ _SMOOTHEST_GD_N0_M3 = 4e-6
 _ROUGHEST_GD_N0_M3 = 4 * 262144e-6
 
 
-def implausible_roughness(rough: dict, cfg: EstimateConfig, run: Any) -> list[str]:
+def implausible_roughness(rough: dict[str, Any], cfg: EstimateConfig, run: Any) -> list[str]:
     """A warning when the profiles' band RMS is outside what field terrain gives (a unit
     mistake in the accelerations), else none."""
     lo, hi = cfg.band_cpm
@@ -378,7 +378,7 @@ def preprocessing_report(
     }
 
 
-def speed_summary(speed: np.ndarray) -> dict:
+def speed_summary(speed: np.ndarray) -> dict[str, Any]:
     return {
         "mean_mps": float(np.mean(speed)),
         "min_mps": float(np.min(speed)),
@@ -388,7 +388,7 @@ def speed_summary(speed: np.ndarray) -> dict:
 
 
 def build_report(
-    est: Estimate, run: Any, preprocessing: dict, warnings: list[str]
+    est: Estimate, run: Any, preprocessing: dict[str, Any], warnings: list[str]
 ) -> dict[str, Any]:
     """The report of an estimate (``Estimate.report``, written as report.json)."""
     from effprof import __version__

@@ -159,7 +159,7 @@ class _Source:
     """Where the samples come from: blocks of (role -> column), the sampling rate, metadata."""
 
     def __init__(self, args: argparse.Namespace, overrides: dict[str, Any]) -> None:
-        self.vehicle: dict = {}
+        self.vehicle: dict[str, Any] = {}
         self.inputs: list[Any] = []
         self.description: dict[str, Any] = {}
         source = args.run
@@ -192,7 +192,7 @@ class _Source:
                 "units": units,
             }
             self._kind = "npy" if args.format is None else "raw"
-            self._dtype = FORMATS.get(args.format or "f64")
+            self._dtype: Any = FORMATS.get(args.format or "f64")
             self._run = None
         else:
             if args.channels is not None:
@@ -218,6 +218,7 @@ class _Source:
     def blocks(self) -> Iterator[dict[str, np.ndarray]]:
         if self._kind == "run":
             run = self._run
+            assert run is not None  # set with kind "run"
             n = int(np.asarray(run.time_s).size)
             for i in range(0, n, READ_SAMPLES):
                 sl = slice(i, i + READ_SAMPLES)
@@ -286,7 +287,7 @@ def open_stream_folder(out: str | os.PathLike[str], inputs: list[Any]) -> Path:
     return real
 
 
-def _write_report(folder: Path, report: dict) -> None:
+def _write_report(folder: Path, report: dict[str, Any]) -> None:
     from effprof.report import to_jsonable
 
     partial = folder / ".report.json.partial"

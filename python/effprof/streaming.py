@@ -245,7 +245,7 @@ class StreamEstimator:
         sample_rate_hz: float,
         speed_kmh: float | None = None,
         latency_s: float = DEFAULT_LATENCY_S,
-        vehicle: dict | None = None,
+        vehicle: dict[str, Any] | None = None,
         context_m: float | None = None,
         max_window_s: float = 120.0,
     ) -> None:
@@ -304,7 +304,7 @@ class StreamEstimator:
         self._levels_sum: np.ndarray | None = None
         self._levels_count = 0
         self._modes = _ModeMean()
-        self._early_modes: tuple[list, str] | None = None
+        self._early_modes: tuple[list[Any], str] | None = None
         # double integration
         self._bias: np.ndarray | None = None
         self._integrated = 0
@@ -566,7 +566,7 @@ class StreamEstimator:
         if end == self.mode_block:
             self._t_fill = 0
 
-    def _find_modes(self, n: int) -> tuple[list, str]:
+    def _find_modes(self, n: int) -> tuple[list[Any], str]:
         assert self._names is not None
         block_run = SimpleNamespace(
             accel={
@@ -599,7 +599,7 @@ class StreamEstimator:
             found = (modes, found[1] + "; checked by spectral smoothness")
         return found
 
-    def _current_modes(self) -> tuple[list, str]:
+    def _current_modes(self) -> tuple[list[Any], str]:
         if self._count.mode_blocks:
             return self._modes.modes(), self._modes.origin + " (mean over blocks)"
         if self._early_modes is None:  # the stream ends before its first noise block
@@ -755,7 +755,7 @@ class StreamEstimator:
         segment of ``psd_segment_m`` metres is complete)."""
         return {t: r.result() for t, r in self._rough.items()}
 
-    def report(self) -> dict:
+    def report(self) -> dict[str, Any]:
         """A JSON-friendly summary of the stream so far (``report.json`` of ``effprof stream``)."""
         from effprof import __version__
 

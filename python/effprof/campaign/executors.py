@@ -73,7 +73,7 @@ def run_local(
         raise ValueError(f"workers must be >= 1, got {workers}")
     pending = deque(jobs)
     suspects: deque[RunJob] = deque()  # in flight when a worker died: rerun one at a time
-    running: dict[Future, tuple[RunJob, ProcessPoolExecutor]] = {}
+    running: dict[Future[Any], tuple[RunJob, ProcessPoolExecutor]] = {}
     main: ProcessPoolExecutor | None = None
     alone: ProcessPoolExecutor | None = None
     try:
@@ -112,9 +112,9 @@ def run_local(
                     outcome = RunOutcome(job.row, "error", f"{type(exc).__name__}: {exc}")
                 if outcome is not None:
                     yield outcome
-        for pool in (main, alone):
-            if pool is not None:
-                pool.shutdown(wait=True)
+        for leftover in (main, alone):
+            if leftover is not None:
+                leftover.shutdown(wait=True)
         main = alone = None
     finally:
         _stop(main)
@@ -147,7 +147,7 @@ def run_dask(
     """Process ``jobs`` as tasks on the Dask cluster at ``address`` (or on a ``Client``);
     yields outcomes as tasks finish."""
     from_address = isinstance(address, str)
-    client = connect(address) if from_address else address
+    client: Any = connect(address) if from_address else address
     from distributed import as_completed
 
     futures: dict[Any, RunJob] = {}

@@ -18,7 +18,7 @@ import tempfile
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, cast
 
 __all__ = ["data_location", "fingerprint", "is_url", "join", "local_copy", "run_name"]
 
@@ -59,13 +59,13 @@ def _open(location: str) -> Iterator[IO[bytes]]:
         yield handle
 
 
-def _toml_loads(data: bytes, location: str) -> dict:
+def _toml_loads(data: bytes, location: str) -> dict[str, Any]:
     if sys.version_info >= (3, 11):
         import tomllib
     else:  # pragma: no cover - Python 3.10 only
         import tomli as tomllib
     try:
-        return tomllib.loads(data.decode("utf-8"))
+        return cast("dict[str, Any]", tomllib.loads(data.decode("utf-8")))
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ValueError(f"{location} is not valid TOML: {exc}") from exc
 
@@ -166,7 +166,7 @@ def run_name(location: str, overrides: Mapping[str, Any] | None = None) -> str:
     if not isinstance(run, dict):
         return stem
     if isinstance(run.get("name"), str) and run["name"]:
-        return run["name"]
+        return cast("str", run["name"])
     data = overrides.get("file") or run.get("file")
     if isinstance(data, str) and data:
         return Path(posixpath.basename(data)).stem

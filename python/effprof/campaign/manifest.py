@@ -110,7 +110,7 @@ def read_manifest(path: str | os.PathLike[str]) -> Manifest:
             "columns of the campaign table; rename them"
         )
     base = source if is_url(source) else os.path.abspath(source)
-    specs = []
+    specs: list[RunSpec] = []
     for line, cells in enumerate(rows[1:], start=2):
         if not any(cell.strip() for cell in cells):
             continue

@@ -22,7 +22,7 @@ import os
 import sys
 import time
 from collections import Counter
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Generator, Iterator, Mapping, Sequence
 from contextlib import closing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -260,7 +260,7 @@ def _run(
     manifest = plan.manifest
     journal = folder.journal()
     plan.fingerprints = [inputs.fingerprint(s.location, plan.overrides) for s in manifest.runs]
-    results: dict[int, dict] = {}
+    results: dict[int, dict[str, Any]] = {}
     jobs = []
     for spec in manifest.runs:
         entry = journal.get(plan.keys[spec.row])
@@ -273,7 +273,7 @@ def _run(
             and entry.get("name") == name
             and folder.has_run(name)
         )
-        if current:
+        if current and entry is not None:
             results[spec.row] = entry
         else:
             jobs.append(plan.job(spec))
@@ -287,7 +287,7 @@ def _run(
             return run_dask(jobs, scheduler, keys=plan.task_key, **extra)
         return run_local(jobs, min(workers or default_workers(), len(jobs)), **extra)
 
-    def write_table() -> tuple[list[str], list[dict]]:
+    def write_table() -> tuple[list[str], list[dict[str, Any]]]:
         columns, rows = _table(manifest, plan.names, results)
         folder.write_csv("campaign.csv", rows, columns, table_mod.SIGNATURE)
         return columns, rows
@@ -363,8 +363,8 @@ def _local_inputs(
 
 
 def _table(
-    manifest: Manifest, names: list[str], results: Mapping[int, dict]
-) -> tuple[list[str], list[dict]]:
+    manifest: Manifest, names: list[str], results: Mapping[int, dict[str, Any]]
+) -> tuple[list[str], list[dict[str, Any]]]:
     rows = []
     for spec, name in zip(manifest.runs, names, strict=True):
         entry = results.get(spec.row)
@@ -425,7 +425,7 @@ def _finish(folder: CampaignFolder, result: CampaignResult, plan: _Plan) -> None
 
 def _with_progress(
     outcomes: Iterator[RunOutcome], total: int, done: int, progress: bool | None
-) -> Iterator[RunOutcome]:
+) -> Generator[RunOutcome, None, None]:
     """``outcomes`` with a progress bar; closing this closes ``outcomes`` (stops the workers)."""
     show = progress if progress is not None else sys.stderr.isatty()
     try:

@@ -85,9 +85,9 @@ class CampaignFolder:
 
     # ------------------------------------------------------------------------- journal
 
-    def journal(self) -> dict[str, dict]:
+    def journal(self) -> dict[str, dict[str, Any]]:
         """The latest journal entry of every run key (a torn last line is ignored)."""
-        entries: dict[str, dict] = {}
+        entries: dict[str, dict[str, Any]] = {}
         try:
             with open(self.root / JOURNAL, encoding="utf-8") as handle:
                 for line in handle:
@@ -149,7 +149,7 @@ class CampaignFolder:
     # --------------------------------------------------------------------------- files
 
     def write_csv(
-        self, relative: str, rows: list[dict], columns: list[str], signature: bytes
+        self, relative: str, rows: list[dict[str, Any]], columns: list[str], signature: bytes
     ) -> Path:
         """Write a table atomically; an existing file only when it carries ``signature``."""
         from effprof.batch import write_rows_csv

@@ -60,7 +60,7 @@ def _number(value: Any) -> float:
         return math.nan
 
 
-def _sort_key(values: tuple[str, ...]) -> tuple:
+def _sort_key(values: tuple[str, ...]) -> tuple[Any, ...]:
     """Numbers in numeric order, text after them alphabetically."""
     key = []
     for value in values:

@@ -72,7 +72,7 @@ def read_run(path: Any, *, progress: bool | None = None, **overrides: Any) -> Ru
     if is_in_memory(path) or not isinstance(path, (str, os.PathLike)):
         # a DataFrame, Dataset or mapping: its table goes through the same steps as a file's
         table, implied = table_from_object(path)
-        desc: dict = {}
+        desc: dict[str, Any] = {}
         apply_overrides(desc, {**implied, **overrides})
         source, toml_path, data_path = f"the {table.path.name}", None, None
         run = _Assembly(desc, source, None, table)
@@ -132,8 +132,8 @@ def read_run(path: Any, *, progress: bool | None = None, **overrides: Any) -> Ru
 
 
 def _description(
-    path: str | os.PathLike, overrides: dict[str, Any]
-) -> tuple[dict, str, Path | None, dict[str, Any]]:
+    path: str | os.PathLike[str], overrides: dict[str, Any]
+) -> tuple[dict[str, Any], str, Path | None, dict[str, Any]]:
     """The description with the overrides applied, where it came from (for messages), the TOML
     path (None for a bare data file) and the overrides (a bare file's path added as 'file')."""
     path = Path(os.path.expanduser(os.fspath(path)))
@@ -160,12 +160,12 @@ def _description(
     return desc, source, toml_path, overrides
 
 
-def _csv_options(desc: dict) -> CsvOptions | None:
+def _csv_options(desc: dict[str, Any]) -> CsvOptions | None:
     options = desc.get("run", {}).get("csv")
     return CsvOptions(**options) if options else None
 
 
-def _named_columns(desc: dict) -> list[str] | None:
+def _named_columns(desc: dict[str, Any]) -> list[str] | None:
     """Every column the description names: readers load only these. None when a role is not
     mapped yet (the messages then list the file's columns)."""
     run_section = desc.get("run", {})
@@ -199,7 +199,9 @@ def _sibling_hint(path: Path) -> str:
     return ""
 
 
-def _data_path(desc: dict, source: str, toml_path: Path | None, overrides: dict[str, Any]) -> Path:
+def _data_path(
+    desc: dict[str, Any], source: str, toml_path: Path | None, overrides: dict[str, Any]
+) -> Path:
     """The data file: relative to the TOML unless it came from an override (then: as typed)."""
     file_value = desc.get("run", {}).get("file")
     if not file_value:
@@ -218,7 +220,9 @@ def _data_path(desc: dict, source: str, toml_path: Path | None, overrides: dict[
 class _Assembly:
     """The steps of :func:`read_run` on one description and its table; collects warnings."""
 
-    def __init__(self, desc: dict, source: str, toml_path: Path | None, table: Table) -> None:
+    def __init__(
+        self, desc: dict[str, Any], source: str, toml_path: Path | None, table: Table
+    ) -> None:
         self.desc = desc
         self.source = source
         self.toml_path = toml_path
@@ -319,7 +323,9 @@ class _Assembly:
                 f'({given}); if the sensor reports m/s², set {option} = "m/s2"'
             )
 
-    def profiles(self, section: str, label: str) -> tuple[dict[str, np.ndarray] | None, dict, dict]:
+    def profiles(
+        self, section: str, label: str
+    ) -> tuple[dict[str, np.ndarray] | None, dict[str, Any], dict[str, Any]]:
         """Profiles of [reference] or [truth] in metres, their columns and units (None, {}, {}
         when the section names no columns)."""
         source = self.source
@@ -359,7 +365,7 @@ class _Assembly:
         return out, names, units_out
 
     def sampled_columns(
-        self, roles: dict[str, str], reference_names: dict, truth_names: dict
+        self, roles: dict[str, str], reference_names: dict[str, Any], truth_names: dict[str, Any]
     ) -> tuple[int, np.ndarray | None, np.ndarray | None]:
         """The sample count, the time and speed columns when used; every used column must have
         the same length."""

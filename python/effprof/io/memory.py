@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -32,7 +32,7 @@ from effprof.io.table import Table
 __all__ = ["is_in_memory", "table_from_object"]
 
 #: column names that map to a role without being named in a field
-ROLE_COLUMNS = ("left", "right", "noise", "reference_left", "reference_right")
+ROLE_COLUMNS: tuple[str, ...] = ("left", "right", "noise", "reference_left", "reference_right")
 ROLE_COLUMNS += ("truth_left", "truth_right")
 #: scalar fields a mapping may carry
 _MAPPING_FIELDS = ("sample_rate_hz", "speed_kmh", "name", "units", "reference_units")
@@ -57,7 +57,9 @@ def _seconds(values: Any, what: str) -> np.ndarray:
     """Times as float seconds from the first: datetime64/timedelta64 or numbers."""
     array = np.asarray(values)
     if array.dtype.kind == "M":
-        return (array - array[0]).astype("timedelta64[ns]").astype(np.int64) / 1e9
+        return cast(
+            "np.ndarray", (array - array[0]).astype("timedelta64[ns]").astype(np.int64) / 1e9
+        )
     if array.dtype.kind == "m":
         return array.astype("timedelta64[ns]").astype(np.int64) / 1e9
     if array.dtype.kind in "biuf":
@@ -106,7 +108,7 @@ def _role_fields(columns: Mapping[str, Any]) -> dict[str, Any]:
     return {name: name for name in ROLE_COLUMNS if name in columns}
 
 
-def _from_mapping(obj: Mapping) -> tuple[Table, dict[str, Any]]:
+def _from_mapping(obj: Mapping[str, Any]) -> tuple[Table, dict[str, Any]]:
     source = "the mapping"
     fields: dict[str, Any] = {}
     columns: dict[str, np.ndarray] = {}

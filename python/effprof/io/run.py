@@ -34,7 +34,7 @@ class Run:
     reference: dict[str, np.ndarray] | None = None
     truth: dict[str, np.ndarray] | None = None
     vehicle: dict[str, float] = field(default_factory=dict)
-    meta: dict = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict[str, Any])
 
     @classmethod
     def from_arrays(
@@ -78,7 +78,8 @@ class Run:
             "reference_units": reference_units,
             "name": name,
         }
-        return read_run(columns, **{k: v for k, v in fields.items() if v is not None})
+        given: dict[str, Any] = {k: v for k, v in fields.items() if v is not None}
+        return read_run(columns, **given)
 
     def summary(self) -> str:
         """Record length, speed range, distance, channels and units, warnings."""

@@ -11,7 +11,7 @@ import stat
 import sys
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -73,7 +73,7 @@ def close_match(name: str, candidates: Any) -> str | None:
     candidates = [str(c) for c in candidates]
     same_case = [c for c in candidates if c.lower() == name.lower()]
     if same_case:
-        return same_case[0]
+        return cast("str | None", same_case[0])
     lowered = {c.lower(): c for c in candidates}
     close = difflib.get_close_matches(name.lower(), list(lowered), n=1, cutoff=0.5)
     return lowered[close[0]] if close else None
@@ -124,7 +124,7 @@ _COLUMN_KEYS = (
 )  # fmt: skip
 
 
-def wanted_columns(desc: dict) -> set[str]:
+def wanted_columns(desc: dict[str, Any]) -> set[str]:
     """Every column a run description names (NFC-normalised in ``desc``, as the file's names
     are); only these are loaded from the data file."""
     wanted = set()
@@ -136,7 +136,7 @@ def wanted_columns(desc: dict) -> set[str]:
     return wanted
 
 
-def load_toml(path: Path) -> dict:
+def load_toml(path: Path) -> dict[str, Any]:
     if sys.version_info >= (3, 11):
         import tomllib
     else:  # pragma: no cover - exercised on Python 3.10 only
@@ -172,7 +172,7 @@ def load_toml(path: Path) -> dict:
             "save the run description as UTF-8."
         ) from exc
     try:
-        return tomllib.loads(text)
+        return cast("dict[str, Any]", tomllib.loads(text))
     except tomllib.TOMLDecodeError as exc:
         raise RunError(f"{path.name} is not valid TOML: {exc}.") from exc
     except RecursionError as exc:
@@ -209,7 +209,7 @@ def _check_numbers(value: Any, where: str) -> None:
             ) from None
 
 
-def check_description(desc: dict, source: str) -> None:
+def check_description(desc: dict[str, Any], source: str) -> None:
     """Typo protection: unknown sections/keys, wrong types; integers beyond a float's range."""
     for section, content in desc.items():
         _check_numbers(content, f"{source}: [{section}]")
@@ -229,8 +229,8 @@ def check_description(desc: dict, source: str) -> None:
             continue
         if section not in SECTIONS:
             valid = list(SECTIONS) + list(FREE_SECTIONS)
-            close = difflib.get_close_matches(section, valid, n=1)
-            hint = f" Did you mean [{close[0]}]?" if close else ""
+            matches = difflib.get_close_matches(section, valid, n=1)
+            hint = f" Did you mean [{matches[0]}]?" if matches else ""
             raise RunError(
                 f"{source}: unknown section [{section}].{hint} Valid sections: "
                 + ", ".join(f"[{s}]" for s in valid)
@@ -247,8 +247,8 @@ def check_description(desc: dict, source: str) -> None:
                 _check_sensitivity(value, source)
                 continue
             if key not in allowed:
-                close = difflib.get_close_matches(key, allowed, n=1)
-                hint = f" Did you mean {close[0]!r}?" if close else ""
+                matches = difflib.get_close_matches(key, allowed, n=1)
+                hint = f" Did you mean {matches[0]!r}?" if matches else ""
                 raise RunError(
                     f"{source}: unknown key {key!r} in [{section}].{hint} Valid keys: "
                     + ", ".join(allowed)
@@ -323,7 +323,7 @@ def check_csv_options(content: Any, source: str) -> None:
         )
 
 
-def apply_overrides(desc: dict, overrides: Mapping[str, Any]) -> None:
+def apply_overrides(desc: dict[str, Any], overrides: Mapping[str, Any]) -> None:
     for key, value in overrides.items():
         if key not in OVERRIDE_TARGET:
             close = difflib.get_close_matches(key, OVERRIDE_KEYS, n=1)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from effprof.methods.base import MethodInput, MethodResult, register
@@ -11,7 +13,7 @@ __all__ = ["Integrate", "profiles_from_integration"]
 
 def profiles_from_integration(
     displacements: np.ndarray, names: list[str]
-) -> tuple[np.ndarray, np.ndarray, dict]:
+) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Method ``integrate``: each wheel's own (centred) displacement."""
     X = np.asarray(displacements, dtype=float)
     names = list(names)

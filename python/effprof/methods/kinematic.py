@@ -15,7 +15,7 @@ rivals the estimate, :func:`wiener_shrink` attenuates it (``noise_shrinkage="wie
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from scipy import signal
@@ -149,7 +149,7 @@ def kinematic_projection(
     displacements: np.ndarray,
     names: list[str],
     noise_levels: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray, dict]:
+) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Method ``kinematic``: left/right terrain by a noise-weighted projection onto the plane
     of rigid-axle motion.
 
@@ -208,7 +208,7 @@ def _log_smooth(values: np.ndarray, n: np.ndarray, rel_width: float) -> np.ndarr
     csum = np.concatenate([[0.0], np.cumsum(values)])
     lo = np.searchsorted(n, n * (1 - rel_width), side="left")
     hi = np.maximum(np.searchsorted(n, n * (1 + rel_width), side="right"), lo + 1)
-    return (csum[hi] - csum[lo]) / (hi - lo)
+    return cast("np.ndarray", (csum[hi] - csum[lo]) / (hi - lo))
 
 
 def wiener_shrink(
@@ -220,7 +220,7 @@ def wiener_shrink(
     *,
     filter_order: int = 4,
     smoothing: float = DEFAULT_SHRINK_SMOOTHING,
-) -> tuple[np.ndarray, dict]:
+) -> tuple[np.ndarray, dict[str, Any]]:
     """Attenuate the spatial frequencies where double-integrated sensor noise rivals the profile.
 
     The noise of the estimate is white acceleration noise of one-sided PSD ``accel_noise_psd``
@@ -273,7 +273,7 @@ def kinematic_profiles(
     speed: np.ndarray,
     cfg: EstimateConfig,
     warnings: list[str],
-) -> tuple[np.ndarray, np.ndarray, dict]:
+) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Method "kinematic": noise levels, consistency check, GLS projection, Wiener shrinkage;
     plain integration (with a warning saying why) when the kinematics cannot be used."""
     levels, note = kinematic_noise_levels(accel, names, fs, speed, cfg)
@@ -298,7 +298,7 @@ def kinematic_from_levels(
     speed: np.ndarray,
     cfg: EstimateConfig,
     warnings: list[str],
-) -> tuple[np.ndarray, np.ndarray, dict]:
+) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """The kinematic method given the sensor noise levels (shared by batch and stream)."""
     consistency = None
     if levels is not None:

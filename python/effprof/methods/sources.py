@@ -7,6 +7,8 @@ channel, ``H[i, k] · s_k`` (metres; the product does not depend on ICA's sign/s
 
 from __future__ import annotations
 
+from typing import Any, cast
+
 import numpy as np
 from scipy import optimize
 
@@ -21,19 +23,21 @@ __all__ = [
 ]
 
 
-def backprojection(mixing: np.ndarray, sources: np.ndarray, channel: int, source: int):
+def backprojection(
+    mixing: np.ndarray, sources: np.ndarray, channel: int, source: int
+) -> np.ndarray:
     """Contribution ``H[channel, source] · s_source`` of one source to one sensor (sensor units)."""
-    return np.asarray(mixing)[channel, source] * np.asarray(sources)[source]
+    return cast("np.ndarray", np.asarray(mixing)[channel, source] * np.asarray(sources)[source])
 
 
 def backprojected_energy(mixing: np.ndarray, sources: np.ndarray) -> np.ndarray:
     """Energy (mean square) of every source's contribution to every channel, shape (n, k)."""
     H = np.asarray(mixing, dtype=float)
     power = np.mean(np.asarray(sources, dtype=float) ** 2, axis=1)
-    return H**2 * power[np.newaxis, :]
+    return cast("np.ndarray", H**2 * power[np.newaxis, :])
 
 
-def assign_sources(mixing: np.ndarray, sources: np.ndarray, names: list[str]) -> dict:
+def assign_sources(mixing: np.ndarray, sources: np.ndarray, names: list[str]) -> dict[str, Any]:
     """Optimal assignment of sources to the roles left/right(/noise) by back-projected energy.
 
     The score of source k for role r is the share of channel r's energy carried by source k
@@ -74,7 +78,7 @@ def assign_sources(mixing: np.ndarray, sources: np.ndarray, names: list[str]) ->
 
 def profiles_from_sources(
     displacements: np.ndarray, names: list[str], mixing: np.ndarray, sources: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, dict]:
+) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Method ``sources``: each track = its assigned source back-projected on its own channel."""
     X, H, S = check_separation(displacements, names, mixing, sources)
     names = list(names)

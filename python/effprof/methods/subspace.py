@@ -8,6 +8,8 @@ tracks share.
 
 from __future__ import annotations
 
+from typing import Any, cast
+
 import numpy as np
 
 from effprof.config import DEFAULT_KINEMATIC_THRESHOLD
@@ -31,7 +33,7 @@ def kinematic_residuals(mixing: np.ndarray, names: list[str]) -> np.ndarray:
     i, j, m = names.index("left"), names.index("right"), names.index("noise")
     violation = np.abs(H[m] - 0.5 * (H[i] + H[j]))
     norm = np.linalg.norm(H, axis=0)
-    return violation / np.maximum(norm, 1e-300)
+    return cast("np.ndarray", violation / np.maximum(norm, 1e-300))
 
 
 def classify_noise(
@@ -40,7 +42,7 @@ def classify_noise(
     names: list[str],
     *,
     kinematic_threshold: float = DEFAULT_KINEMATIC_THRESHOLD,
-) -> dict:
+) -> dict[str, Any]:
     """Roles "terrain"/"noise" of each source for the subspace method, with reasons.
 
     With a midpoint ("noise") channel the sources are ranked by their relative kinematic residual
@@ -100,7 +102,7 @@ def profiles_from_subspace(
     sources: np.ndarray,
     *,
     kinematic_threshold: float = DEFAULT_KINEMATIC_THRESHOLD,
-) -> tuple[np.ndarray, np.ndarray, dict]:
+) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Method ``subspace``: each wheel rebuilt from all terrain (non-noise) sources."""
     X, H, S = check_separation(displacements, names, mixing, sources)
     names = list(names)

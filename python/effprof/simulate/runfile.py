@@ -181,7 +181,7 @@ def write_run(
         for p in (data_path, toml_path):
             if p.exists():
                 raise FileExistsError(f"{p} exists; pass overwrite=True or choose another name")
-    columns = {
+    columns: dict[str, Any] = {
         k: np.ascontiguousarray(v, dtype=np.float64) for k, v in sim_result.columns().items()
     }
     units = sim_result.units()

@@ -6,7 +6,7 @@ import math
 import time
 import warnings
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from scipy import integrate, signal
@@ -164,7 +164,7 @@ def _smooth_unit_process(
     pad = min(n - 1, int(3 * fs_hz / corner_hz))
     smooth = signal.sosfiltfilt(sos, white, padlen=pad)
     std = smooth.std()
-    return smooth / std if std > 0 else smooth
+    return cast("np.ndarray", smooth / std if std > 0 else smooth)
 
 
 def _speed_profile(
@@ -207,7 +207,7 @@ def _check_number(value: Any, what: str, lo: float, hi: float, *, lo_open: bool 
     ok = math.isfinite(value) and (value > lo if lo_open else value >= lo) and value <= hi
     if not ok:
         raise ValueError(f"{what} must lie in {'(' if lo_open else '['}{lo}, {hi}], got {value}")
-    return value
+    return cast("float", value)
 
 
 def simulate_run(
@@ -340,7 +340,7 @@ def simulate_run(
             left_m=grid_tracks[0],
             right_m=grid_tracks[1],
             dx_m=dx_m,
-            spec=measured,  # type: ignore[arg-type]
+            spec=measured,
             seed=None,
             meta={"n_points": int(grid_x.size), "measured": True},
         )

@@ -15,7 +15,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -302,7 +302,7 @@ def coherence_function(
     if model == "full":
         return np.ones_like(n)
     if model == "exponential":
-        return np.exp(-2.0 * n / cutoff_cpm)
+        return cast("np.ndarray", np.exp(-2.0 * n / cutoff_cpm))
     if model == "isotropic":
         nu = waviness / 2.0
         x = 2.0 * np.pi * n * track_width_m
@@ -312,7 +312,7 @@ def coherence_function(
         with np.errstate(over="ignore", under="ignore", invalid="ignore"):
             value = 2.0 ** (1.0 - nu) / special.gamma(nu) * xp**nu * special.kv(nu, xp)
         rho[pos] = np.nan_to_num(value, nan=0.0, posinf=0.0)
-        return np.clip(rho, 0.0, 1.0) ** 2
+        return cast("np.ndarray", np.clip(rho, 0.0, 1.0) ** 2)
     raise ValueError(f"unknown coherence model {model!r}; use one of {_COHERENCE_MODELS}")
 
 
@@ -428,8 +428,8 @@ def synthesize_terrain(
     # |X_k| so that the one-sided density 2 |X_k|² dx / N equals G(n_k); the Nyquist bin is
     # left out (negligible power), DC is zero (mean-free profile).
     amplitude = []
-    for track in (0, 1):
-        g = spec.psd(n_cpm, track)
+    for side in (0, 1):
+        g = spec.psd(n_cpm, side)
         a = np.sqrt(g * n_points / (2.0 * dx_m))
         a[0] = 0.0
         a[-1] = 0.0

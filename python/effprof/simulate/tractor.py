@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields, replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from scipy import integrate, linalg, signal
@@ -129,7 +129,7 @@ class TractorParameters:
     @property
     def static_tyre_deflections_m(self) -> np.ndarray:
         """Static deflection of each tyre: weight share / stiffness (FL, FR, RL, RR)."""
-        return self.static_wheel_loads_n / self.tyre_stiffness
+        return cast("np.ndarray", self.static_wheel_loads_n / self.tyre_stiffness)
 
 
 @dataclass
@@ -270,7 +270,7 @@ class TractorModel:
             modal[i, 0] = xi0[i]
             modal[i, 1:], _ = signal.lfilter([1.0], [1.0, -lam], forcing[i], zi=[lam * xi0[i]])
         shapes = vecs[:, keep] * weight
-        return shapes.real @ modal.real - shapes.imag @ modal.imag
+        return cast("np.ndarray", shapes.real @ modal.real - shapes.imag @ modal.imag)
 
     def simulate_linear(
         self, r: np.ndarray, r_dot: np.ndarray, fs_hz: float, *, x0: np.ndarray | None = None
@@ -339,14 +339,15 @@ class TractorModel:
             )
             if not sol.success:
                 raise RuntimeError(f"contact-loss integration failed: {sol.message}")
-            return sol.y
+            return cast("np.ndarray", sol.y)
 
         def forces(states: np.ndarray, a: int, b: int) -> np.ndarray:
             q, qd = states[:4], states[4:]
-            return (
+            return cast(
+                "np.ndarray",
                 static[:, None]
                 + self.k[:, None] * (r[:, a:b] - self.J @ q)
-                + self.c[:, None] * (r_dot[:, a:b] - self.J @ qd)
+                + self.c[:, None] * (r_dot[:, a:b] - self.J @ qd),
             )
 
         x0 = np.concatenate([self.static_equilibrium(r[:, 0]), np.zeros(4)])

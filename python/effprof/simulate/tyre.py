@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -203,12 +203,12 @@ def patch_average(profile: ArrayLike, dx_m: float, length_m: float) -> np.ndarra
     half = max(0, int(round(0.5 * length_m / dx_m - 0.5)))
     half = min(half, z2.shape[1] // 2 - 1)
     if half == 0:
-        return z.copy()
+        return cast("np.ndarray", z.copy())
     padded = np.concatenate([z2[:, -half:], z2, z2[:, :half]], axis=1)
     csum = np.concatenate([np.zeros((z2.shape[0], 1)), np.cumsum(padded, axis=1)], axis=1)
     width = 2 * half + 1
     out = (csum[:, width:] - csum[:, :-width]) / width
-    return out.reshape(z.shape)
+    return cast("np.ndarray", out.reshape(z.shape))
 
 
 def _patch_effective(
@@ -260,7 +260,7 @@ def rigid_disc_envelope(profile: ArrayLike, dx_m: float, radius_m: float) -> np.
         drop = radius_m - math.sqrt(max(radius_m**2 - (j * dx_m) ** 2, 0.0))
         np.maximum(out, np.roll(z2, -j, axis=1) - drop, out=out)
         np.maximum(out, np.roll(z2, j, axis=1) - drop, out=out)
-    return out.reshape(z.shape)
+    return cast("np.ndarray", out.reshape(z.shape))
 
 
 class _ContactModel:
@@ -359,7 +359,7 @@ class _ContactModel:
                 "tyre/soil equilibrium did not converge: the soil cannot carry the tyre load "
                 "within the tyre's reach; raise the soil stiffness or yield pressure"
             )
-        return h.reshape(shape)
+        return cast("np.ndarray", h.reshape(shape))
 
 
 def effective_profile(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import difflib
 import os
 import stat
-from collections.abc import Collection, Iterable
+from collections.abc import Collection
 from csv import Error as CsvError
 from pathlib import Path
 
@@ -37,7 +37,7 @@ TABLE_FORMATS = {
 
 
 def read_table(
-    path: str | os.PathLike, *, progress: bool | None = None
+    path: str | os.PathLike[str], *, progress: bool | None = None
 ) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     """Read a data file into columns.
 
@@ -67,7 +67,7 @@ def open_table(
     *,
     progress: bool | None = None,
     csv_options: CsvOptions | None = None,
-    columns: Iterable[str] | None = None,
+    columns: Collection[str] | None = None,
     time_column: str | None = None,
     wanted: Collection[str] | None = None,
 ) -> Table:

@@ -7,10 +7,10 @@ import csv
 import sys
 import warnings
 from collections import Counter
-from collections.abc import Collection, Iterable
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -48,7 +48,7 @@ def read_csv(
     path: Path,
     show_progress: bool,
     options: CsvOptions | None = None,
-    columns: Iterable[str] | None = None,
+    columns: Collection[str] | None = None,
     time_column: str | None = None,
 ) -> Table:
     """Read a CSV table: only ``columns`` when given (all otherwise), by pyarrow's
@@ -66,7 +66,7 @@ def _read_csv(
     path: Path,
     show_progress: bool,
     options: CsvOptions,
-    columns: Iterable[str] | None,
+    columns: Collection[str] | None,
     time_column: str | None,
 ) -> Table:
     head = _logger_head(path, options)
@@ -284,7 +284,7 @@ def _seconds_from_times(values: np.ndarray, name: str) -> np.ndarray:
             raise _Irregular(f"column {name!r}: {exc}") from None
     ticks = times.astype(np.int64)
     _ORIGINS[name] = int(ticks[0])
-    return (ticks - ticks[0]) / 1e9
+    return cast("np.ndarray", (ticks - ticks[0]) / 1e9)
 
 
 def _read_numpy(
