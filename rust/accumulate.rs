@@ -830,6 +830,128 @@ impl ChunkKernel<f64> for TensorKernel<'_> {
     }
 }
 
+/// Lane sums carried from one call to the next: the streaming form of one chunk's accumulation.
+///
+/// Samples added in consecutive pieces whose lengths are multiples of 8 (only the last piece of
+/// a block may be shorter) give the same lane sums, bit for bit, as one pass over all of them:
+/// every lane adds the same products in the same order (the zero padding of a short piece or
+/// sub-block adds exact zeros). The scratch of the tiled kernel is allocated once, here.
+pub(crate) struct LaneAccumulator {
+    lanes: LaneSums,
+    xb: Vec<Row>,
+    z: Vec<Row>,
+    p: Vec<Row>,
+}
+
+impl LaneAccumulator {
+    pub(crate) fn new(index: &Monomials) -> Self {
+        let n = index.n;
+        let tiled = !(2..=MAX_FIXED).contains(&n);
+        let rows = |count: usize| vec![[0.0; SUB]; if tiled { count } else { 0 }];
+        Self {
+            lanes: LaneSums::zeros(index),
+            xb: rows(n),
+            z: rows(n),
+            p: rows(index.pairs.len()),
+        }
+    }
+
+    /// Adds `samples` samples of every channel from the rows `src` (`src[i]` channel `i`).
+    ///
+    /// # Safety
+    /// Each `src[i]` addresses `samples` readable values; `src.len()` is the kernel's channel
+    /// count.
+    pub(crate) unsafe fn add(
+        &mut self,
+        kernel: &TensorKernel<'_>,
+        src: &[*const f64],
+        samples: usize,
+    ) {
+        let n = kernel.index.n;
+        assert_eq!(src.len(), n);
+        if samples == 0 {
+            return;
+        }
+        let width = isa();
+        let (m, pl) = (kernel.pilot_mean, kernel.pilot);
+        if (2..=MAX_FIXED).contains(&n) {
+            let acc = &mut self.lanes.acc;
+            match n {
+                2 => fixed_dispatch::<2, 3, 14>(width, src, samples, m, pl, acc),
+                3 => fixed_dispatch::<3, 6, 34>(width, src, samples, m, pl, acc),
+                _ => fixed_dispatch::<4, 10, 69>(width, src, samples, m, pl, acc),
+            }
+            return;
+        }
+        let mut rows = [std::ptr::null::<f64>(); MAX_STREAM_CHANNELS];
+        assert!(n <= MAX_STREAM_CHANNELS);
+        let mut t = 0;
+        while t < samples {
+            let len = (samples - t).min(SUB);
+            for i in 0..n {
+                // SAFETY: t < samples, within the caller's rows.
+                rows[i] = unsafe { src[i].add(t) };
+            }
+            let blk = Block {
+                plan: kernel.plan,
+                pairs: &kernel.index.pairs,
+                pilot_mean: m,
+                pilot: pl,
+                src: &rows[..n],
+                xb: &mut self.xb,
+                len,
+                z: &mut self.z,
+                p: &mut self.p,
+            };
+            block_sums_dispatch(width, blk, &mut self.lanes);
+            t += len;
+        }
+    }
+
+    /// The sums so far (lanes added in order) into `out`, without allocating.
+    pub(crate) fn reduce_into(&self, out: &mut RawSums, count: usize) {
+        let [a, b, c] = self.lanes.split;
+        let acc = &self.lanes.acc;
+        let parts: [(&mut Vec<f64>, &[[f64; LANES]]); 4] = [
+            (&mut out.s1, &acc[..a]),
+            (&mut out.s2, &acc[a..b]),
+            (&mut out.s3, &acc[b..c]),
+            (&mut out.s4, &acc[c..]),
+        ];
+        for (dst, src) in parts {
+            for (d, l) in dst.iter_mut().zip(src) {
+                *d = l.iter().sum();
+            }
+        }
+        out.count = count;
+        out.bad = None;
+    }
+
+    /// Back to no samples.
+    pub(crate) fn clear(&mut self) {
+        self.lanes.acc.iter_mut().for_each(|l| *l = [0.0; LANES]);
+    }
+
+    /// The lane accumulators (monomial-major, 8 lanes each), e.g. to save a stream's state.
+    pub(crate) fn lanes(&self) -> &[[f64; LANES]] {
+        &self.lanes.acc
+    }
+
+    /// Restores lane accumulators saved with [`lanes`](Self::lanes); false if the count differs.
+    pub(crate) fn set_lanes(&mut self, values: &[f64]) -> bool {
+        if values.len() != self.lanes.acc.len() * LANES {
+            return false;
+        }
+        for (l, v) in self.lanes.acc.iter_mut().zip(values.chunks_exact(LANES)) {
+            l.copy_from_slice(v);
+        }
+        true
+    }
+}
+
+/// Largest channel count of a [`LaneAccumulator`] (its row pointers live on the stack).
+pub(crate) const MAX_STREAM_CHANNELS: usize = 64;
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -14,6 +14,7 @@ pub mod quartic;
 pub mod recycle;
 pub mod robustica;
 pub mod scalar;
+pub mod stream;
 pub mod whiten;
 
 #[cfg(feature = "python")]

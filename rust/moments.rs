@@ -334,8 +334,20 @@ pub fn from_raw_sums(
     sums: &RawSums,
     constant: Vec<usize>,
 ) -> Result<(Moments<f64>, TensorMoments)> {
+    from_weighted_sums(index, pilot, sums, sums.count as f64, constant)
+}
+
+/// [`from_raw_sums`] for sums whose samples carry weights (exponential forgetting): `weight` is
+/// the total weight, which takes the place of the sample count.
+pub fn from_weighted_sums(
+    index: &Monomials,
+    pilot: &Pilot,
+    sums: &RawSums,
+    weight: f64,
+    constant: Vec<usize>,
+) -> Result<(Moments<f64>, TensorMoments)> {
     let n = index.n;
-    let inv = 1.0 / sums.count as f64;
+    let inv = 1.0 / weight;
     let mu: Vec<f64> = sums.s1.iter().map(|s| s * inv).collect();
     let e2: Vec<f64> = sums.s2.iter().map(|s| s * inv).collect();
     let e3: Vec<f64> = sums.s3.iter().map(|s| s * inv).collect();
@@ -381,7 +393,7 @@ pub fn from_raw_sums(
     }
     Ok((
         Moments {
-            samples: sums.count,
+            samples: weight.round() as usize,
             mean,
             pcov: cov.clone(),
             cov,

@@ -15,6 +15,8 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
+mod stream;
+
 /// The one place where core errors become Python exceptions.
 fn to_py(err: CoreError) -> PyErr {
     match err.kind() {
@@ -420,5 +422,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(robustica, m)?)?;
     m.add_function(wrap_pyfunction!(clear_buffer_cache, m)?)?;
     m.add_function(wrap_pyfunction!(simd_path, m)?)?;
+    m.add_class::<stream::StreamSeparator>()?;
     Ok(())
 }

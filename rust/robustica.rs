@@ -367,52 +367,33 @@ fn advise_huge_pages<T>(buffer: &mut [T]) {
     let _ = buffer;
 }
 
-/// RobustICA of `x` (channels × samples, any strides).
-pub fn robustica<T: Scalar>(x: MatRef<'_, T>, opts: &Options<T>) -> Result<Output<T>> {
-    let k = opts.n_sources.unwrap_or(x.nrows());
-    let mut sources = if k <= x.nrows() {
-        vec![T::zero(); k * x.ncols()]
-    } else {
-        Vec::new() // invalid n_sources: reported below
-    };
-    let mut out = robustica_into(x, opts, &mut sources)?;
-    out.sources = sources;
-    Ok(out)
+/// The separation found from precomputed moments: whitening, extracting vectors (in the whitened
+/// space and in x-space) and mixing, without touching the samples.
+#[derive(Clone, Debug)]
+pub(crate) struct Separation<T> {
+    /// `dim × k` extracting vectors acting on `Z`.
+    pub extracting: Dense<T>,
+    /// `n × k` extracting vectors in x-space: source `r` is `xspace[:, r]^H (x − mean)`.
+    pub xspace: Dense<T>,
+    /// `n × k` least-squares mixing.
+    pub mixing: Dense<T>,
+    pub n_iter: Vec<usize>,
+    pub converged: Vec<bool>,
+    pub whitening: Option<Whitening<T>>,
 }
 
-/// [`robustica`] writing the `k × T` sources (row-major) into a caller-provided buffer (e.g. a
-/// freshly allocated numpy array, filled in one pass); `Output::sources` is then empty.
-pub fn robustica_into<T: Scalar>(
-    x: MatRef<'_, T>,
+/// RobustICA from the moments of `len` samples and an engine for their fourth-order statistics
+/// (data passes or moment tensor). `xspace_init` (`n × k`, x-space vectors) overrides
+/// `opts.w_init` as the starting point: a warm start from an earlier separation.
+pub(crate) fn separate<'a, T: Scalar>(
+    mom: Moments<T>,
+    engine: Box<dyn LineEngine<T> + 'a>,
+    len: usize,
     opts: &Options<T>,
-    sources: &mut [T],
-) -> Result<Output<T>> {
-    let samples = Samples::new(x);
-    let n = samples.channels();
-    let tensor = match opts.mode {
-        Mode::DataPass => None,
-        Mode::Auto if n > AUTO_TENSOR_MAX_CHANNELS => None,
-        Mode::Auto => T::tensor_engine(&samples),
-        Mode::Moments => Some(T::tensor_engine(&samples).ok_or_else(|| {
-            CoreError::invalid(
-                "mode='moments' supports real data only; use mode='auto' or 'datapass' for \
-                 complex data",
-            )
-        })?),
-    };
-    let (mom, engine): (Moments<T>, Box<dyn LineEngine<T>>) = match tensor {
-        Some(result) => result?,
-        None => {
-            let mom = moments(&samples)?;
-            let engine = Box::new(DataPass {
-                x: samples,
-                mean: mom.mean.clone(),
-            });
-            (mom, engine)
-        }
-    };
+    xspace_init: Option<&Dense<T>>,
+) -> Result<(Separation<T>, Moments<T>)> {
     mom.reject_constant()?;
-    let len = samples.len();
+    let n = mom.mean.len();
     let k = opts.n_sources.unwrap_or(n);
     if k == 0 || k > n {
         return Err(CoreError::invalid(format!(
@@ -444,7 +425,15 @@ pub fn robustica_into<T: Scalar>(
         None => Dense::identity(n),
     };
     let dim0 = l.rows;
-    if let Some(w0) = &opts.w_init {
+    // A warm start given in x-space (`y = v^H xc`) becomes `w = B^H v` in the whitened space
+    // (`B` the dewhitening), so that `w^H Z` is the same projection of the data.
+    let warm: Option<Dense<T>> = match (xspace_init, &whitening) {
+        (Some(v), Some(wh)) => Some(wh.dewhitening.adjoint().matmul(v)),
+        (Some(v), None) => Some(v.clone()),
+        (None, _) => None,
+    };
+    let w_init = warm.as_ref().or(opts.w_init.as_ref());
+    if let Some(w0) = w_init {
         if w0.rows != dim0 || w0.cols != k {
             return Err(CoreError::invalid(format!(
                 "w_init must have shape ({dim0}, {k}) (dimension x sources), got ({}, {})",
@@ -471,7 +460,7 @@ pub fn robustica_into<T: Scalar>(
     let mut projector: Option<Dense<T>> = None;
     for src in 0..k {
         let dim = l.rows;
-        let column: Vec<T> = match &opts.w_init {
+        let column: Vec<T> = match w_init {
             Some(w0) => w0.col(src),
             None => (0..dim0)
                 .map(|i| if i == src { T::one() } else { T::zero() })
@@ -539,7 +528,67 @@ pub fn robustica_into<T: Scalar>(
         }
     }
     let mixing = mixing(&problem.mom.cov, &xspace)?;
-    let vc_rows = xspace.adjoint();
+    Ok((
+        Separation {
+            extracting,
+            xspace,
+            mixing,
+            n_iter,
+            converged,
+            whitening,
+        },
+        problem.mom,
+    ))
+}
+
+/// RobustICA of `x` (channels × samples, any strides).
+pub fn robustica<T: Scalar>(x: MatRef<'_, T>, opts: &Options<T>) -> Result<Output<T>> {
+    let k = opts.n_sources.unwrap_or(x.nrows());
+    let mut sources = if k <= x.nrows() {
+        vec![T::zero(); k * x.ncols()]
+    } else {
+        Vec::new() // invalid n_sources: reported below
+    };
+    let mut out = robustica_into(x, opts, &mut sources)?;
+    out.sources = sources;
+    Ok(out)
+}
+
+/// [`robustica`] writing the `k × T` sources (row-major) into a caller-provided buffer (e.g. a
+/// freshly allocated numpy array, filled in one pass); `Output::sources` is then empty.
+pub fn robustica_into<T: Scalar>(
+    x: MatRef<'_, T>,
+    opts: &Options<T>,
+    sources: &mut [T],
+) -> Result<Output<T>> {
+    let samples = Samples::new(x);
+    let n = samples.channels();
+    let tensor = match opts.mode {
+        Mode::DataPass => None,
+        Mode::Auto if n > AUTO_TENSOR_MAX_CHANNELS => None,
+        Mode::Auto => T::tensor_engine(&samples),
+        Mode::Moments => Some(T::tensor_engine(&samples).ok_or_else(|| {
+            CoreError::invalid(
+                "mode='moments' supports real data only; use mode='auto' or 'datapass' for \
+                 complex data",
+            )
+        })?),
+    };
+    let (mom, engine): (Moments<T>, Box<dyn LineEngine<T>>) = match tensor {
+        Some(result) => result?,
+        None => {
+            let mom = moments(&samples)?;
+            let engine = Box::new(DataPass {
+                x: samples,
+                mean: mom.mean.clone(),
+            });
+            (mom, engine)
+        }
+    };
+    let len = samples.len();
+    let (sep, mom) = separate(mom, engine, len, opts, None)?;
+    let k = sep.xspace.cols;
+    let vc_rows = sep.xspace.adjoint();
     if sources.len() != k * len {
         return Err(CoreError::invalid(format!(
             "the sources buffer has {} entries, expected {k} x {len}",
@@ -547,16 +596,16 @@ pub fn robustica_into<T: Scalar>(
         )));
     }
     advise_huge_pages(sources);
-    T::write_sources(&samples, &problem.mom.mean, &vc_rows.data, k, sources);
+    T::write_sources(&samples, &mom.mean, &vc_rows.data, k, sources);
     Ok(Output {
         sources: Vec::new(),
         n_sources: k,
         samples: len,
-        mixing,
-        n_iter,
-        extracting,
-        converged,
-        mean: problem.mom.mean.clone(),
-        whitening,
+        mixing: sep.mixing,
+        n_iter: sep.n_iter,
+        extracting: sep.extracting,
+        converged: sep.converged,
+        mean: mom.mean,
+        whitening: sep.whitening,
     })
 }

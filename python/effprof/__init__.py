@@ -21,6 +21,7 @@ _EXPORTS = {
     "ConvergenceWarning": "effprof.ica",
     "NotFittedError": "effprof.ica",
     "clear_buffer_cache": "effprof.ica",
+    "StreamSeparator": "effprof.stream_separator",
     "Run": "effprof.io",
     "read_run": "effprof.io",
     "EstimateConfig": "effprof.config",

@@ -9,6 +9,7 @@ from typing import Literal, TypedDict, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
+from typing_extensions import Self, disjoint_base
 
 __all__ = ["__version__", "whiten", "robustica", "clear_buffer_cache", "simd_path"]
 
@@ -77,3 +78,65 @@ def clear_buffer_cache() -> int:
 
 def simd_path() -> Literal["avx512", "avx2+fma", "portable"]:
     """Instruction set the lane kernels chose at run time on this CPU."""
+
+@disjoint_base
+class StreamSeparator:
+    """Online RobustICA over ``channels x samples`` chunks (rust/stream.rs); the Python face,
+    with ``dtype=np.float64`` in its signature, is ``effprof.StreamSeparator``."""
+
+    def __new__(
+        cls,
+        n_channels: int,
+        n_sources: int | None = None,
+        *,
+        kurtsign: list[float] | None = None,
+        deflation: str = "orthogonalization",
+        window: int | None = None,
+        forgetting: float | None = None,
+        update_every: int = 4096,
+        tol: float = 0.001,
+        max_iter: int = 200,
+        dtype: object = None,
+    ) -> Self: ...
+    def push(
+        self,
+        chunk: NDArray[np.float64] | NDArray[np.float32],
+        out: NDArray[np.float64] | NDArray[np.float32] | None = None,
+    ) -> NDArray[np.float64] | NDArray[np.float32]:
+        """Separate ``chunk``; returns the sources of exactly those samples."""
+    def flush(self) -> NDArray[np.float64] | NDArray[np.float32]:
+        """The sources held back: none, an empty ``(n_sources, 0)`` array."""
+    def reset(self) -> None:
+        """Forget everything seen."""
+    @property
+    def separating(self) -> NDArray[np.float64]: ...
+    @property
+    def mixing(self) -> NDArray[np.float64]: ...
+    @property
+    def mean(self) -> NDArray[np.float64]: ...
+    @property
+    def n_seen(self) -> int: ...
+    @property
+    def ready(self) -> bool: ...
+    @property
+    def n_channels(self) -> int: ...
+    @property
+    def n_sources(self) -> int: ...
+    @property
+    def update_every(self) -> int: ...
+    @property
+    def window(self) -> int | None: ...
+    @property
+    def forgetting(self) -> float | None: ...
+    @property
+    def dtype(self) -> np.dtype[np.floating]: ...
+    @property
+    def n_updates(self) -> int: ...
+    @property
+    def n_restarts(self) -> int: ...
+    @property
+    def last_error(self) -> str | None: ...
+    def state_dict(self) -> dict[str, object]:
+        """The whole state: numbers, strings and 1-D float64 arrays."""
+    @classmethod
+    def _from_state(cls, state: dict[str, object]) -> Self: ...

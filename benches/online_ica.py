@@ -1,0 +1,228 @@
+"""effprof.StreamSeparator against the online ICA that real-time users pick today.
+
+Run as a script::
+
+    python benches/online_ica.py            # n = 3 and 8, JSON and text next to this file
+    python benches/online_ica.py --quick    # n = 3 only, shorter record
+
+Two plain NumPy implementations, written from the papers:
+
+- EASI (Cardoso & Laheld, "Equivariant adaptive source separation", IEEE Trans. Signal
+  Processing 44(12), 1996): the normalised serial update
+  ``W <- W - mu [(y y^T - I) / (1 + mu y^T y) + (g y^T - y g^T) / (1 + mu |y^T g|)] W`` with the
+  cubic nonlinearity ``g_i(y) = -sign(kurt_i) y^3`` (its stability condition holds for sub- and
+  super-Gaussian sources alike when the sign follows each output's running kurtosis).
+- ORICA (Hsu, Mullen, Jung & Cauwenberghs, "Real-time adaptive EEG source separation using
+  online recursive independent component analysis", IEEE TNSRE 24(3), 2016): recursive
+  least-squares whitening plus the recursive (fixed-point, natural-gradient) ICA rule with
+  ``f = -2 tanh(y)`` (super-Gaussian) / ``2 tanh(y)`` (sub-Gaussian) chosen by the running
+  kurtosis sign, a constant forgetting factor ``lambda`` (the tracking setting of ORICA) and
+  symmetric orthogonalisation of the weights after each block, as in the authors' code.
+
+Both update on mini-blocks of 8 samples (the block form of the authors' code; at the step sizes
+used here it behaves like the per-sample rule). Every method sees the same record: independent
+sources (uniform, Laplace, phase-modulated sine, in turn), mixed by ``A1`` for the first half and
+by an unrelated ``A2`` from then on. Reported per method and setting:
+
+- steady-state Amari index of ``W A1`` (mean over the last quarter of the first half);
+- recovery: samples after the change until the Amari index of ``W A2`` is first back under 0.05,
+  and its mean over the last quarter of the second half.
+
+effprof runs at its defaults (``StreamSeparator(n)``), its ``separating`` matrix read after
+every chunk of 256 samples.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+import effprof
+
+BLOCK = 8
+CHECK = 256
+THRESHOLD = 0.05
+
+
+def make_sources(n: int, T: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    t = np.arange(T)
+    rows = []
+    for k in range(n):
+        if k % 3 == 0:
+            rows.append(rng.uniform(-1, 1, T))
+        elif k % 3 == 1:
+            rows.append(rng.laplace(size=T))
+        else:
+            phase = rng.normal(0, 0.02, T).cumsum()
+            rows.append(np.sin(2 * np.pi * (0.003 + 0.0007 * k) * t + phase))
+    s = np.asarray(rows)
+    s -= s.mean(axis=1, keepdims=True)
+    return s / s.std(axis=1, keepdims=True)
+
+
+def make_mixing(n: int, rng: np.random.Generator) -> np.ndarray:
+    """A random mixing with condition number below 10 (as a sensor array would give)."""
+    while True:
+        a = rng.normal(size=(n, n))
+        if np.linalg.cond(a) < 10:
+            return a
+
+
+def amari_index(g: np.ndarray) -> float:
+    p = np.abs(g)
+    n = p.shape[0]
+    rows = (p.sum(axis=1) / p.max(axis=1) - 1).sum()
+    cols = (p.sum(axis=0) / p.max(axis=0) - 1).sum()
+    return float((rows + cols) / (2 * n * (n - 1)))
+
+
+def easi(x: np.ndarray, mu: float):
+    """Normalised EASI; yields the separating matrix every CHECK samples."""
+    n, T = x.shape
+    w = np.eye(n)
+    m2 = np.ones(n)
+    m4 = 3 * np.ones(n)
+    eye = np.eye(n)
+    beta = 1e-3
+    for t0 in range(0, T, BLOCK):
+        y = w @ x[:, t0 : t0 + BLOCK]
+        y2 = y * y
+        m2 += beta * (y2.mean(axis=1) - m2)
+        m4 += beta * ((y2 * y2).mean(axis=1) - m4)
+        sign = -np.sign(m4 / (m2 * m2) - 3.0)
+        g = sign[:, None] * y * y2
+        h = np.zeros((n, n))
+        for b in range(y.shape[1]):
+            yb, gb = y[:, b], g[:, b]
+            h += (np.outer(yb, yb) - eye) / (1 + mu * (yb @ yb))
+            h += (np.outer(gb, yb) - np.outer(yb, gb)) / (1 + mu * abs(yb @ gb))
+        # the block's samples share one W: the sum of their per-sample steps
+        w -= mu * h @ w
+        if (t0 + BLOCK) % CHECK == 0:
+            yield w
+
+
+def orica(x: np.ndarray, lam: float):
+    """ORICA with a constant forgetting factor; yields the separating matrix every CHECK samples."""
+    n, T = x.shape
+    sphere = np.eye(n)
+    weights = np.eye(n)
+    m2 = np.ones(n)
+    m4 = 3 * np.ones(n)
+    beta = 1e-3
+    lam_k = np.full(BLOCK, lam)
+    for t0 in range(0, T, BLOCK):
+        block = x[:, t0 : t0 + BLOCK]
+        npts = block.shape[1]
+        v = sphere @ block
+        q = lam / (1 - lam) + np.trace(v.T @ v) / npts
+        sphere = (sphere - v @ v.T / npts / q @ sphere) / (1 - lam)
+        v = sphere @ block
+        y = weights @ v
+        y2 = y * y
+        m2 += beta * (y2.mean(axis=1) - m2)
+        m4 += beta * ((y2 * y2).mean(axis=1) - m4)
+        super_gauss = m4 / (m2 * m2) > 3.0
+        f = np.where(super_gauss[:, None], -2 * np.tanh(y), 2 * np.tanh(y))
+        lk = lam_k[:npts]
+        scale = np.prod(1 / (1 - lk))
+        qk = 1 + lk * (np.einsum("ij,ij->j", f, y) - 1)
+        weights = scale * (weights - y @ np.diag(lk / qk) @ f.T @ weights)
+        d, e = np.linalg.eigh(weights @ weights.T)
+        weights = e @ np.diag(1 / np.sqrt(d)) @ e.T @ weights
+        if (t0 + BLOCK) % CHECK == 0:
+            yield weights @ sphere
+
+
+def effprof_stream(x: np.ndarray):
+    sep = effprof.StreamSeparator(x.shape[0])
+    for t0 in range(0, x.shape[1], CHECK):
+        sep.push(x[:, t0 : t0 + CHECK])
+        yield sep.separating if sep.ready else np.full((x.shape[0], x.shape[0]), np.nan)
+
+
+def score(trace, a1: np.ndarray, a2: np.ndarray, half: int) -> dict:
+    amari = []
+    for w in trace:
+        a = a1 if len(amari) * CHECK < half else a2
+        amari.append(amari_index(w @ a) if np.isfinite(w).all() else np.nan)
+    amari = np.asarray(amari)
+    per_half = half // CHECK
+    q = per_half // 4
+    steady = float(np.nanmean(amari[per_half - q : per_half]))
+    after = amari[per_half:]
+    below = np.flatnonzero(after < THRESHOLD)
+    recovery = int((below[0] + 1) * CHECK) if below.size else None
+    return {
+        "steady_amari": steady,
+        "recovery_samples": recovery,
+        "after_change_amari": float(np.nanmean(after[-q:])),
+        "first_below_samples": int((np.flatnonzero(amari < THRESHOLD)[0] + 1) * CHECK)
+        if (amari < THRESHOLD).any()
+        else None,
+    }
+
+
+def run(n: int, half: int, seed: int) -> list[dict]:
+    rng = np.random.default_rng(seed)
+    s = make_sources(n, 2 * half, seed)
+    a1, a2 = make_mixing(n, rng), make_mixing(n, rng)
+    x = np.concatenate([a1 @ s[:, :half], a2 @ s[:, half:]], axis=1)
+    rows = []
+    methods = [("effprof StreamSeparator (defaults)", lambda: effprof_stream(x))]
+    for mu in (0.0005, 0.001, 0.002, 0.005):
+        methods.append((f"EASI mu={mu}", lambda mu=mu: easi(x, mu)))
+    for lam in (0.0005, 0.001, 0.002, 0.005):
+        methods.append((f"ORICA lambda={lam}", lambda lam=lam: orica(x, lam)))
+    for name, make in methods:
+        t0 = time.perf_counter()
+        result = score(make(), a1, a2, half)
+        result.update(method=name, n=n, seed=seed, seconds=time.perf_counter() - t0)
+        rows.append(result)
+        print(
+            f"n={n} seed={seed} {name:36s} steady {result['steady_amari']:.4f}  recovery "
+            f"{result['recovery_samples']}  after {result['after_change_amari']:.4f}  "
+            f"({result['seconds']:.1f} s)",
+            flush=True,
+        )
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--seeds", type=int, default=2)
+    args = parser.parse_args()
+    half = 60_000 if args.quick else 150_000
+    sizes = (3,) if args.quick else (3, 8)
+    rows = []
+    for n in sizes:
+        for seed in range(args.seeds):
+            rows.extend(run(n, half, seed))
+    here = Path(__file__).with_suffix("")
+    summary = {
+        "machine": platform.platform(),
+        "half_samples": half,
+        "threshold": THRESHOLD,
+        "rows": rows,
+    }
+    here.with_suffix(".json").write_text(json.dumps(summary, indent=1))
+    lines = [f"{'method':38s} {'n':>2s} {'seed':>4s} {'steady':>8s} {'recovery':>9s} {'after':>8s}"]
+    for r in rows:
+        rec = "never" if r["recovery_samples"] is None else str(r["recovery_samples"])
+        lines.append(
+            f"{r['method']:38s} {r['n']:2d} {r['seed']:4d} {r['steady_amari']:8.4f} {rec:>9s} "
+            f"{r['after_change_amari']:8.4f}"
+        )
+    here.with_suffix(".txt").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

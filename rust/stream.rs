@@ -1,0 +1,1658 @@
+//! Online RobustICA: a stream separator whose state is the running moment sums of the batch
+//! moment-tensor mode (`moments`), updated block by block.
+//!
+//! The stream is cut into fixed blocks of `update_every` samples at absolute positions
+//! (`[j B, (j + 1) B)`), whatever the chunks it arrives in:
+//! - every sample is centred on the pilot mean and added to the lane sums of its block by the
+//!   batch accumulation kernels (`accumulate::LaneAccumulator`), in groups of 8 counted from the
+//!   block start, so the block sums do not depend on how the stream was cut;
+//! - when a block is complete its sums join the memory (all blocks since the last detected
+//!   change, an exact ring of the last blocks, or an exponentially weighted sum) and RobustICA
+//!   iterates on the memory's moment tensor, warm-started from the previous separation;
+//! - the new separating vectors are matched to the previous ones (assignment on their output
+//!   correlations, then signs), and the output crossfades to them over the first
+//!   `update_every / 4` samples of the next block.
+//!
+//! The pilot basis comes from the first `min(update_every, 4096)` samples, kept until then.
+//! A chunk is checked (finite, bounded) before anything changes, so a bad chunk is rejected
+//! whole. `push` allocates nothing: every buffer is made when the separator is.
+// Channel loops index several per-channel arrays with the same index.
+#![allow(clippy::needless_range_loop)]
+
+use crate::accumulate::{LaneAccumulator, TensorKernel, TilePlan, MAX_STREAM_CHANNELS};
+use crate::error::{CoreError, Result};
+use crate::moments::{from_raw_sums, from_weighted_sums, pilot, Monomials, Pilot, RawSums};
+use crate::passes::{Samples, CHUNK};
+use crate::robustica::{separate, Deflation, Mode, Options};
+use crate::scalar::Dense;
+use faer::MatRef;
+use std::marker::PhantomData;
+
+/// Samples per piece of a chunk: the centred samples of a piece (`n × PIECE`) stay in L1/L2
+/// between the output and the accumulation.
+const PIECE: usize = 512;
+
+/// Largest magnitude accepted in a chunk: fourth powers of larger values overflow float64 sums.
+pub const MAX_ABS: f64 = 1e75;
+
+/// The sample count that scales the termination tolerance (`tol / sqrt(T)`) stops growing here:
+/// beyond it `tol²/(2T)` would fall below the rounding of the iteration's own test.
+const TOL_SAMPLES_CAP: usize = 1 << 24;
+
+/// How much of the past the moments remember.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Memory {
+    /// Every sample since the start, restarted from the latest block when that block is
+    /// inconsistent with the current separation (an abrupt change of the mixing).
+    Adaptive,
+    /// Exactly the last `samples` samples (a whole number of blocks): a ring of block sums.
+    Window(usize),
+    /// Sample weights `λ^age`, applied block-wise (each completed block multiplies the earlier
+    /// sums by `λ^update_every`); `λ = 1` keeps every sample and never restarts.
+    Forgetting(f64),
+}
+
+/// Options of a [`StreamSeparator`].
+#[derive(Clone, Debug)]
+pub struct StreamOptions {
+    pub n_channels: usize,
+    pub n_sources: Option<usize>,
+    pub kurtsign: Option<Vec<f64>>,
+    pub deflation: Deflation,
+    pub memory: Memory,
+    pub update_every: usize,
+    pub tol: f64,
+    pub max_iter: usize,
+}
+
+impl StreamOptions {
+    /// Defaults for `n` channels.
+    pub fn new(n_channels: usize) -> Self {
+        Self {
+            n_channels,
+            n_sources: None,
+            kurtsign: None,
+            deflation: Deflation::Orthogonalization,
+            memory: Memory::Adaptive,
+            update_every: 4096,
+            tol: 1e-3,
+            max_iter: 200,
+        }
+    }
+}
+
+/// Element type of the chunks and outputs of a stream.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Elem {
+    F32,
+    F64,
+}
+
+impl Elem {
+    pub fn name(self) -> &'static str {
+        match self {
+            Elem::F32 => "float32",
+            Elem::F64 => "float64",
+        }
+    }
+}
+
+/// A chunk: `n × len` samples of one element type, any strides, read in place.
+#[derive(Clone, Copy)]
+pub struct Chunk<'a> {
+    ptr: *const u8,
+    elem: Elem,
+    n: usize,
+    len: usize,
+    rs: isize,
+    cs: isize,
+    _borrow: PhantomData<&'a [u8]>,
+}
+
+// SAFETY: a read-only view, like a shared borrow of the data.
+unsafe impl Send for Chunk<'_> {}
+unsafe impl Sync for Chunk<'_> {}
+
+impl<'a> Chunk<'a> {
+    pub fn f64(x: MatRef<'a, f64>) -> Self {
+        Self::view(
+            x.as_ptr().cast(),
+            Elem::F64,
+            x.nrows(),
+            x.ncols(),
+            x.row_stride(),
+            x.col_stride(),
+        )
+    }
+
+    pub fn f32(x: MatRef<'a, f32>) -> Self {
+        Self::view(
+            x.as_ptr().cast(),
+            Elem::F32,
+            x.nrows(),
+            x.ncols(),
+            x.row_stride(),
+            x.col_stride(),
+        )
+    }
+
+    fn view(ptr: *const u8, elem: Elem, n: usize, len: usize, rs: isize, cs: isize) -> Self {
+        Self {
+            ptr,
+            elem,
+            n,
+            len,
+            rs,
+            cs,
+            _borrow: PhantomData,
+        }
+    }
+
+    pub fn channels(&self) -> usize {
+        self.n
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    pub fn elem(&self) -> Elem {
+        self.elem
+    }
+
+    /// Samples `t0..t0 + len` of channel `i` as float64, minus `shift`, into `dst`.
+    #[inline(always)]
+    fn load_row(&self, i: usize, t0: usize, shift: f64, dst: &mut [f64]) {
+        let len = dst.len();
+        debug_assert!(i < self.n && t0 + len <= self.len);
+        // SAFETY: (i, t0 .. t0 + len) lies inside the viewed array.
+        unsafe {
+            match self.elem {
+                Elem::F64 => {
+                    let base = (self.ptr as *const f64)
+                        .offset(i as isize * self.rs + t0 as isize * self.cs);
+                    if self.cs == 1 {
+                        let src = std::slice::from_raw_parts(base, len);
+                        for (d, &s) in dst.iter_mut().zip(src) {
+                            *d = s - shift;
+                        }
+                    } else {
+                        for (b, d) in dst.iter_mut().enumerate() {
+                            *d = *base.offset(b as isize * self.cs) - shift;
+                        }
+                    }
+                }
+                Elem::F32 => {
+                    let base = (self.ptr as *const f32)
+                        .offset(i as isize * self.rs + t0 as isize * self.cs);
+                    if self.cs == 1 {
+                        let src = std::slice::from_raw_parts(base, len);
+                        for (d, &s) in dst.iter_mut().zip(src) {
+                            *d = s as f64 - shift;
+                        }
+                    } else {
+                        for (b, d) in dst.iter_mut().enumerate() {
+                            *d = *base.offset(b as isize * self.cs) as f64 - shift;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Position `(channel, sample)` of the first value (in sample order) that is not finite or
+    /// exceeds [`MAX_ABS`] in magnitude, if any.
+    pub fn first_bad(&self) -> Option<(usize, usize)> {
+        let mut row = [0.0f64; PIECE];
+        let mut t0 = 0;
+        while t0 < self.len {
+            let len = (self.len - t0).min(PIECE);
+            let mut bad = false;
+            for i in 0..self.n {
+                self.load_row(i, t0, 0.0, &mut row[..len]);
+                bad |= row_is_bad(&row[..len]);
+            }
+            if bad {
+                for t in t0..t0 + len {
+                    for i in 0..self.n {
+                        self.load_row(i, t, 0.0, &mut row[..1]);
+                        if !(row[0].abs() <= MAX_ABS) {
+                            return Some((i, t));
+                        }
+                    }
+                }
+            }
+            t0 += len;
+        }
+        None
+    }
+}
+
+/// True if some value is NaN, infinite or larger than [`MAX_ABS`] in magnitude (branch-free, so
+/// that it vectorises).
+#[inline(always)]
+fn row_is_bad(row: &[f64]) -> bool {
+    let mut bad = 0u8;
+    for &v in row {
+        bad |= !(v.abs() <= MAX_ABS) as u8;
+    }
+    bad != 0
+}
+
+/// Where the sources of a chunk go: `k × len`, one element type, any strides.
+pub struct Out<'a> {
+    ptr: *mut u8,
+    elem: Elem,
+    k: usize,
+    len: usize,
+    rs: isize,
+    cs: isize,
+    _borrow: PhantomData<&'a mut [u8]>,
+}
+
+// SAFETY: an exclusive view, like a mutable borrow of the data.
+unsafe impl Send for Out<'_> {}
+
+impl<'a> Out<'a> {
+    pub fn f64(y: faer::MatMut<'a, f64>) -> Self {
+        let (k, len, rs, cs) = (y.nrows(), y.ncols(), y.row_stride(), y.col_stride());
+        Self::view(y.as_ptr_mut().cast(), Elem::F64, k, len, rs, cs)
+    }
+
+    pub fn f32(y: faer::MatMut<'a, f32>) -> Self {
+        let (k, len, rs, cs) = (y.nrows(), y.ncols(), y.row_stride(), y.col_stride());
+        Self::view(y.as_ptr_mut().cast(), Elem::F32, k, len, rs, cs)
+    }
+
+    fn view(ptr: *mut u8, elem: Elem, k: usize, len: usize, rs: isize, cs: isize) -> Self {
+        Self {
+            ptr,
+            elem,
+            k,
+            len,
+            rs,
+            cs,
+            _borrow: PhantomData,
+        }
+    }
+
+    /// Writes `src` as samples `t0..` of row `r`.
+    #[inline(always)]
+    fn store_row(&mut self, r: usize, t0: usize, src: &[f64]) {
+        debug_assert!(r < self.k && t0 + src.len() <= self.len);
+        // SAFETY: (r, t0 .. t0 + len) lies inside the viewed array, which we borrow mutably.
+        unsafe {
+            match self.elem {
+                Elem::F64 => {
+                    let base =
+                        (self.ptr as *mut f64).offset(r as isize * self.rs + t0 as isize * self.cs);
+                    if self.cs == 1 {
+                        std::slice::from_raw_parts_mut(base, src.len()).copy_from_slice(src);
+                    } else {
+                        for (b, &v) in src.iter().enumerate() {
+                            *base.offset(b as isize * self.cs) = v;
+                        }
+                    }
+                }
+                Elem::F32 => {
+                    let base =
+                        (self.ptr as *mut f32).offset(r as isize * self.rs + t0 as isize * self.cs);
+                    if self.cs == 1 {
+                        let dst = std::slice::from_raw_parts_mut(base, src.len());
+                        for (d, &v) in dst.iter_mut().zip(src) {
+                            *d = v as f32;
+                        }
+                    } else {
+                        for (b, &v) in src.iter().enumerate() {
+                            *base.offset(b as isize * self.cs) = v as f32;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Direct address of row `r` from sample `t0` when the output is contiguous float64.
+    #[inline(always)]
+    fn direct_row(&mut self, r: usize, t0: usize) -> Option<*mut f64> {
+        if self.elem == Elem::F64 && self.cs == 1 {
+            // SAFETY: inside the viewed array.
+            Some(unsafe { (self.ptr as *mut f64).offset(r as isize * self.rs + t0 as isize) })
+        } else {
+            None
+        }
+    }
+}
+
+/// The current separation: `y = W (x − m0) − c` with `W` (`k × n`, rows) and the offset
+/// `c = W (mean − m0)`, `m0` the pilot mean.
+#[derive(Clone, Debug, PartialEq)]
+struct Model {
+    /// `k × n` separating rows (x-space).
+    w: Vec<f64>,
+    c: Vec<f64>,
+    /// `n × k` extracting vectors (columns), the warm start of the next update.
+    xspace: Dense<f64>,
+    /// `n × k` mixing.
+    mixing: Dense<f64>,
+    mean: Vec<f64>,
+    cov: Dense<f64>,
+}
+
+/// The output's transition from one separation to the next over `len` samples from `start`:
+/// `y = (W₀ xc − c₀) + α (D xc − d)`, `α = (t − start + 1) / len`.
+#[derive(Clone, Debug, PartialEq)]
+struct Fade {
+    start: u64,
+    len: u64,
+    w0: Vec<f64>,
+    c0: Vec<f64>,
+    dw: Vec<f64>,
+    dc: Vec<f64>,
+}
+
+/// Online RobustICA over a stream of chunks (see the module documentation).
+pub struct StreamSeparator {
+    opts: StreamOptions,
+    k: usize,
+    elem: Elem,
+    index: Monomials,
+    plan: TilePlan,
+    /// The kernels see samples already centred on the pilot mean: their own mean is zero.
+    zeros: Vec<f64>,
+    pilot: Option<Pilot>,
+    pilot_len: usize,
+    /// Raw samples (`n × pilot_len`, row-major) until the pilot exists.
+    warm: Vec<f64>,
+    lanes: LaneAccumulator,
+    /// The centred samples of an incomplete group of 8 (`n × 8`).
+    pending: Vec<f64>,
+    pos: u64,
+    block: RawSums,
+    /// Adaptive / forgetting memory: the (weighted) sums and their total weight.
+    total: RawSums,
+    weight: f64,
+    /// Window memory: the last blocks' sums, oldest first from `ring_head`.
+    ring: Vec<RawSums>,
+    ring_head: usize,
+    ring_len: usize,
+    model: Option<Model>,
+    fade: Option<Fade>,
+    /// Centred samples of one piece (`n × PIECE`) and one piece of output rows (`k × PIECE`).
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    tmp: Vec<f64>,
+    n_updates: u64,
+    n_restarts: u64,
+    last_error: Option<String>,
+}
+
+/// Wilson–Hilferty approximation of the χ² quantile with `dof` degrees of freedom at `z`
+/// standard deviations.
+fn chi2_quantile(dof: f64, z: f64) -> f64 {
+    let a = 2.0 / (9.0 * dof);
+    dof * (1.0 - a + z * a.sqrt()).powi(3)
+}
+
+/// Maximum-weight assignment on a `k × k` matrix (Hungarian method, `O(k³)`): `perm[r]` is the
+/// column given to row `r`.
+fn assignment(weight: &[f64], k: usize) -> Vec<usize> {
+    // Minimum cost with cost = −weight, potentials u (rows), v (columns), 1-based internally.
+    let inf = f64::INFINITY;
+    let cost = |i: usize, j: usize| -weight[(i - 1) * k + (j - 1)];
+    let mut u = vec![0.0; k + 1];
+    let mut v = vec![0.0; k + 1];
+    let mut owner = vec![0usize; k + 1];
+    let mut way = vec![0usize; k + 1];
+    for i in 1..=k {
+        owner[0] = i;
+        let mut j0 = 0;
+        let mut minv = vec![inf; k + 1];
+        let mut used = vec![false; k + 1];
+        loop {
+            used[j0] = true;
+            let i0 = owner[j0];
+            let mut delta = inf;
+            let mut j1 = 0;
+            for j in 1..=k {
+                if !used[j] {
+                    let cur = cost(i0, j) - u[i0] - v[j];
+                    if cur < minv[j] {
+                        minv[j] = cur;
+                        way[j] = j0;
+                    }
+                    if minv[j] < delta {
+                        delta = minv[j];
+                        j1 = j;
+                    }
+                }
+            }
+            for j in 0..=k {
+                if used[j] {
+                    u[owner[j]] += delta;
+                    v[j] -= delta;
+                } else {
+                    minv[j] -= delta;
+                }
+            }
+            j0 = j1;
+            if owner[j0] == 0 {
+                break;
+            }
+        }
+        loop {
+            let j1 = way[j0];
+            owner[j0] = owner[j1];
+            j0 = j1;
+            if j0 == 0 {
+                break;
+            }
+        }
+    }
+    let mut perm = vec![0; k];
+    for j in 1..=k {
+        perm[owner[j] - 1] = j - 1;
+    }
+    perm
+}
+
+impl StreamSeparator {
+    pub fn new(opts: StreamOptions, elem: Elem) -> Result<Self> {
+        let n = opts.n_channels;
+        if n == 0 || n > MAX_STREAM_CHANNELS {
+            return Err(CoreError::invalid(format!(
+                "n_channels must be between 1 and {MAX_STREAM_CHANNELS}, got {n}"
+            )));
+        }
+        let k = opts.n_sources.unwrap_or(n);
+        if k == 0 || k > n {
+            return Err(CoreError::invalid(format!(
+                "n_sources must be between 1 and n_channels ({n}), got {k}"
+            )));
+        }
+        if let Some(s) = &opts.kurtsign {
+            if s.len() != k {
+                return Err(CoreError::invalid(format!(
+                    "kurtsign must have one entry per source ({k}), got {}",
+                    s.len()
+                )));
+            }
+            if let Some(bad) = s.iter().find(|v| ![-1.0, 0.0, 1.0].contains(*v)) {
+                return Err(CoreError::invalid(format!(
+                    "kurtsign values must be -1, 0 or +1, got {bad}"
+                )));
+            }
+        }
+        let least = (4 * n).max(16);
+        if opts.update_every < least {
+            return Err(CoreError::invalid(format!(
+                "update_every must be at least {least} samples (4 per channel, 16 at least) for \
+                 {n} channels, got {}",
+                opts.update_every
+            )));
+        }
+        if !opts.tol.is_finite() {
+            return Err(CoreError::invalid(format!(
+                "tol must be finite, got {}",
+                opts.tol
+            )));
+        }
+        if opts.max_iter == 0 {
+            return Err(CoreError::invalid("max_iter must be at least 1"));
+        }
+        let blocks = match opts.memory {
+            Memory::Adaptive => 0,
+            Memory::Window(w) => {
+                if w < opts.update_every || w % opts.update_every != 0 {
+                    return Err(CoreError::invalid(format!(
+                        "window must be a positive multiple of update_every ({}), got {w}; \
+                         e.g. window={}",
+                        opts.update_every,
+                        w.div_ceil(opts.update_every).max(1) * opts.update_every
+                    )));
+                }
+                w / opts.update_every
+            }
+            Memory::Forgetting(l) => {
+                if !(l > 0.0 && l <= 1.0) {
+                    return Err(CoreError::invalid(format!(
+                        "forgetting must be a per-sample factor in (0, 1] (e.g. 0.99999: a memory \
+                         of about 1e5 samples), got {l}"
+                    )));
+                }
+                0
+            }
+        };
+        let index = Monomials::new(n);
+        let plan = TilePlan::new(&index);
+        let pilot_len = opts.update_every.min(CHUNK);
+        Ok(Self {
+            k,
+            elem,
+            zeros: vec![0.0; n],
+            pilot: None,
+            pilot_len,
+            warm: vec![0.0; n * pilot_len],
+            lanes: LaneAccumulator::new(&index),
+            pending: vec![0.0; n * 8],
+            pos: 0,
+            block: RawSums::zeros(&index),
+            total: RawSums::zeros(&index),
+            weight: 0.0,
+            ring: (0..blocks).map(|_| RawSums::zeros(&index)).collect(),
+            ring_head: 0,
+            ring_len: 0,
+            model: None,
+            fade: None,
+            xs: vec![0.0; n * PIECE],
+            ys: vec![0.0; k * PIECE],
+            tmp: vec![0.0; PIECE],
+            n_updates: 0,
+            n_restarts: 0,
+            last_error: None,
+            index,
+            plan,
+            opts,
+        })
+    }
+
+    pub fn options(&self) -> &StreamOptions {
+        &self.opts
+    }
+
+    pub fn n_sources(&self) -> usize {
+        self.k
+    }
+
+    pub fn elem(&self) -> Elem {
+        self.elem
+    }
+
+    /// Samples pushed so far.
+    pub fn n_seen(&self) -> u64 {
+        self.pos
+    }
+
+    /// Whether the output is a separation (false: NaN until the first update succeeds).
+    pub fn ready(&self) -> bool {
+        self.model.is_some()
+    }
+
+    /// Updates run so far, and how many of them restarted the memory after a change.
+    pub fn n_updates(&self) -> u64 {
+        self.n_updates
+    }
+
+    pub fn n_restarts(&self) -> u64 {
+        self.n_restarts
+    }
+
+    /// Why the latest update did not produce a separation (None if it did).
+    pub fn last_error(&self) -> Option<&str> {
+        self.last_error.as_deref()
+    }
+
+    /// The separating matrix in effect for the next sample (`k × n`, row-major):
+    /// `y = W (x − mean)`; None before the first update.
+    pub fn separating(&self) -> Option<Vec<f64>> {
+        let model = self.model.as_ref()?;
+        let (w, _) = self.effective(self.pos, model);
+        Some(w)
+    }
+
+    /// The separation in effect at absolute sample `t`: `(W, c)` with `y = W (x − m0) − c`.
+    fn effective(&self, t: u64, model: &Model) -> (Vec<f64>, Vec<f64>) {
+        match &self.fade {
+            Some(f) if t < f.start + f.len => {
+                let a = ((t + 1).saturating_sub(f.start)) as f64 / f.len as f64;
+                let w = f.w0.iter().zip(&f.dw).map(|(w, d)| w + a * d).collect();
+                let c = f.c0.iter().zip(&f.dc).map(|(c, d)| c + a * d).collect();
+                (w, c)
+            }
+            _ => (model.w.clone(), model.c.clone()),
+        }
+    }
+
+    /// The mean removed before separating (`n`), of the latest update.
+    pub fn mean(&self) -> Option<Vec<f64>> {
+        self.model.as_ref().map(|m| m.mean.clone())
+    }
+
+    /// The mixing matrix of the latest update (`n × k`, row-major).
+    pub fn mixing(&self) -> Option<Vec<f64>> {
+        self.model.as_ref().map(|m| m.mixing.data.clone())
+    }
+
+    /// Back to the state of a new separator (same options).
+    pub fn reset(&mut self) {
+        let fresh = Self::new(self.opts.clone(), self.elem).expect("options were valid");
+        *self = fresh;
+    }
+
+    /// Checks `x` against this separator (channels, element type, finite and bounded values):
+    /// the state is untouched whatever the answer.
+    pub fn check(&self, x: &Chunk<'_>) -> Result<()> {
+        let n = self.opts.n_channels;
+        if x.channels() != n {
+            return Err(CoreError::invalid(format!(
+                "chunk has {} channels (rows), this StreamSeparator was made for {n}; chunks are \
+                 channels x samples (pass chunk.T for samples x channels data)",
+                x.channels()
+            )));
+        }
+        if x.elem() != self.elem {
+            return Err(CoreError::InvalidType(format!(
+                "chunk has dtype {}, this StreamSeparator was made with dtype={}; convert the \
+                 chunk (chunk.astype(np.{})) or make the separator with dtype=np.{}",
+                x.elem().name(),
+                self.elem.name(),
+                self.elem.name(),
+                x.elem().name()
+            )));
+        }
+        if let Some((channel, sample)) = x.first_bad() {
+            return Err(CoreError::invalid(format!(
+                "chunk contains a non-finite or huge value (NaN, inf or |x| > {MAX_ABS:e}) at \
+                 channel {channel}, sample {sample} of the chunk; the chunk was rejected and the \
+                 stream's state is unchanged: remove or interpolate the bad samples and push \
+                 it again"
+            )));
+        }
+        Ok(())
+    }
+
+    /// Separates the samples of `x` into `out` (`k × len`) and learns from them.
+    pub fn push(&mut self, x: &Chunk<'_>, out: &mut Out<'_>) -> Result<()> {
+        self.check(x)?;
+        if x.is_empty() {
+            return Ok(());
+        }
+        if out.k != self.k || out.len != x.len() || out.elem != self.elem {
+            return Err(CoreError::invalid(format!(
+                "out must be a {} array of shape ({}, {}), got {} ({}, {})",
+                self.elem.name(),
+                self.k,
+                x.len(),
+                out.elem.name(),
+                out.k,
+                out.len
+            )));
+        }
+        let b = self.opts.update_every as u64;
+        let mut t = 0usize;
+        while t < x.len() {
+            // Segments end at block ends, at the pilot position and where a transition ends,
+            // so that each is processed the same way whatever the chunking.
+            let mut end = (self.pos / b + 1) * b;
+            if self.pilot.is_none() {
+                end = end.min(self.pilot_len as u64);
+            }
+            if let Some(f) = &self.fade {
+                let stop = f.start + f.len;
+                if self.pos < stop {
+                    end = end.min(stop);
+                }
+            }
+            let take = ((end - self.pos) as usize).min(x.len() - t);
+            self.segment(x, t, take, out);
+            t += take;
+            self.pos += take as u64;
+            if self.pilot.is_none() && self.pos == self.pilot_len as u64 {
+                self.start_pilot();
+            }
+            if self.pos % b == 0 {
+                self.complete_block();
+            }
+        }
+        Ok(())
+    }
+
+    /// Samples `t0..t0 + len` of `x` (one segment), piece by piece.
+    fn segment(&mut self, x: &Chunk<'_>, t0: usize, len: usize, out: &mut Out<'_>) {
+        let n = self.opts.n_channels;
+        let mut done = 0;
+        while done < len {
+            let m = (len - done).min(PIECE);
+            let t = t0 + done;
+            let abs = self.pos + done as u64;
+            match &self.pilot {
+                None => {
+                    let at = abs as usize;
+                    for i in 0..n {
+                        let row = &mut self.warm[i * self.pilot_len..][at..at + m];
+                        x.load_row(i, t, 0.0, row);
+                    }
+                }
+                Some(p) => {
+                    for i in 0..n {
+                        x.load_row(i, t, p.mean[i], &mut self.xs[i * PIECE..i * PIECE + m]);
+                    }
+                    self.accumulate_piece(abs, m);
+                }
+            }
+            self.output_piece(abs, t, m, out);
+            done += m;
+        }
+    }
+
+    /// Adds the `m` centred samples in `xs` (absolute start `abs`) to the block's lane sums, in
+    /// groups of 8 counted from the block start (a group split between chunks waits in
+    /// `pending`).
+    fn accumulate_piece(&mut self, abs: u64, m: usize) {
+        let n = self.opts.n_channels;
+        let b = self.opts.update_every as u64;
+        let mut off = ((abs % b) % 8) as usize;
+        let kernel = TensorKernel {
+            index: &self.index,
+            plan: &self.plan,
+            pilot_mean: &self.zeros,
+            pilot: &self.pilot.as_ref().expect("pilot").whitening.data,
+        };
+        let xs = &self.xs;
+        let mut ptrs = [std::ptr::null::<f64>(); MAX_STREAM_CHANNELS];
+        let mut t = 0;
+        if off > 0 {
+            let fill = (8 - off).min(m);
+            for i in 0..n {
+                self.pending[i * 8 + off..i * 8 + off + fill]
+                    .copy_from_slice(&xs[i * PIECE..i * PIECE + fill]);
+            }
+            t += fill;
+            off += fill;
+            if off == 8 {
+                for i in 0..n {
+                    ptrs[i] = self.pending[i * 8..].as_ptr();
+                }
+                // SAFETY: each pending row holds 8 values.
+                unsafe { self.lanes.add(&kernel, &ptrs[..n], 8) };
+            }
+        }
+        let bulk = (m - t) / 8 * 8;
+        if bulk > 0 {
+            for i in 0..n {
+                ptrs[i] = xs[i * PIECE + t..].as_ptr();
+            }
+            // SAFETY: each row of the piece has `bulk` values from `t`.
+            unsafe { self.lanes.add(&kernel, &ptrs[..n], bulk) };
+            t += bulk;
+        }
+        let rest = m - t;
+        if rest > 0 {
+            for i in 0..n {
+                self.pending[i * 8..i * 8 + rest]
+                    .copy_from_slice(&xs[i * PIECE + t..i * PIECE + t + rest]);
+            }
+        }
+    }
+
+    /// Writes the sources of the `m` centred samples in `xs` (absolute start `abs`) to
+    /// `out[:, t .. t + m]`; NaN before the first update.
+    fn output_piece(&mut self, abs: u64, t: usize, m: usize, out: &mut Out<'_>) {
+        let (n, k) = (self.opts.n_channels, self.k);
+        let Some(model) = &self.model else {
+            self.ys[..m].fill(f64::NAN);
+            for r in 0..k {
+                out.store_row(r, t, &self.ys[..m]);
+            }
+            return;
+        };
+        let fade = self.fade.as_ref().filter(|f| abs < f.start + f.len);
+        for r in 0..k {
+            let direct = out.direct_row(r, t);
+            let row = &mut self.ys[r * PIECE..r * PIECE + m];
+            let dst: &mut [f64] = match direct {
+                // SAFETY: a contiguous float64 output row with m values from t, not aliasing
+                // the separator's buffers.
+                Some(p) => unsafe { std::slice::from_raw_parts_mut(p, m) },
+                None => row,
+            };
+            match fade {
+                None => {
+                    let w = &model.w[r * n..(r + 1) * n];
+                    rows_combination(&self.xs, n, w, model.c[r], dst);
+                }
+                Some(f) => {
+                    let w0 = &f.w0[r * n..(r + 1) * n];
+                    let dw = &f.dw[r * n..(r + 1) * n];
+                    let tmp = &mut self.tmp[..m];
+                    rows_combination(&self.xs, n, w0, f.c0[r], dst);
+                    rows_combination(&self.xs, n, dw, f.dc[r], tmp);
+                    // α = (t − start + 1) / len per absolute sample.
+                    let inv = 1.0 / f.len as f64;
+                    let first = (abs + 1 - f.start) as f64;
+                    for (b, (d, &e)) in dst.iter_mut().zip(tmp.iter()).enumerate() {
+                        let a = ((first + b as f64) * inv).min(1.0);
+                        *d += a * e;
+                    }
+                }
+            }
+            if direct.is_none() {
+                out.store_row(r, t, &self.ys[r * PIECE..r * PIECE + m]);
+            }
+        }
+    }
+
+    /// The warm-up samples are complete: the pilot basis from them, then their sums.
+    fn start_pilot(&mut self) {
+        let n = self.opts.n_channels;
+        let len = self.pilot_len;
+        let view = Samples::new(MatRef::from_row_major_slice(&self.warm, n, len));
+        let p = pilot(&view);
+        let mean = p.mean.clone();
+        self.pilot = Some(p);
+        let mut t = 0;
+        while t < len {
+            let m = (len - t).min(PIECE);
+            for i in 0..n {
+                let src = &self.warm[i * len + t..i * len + t + m];
+                for (d, &v) in self.xs[i * PIECE..i * PIECE + m].iter_mut().zip(src) {
+                    *d = v - mean[i];
+                }
+            }
+            self.accumulate_piece(t as u64, m);
+            t += m;
+        }
+        self.warm = Vec::new();
+    }
+
+    /// The block that ends at `pos` is complete: its sums join the memory, then an update.
+    fn complete_block(&mut self) {
+        let n = self.opts.n_channels;
+        let b = self.opts.update_every;
+        let rest = b % 8;
+        if rest > 0 {
+            let kernel = TensorKernel {
+                index: &self.index,
+                plan: &self.plan,
+                pilot_mean: &self.zeros,
+                pilot: &self.pilot.as_ref().expect("pilot").whitening.data,
+            };
+            let mut ptrs = [std::ptr::null::<f64>(); MAX_STREAM_CHANNELS];
+            for i in 0..n {
+                ptrs[i] = self.pending[i * 8..].as_ptr();
+            }
+            // SAFETY: each pending row holds 8 values, `rest` of them this block's.
+            unsafe { self.lanes.add(&kernel, &ptrs[..n], rest) };
+        }
+        self.lanes.reduce_into(&mut self.block, b);
+        self.lanes.clear();
+        let finite = [
+            &self.block.s1,
+            &self.block.s2,
+            &self.block.s3,
+            &self.block.s4,
+        ]
+        .iter()
+        .all(|s| s.iter().all(|v| v.is_finite()));
+        if !finite {
+            self.last_error = Some(
+                "a block's moment sums overflowed (the data grew far beyond the scale of the \
+                 first samples); the block was left out"
+                    .into(),
+            );
+            return;
+        }
+        if self.opts.memory == Memory::Adaptive && self.changed() {
+            self.weight = 0.0;
+            for s in [
+                &mut self.total.s1,
+                &mut self.total.s2,
+                &mut self.total.s3,
+                &mut self.total.s4,
+            ] {
+                s.fill(0.0);
+            }
+            self.n_restarts += 1;
+        }
+        match self.opts.memory {
+            Memory::Adaptive => {
+                merge_scaled(&mut self.total, 1.0, &self.block);
+                self.weight += b as f64;
+            }
+            Memory::Forgetting(l) => {
+                let decay = l.powi(b as i32);
+                merge_scaled(&mut self.total, decay, &self.block);
+                self.weight = self.weight * decay + b as f64;
+            }
+            Memory::Window(_) => {
+                let cap = self.ring.len();
+                let slot = (self.ring_head + self.ring_len) % cap;
+                copy_sums(&mut self.ring[slot], &self.block);
+                if self.ring_len < cap {
+                    self.ring_len += 1;
+                } else {
+                    self.ring_head = (self.ring_head + 1) % cap;
+                }
+                // Summed afresh, oldest first: exact, no drift from subtracting old blocks.
+                for s in [
+                    &mut self.total.s1,
+                    &mut self.total.s2,
+                    &mut self.total.s3,
+                    &mut self.total.s4,
+                ] {
+                    s.fill(0.0);
+                }
+                for j in 0..self.ring_len {
+                    let slot = (self.ring_head + j) % cap;
+                    merge_scaled(&mut self.total, 1.0, &self.ring[slot]);
+                }
+                self.weight = (self.ring_len * b) as f64;
+            }
+        }
+        self.update();
+    }
+
+    /// Whether the completed block contradicts the current separation: its outputs correlated
+    /// beyond chance (a χ² test on the off-diagonal output correlations, far tail).
+    fn changed(&self) -> bool {
+        let Some(model) = &self.model else {
+            return false;
+        };
+        let k = self.k;
+        if k < 2 {
+            return false;
+        }
+        let pilot = self.pilot.as_ref().expect("pilot");
+        let Ok((mom, _)) = from_raw_sums(&self.index, pilot, &self.block, Vec::new()) else {
+            return false;
+        };
+        let n = self.opts.n_channels;
+        let w = Dense {
+            rows: k,
+            cols: n,
+            data: model.w.clone(),
+        };
+        let c = w.matmul(&mom.cov).matmul(&w.adjoint());
+        let mut stat = 0.0;
+        for i in 0..k {
+            for j in i + 1..k {
+                let r2 = c[(i, j)] * c[(i, j)] / (c[(i, i)] * c[(j, j)]);
+                stat += r2;
+            }
+        }
+        stat *= self.block.count as f64;
+        let dof = (k * (k - 1) / 2) as f64;
+        // Far tail (z = 7), doubled: whitened outputs that are not exactly independent have
+        // E{y_i² y_j²} somewhat above 1.
+        !(stat <= 2.0 * chi2_quantile(dof, 7.0))
+    }
+
+    /// RobustICA on the memory's moments, warm-started; matched to the previous separation.
+    fn update(&mut self) {
+        self.n_updates += 1;
+        let pilot = self.pilot.as_ref().expect("pilot");
+        let (mom, tensor) =
+            match from_weighted_sums(&self.index, pilot, &self.total, self.weight, Vec::new()) {
+                Ok(r) => r,
+                Err(e) => {
+                    self.last_error = Some(e.to_string());
+                    return;
+                }
+            };
+        let opts = Options::<f64> {
+            n_sources: Some(self.k),
+            kurtsign: self.opts.kurtsign.clone(),
+            tol: self.opts.tol,
+            max_iter: self.opts.max_iter,
+            prewhiten: true,
+            deflation: self.opts.deflation,
+            dimred: false,
+            w_init: None,
+            stop_on_small_gradient: false,
+            rcond: 1e-10,
+            mode: Mode::Moments,
+        };
+        let samples = (self.weight.round() as usize).clamp(2, TOL_SAMPLES_CAP);
+        let warm = self.model.as_ref().map(|m| &m.xspace);
+        let (sep, mom) = match separate(mom, Box::new(tensor), samples, &opts, warm) {
+            Ok(r) => r,
+            Err(e) => {
+                self.last_error = Some(e.to_string());
+                return;
+            }
+        };
+        self.last_error = None;
+        let (n, k) = (self.opts.n_channels, self.k);
+        let mut xspace = sep.xspace;
+        let mut mixing = sep.mixing;
+        if let Some(old) = &self.model {
+            // Output correlations of new source r with old source s: v_r^T C v_s (unit
+            // variances), matched by assignment, then signs.
+            let cv = mom.cov.matmul(&old.xspace);
+            let corr = xspace.adjoint().matmul(&cv);
+            let abs: Vec<f64> = corr.data.iter().map(|v| v.abs()).collect();
+            let perm = assignment(&abs, k);
+            let mut vx = Dense::zeros(n, k);
+            let mut mx = Dense::zeros(n, k);
+            for (r, &s) in perm.iter().enumerate() {
+                let sign = if corr[(r, s)] < 0.0 { -1.0 } else { 1.0 };
+                for i in 0..n {
+                    vx[(i, s)] = sign * xspace[(i, r)];
+                    mx[(i, s)] = sign * mixing[(i, r)];
+                }
+            }
+            xspace = vx;
+            mixing = mx;
+        }
+        let m0 = &pilot.mean;
+        let mut w = vec![0.0; k * n];
+        let mut c = vec![0.0; k];
+        for r in 0..k {
+            for i in 0..n {
+                w[r * n + i] = xspace[(i, r)];
+                c[r] += xspace[(i, r)] * (mom.mean[i] - m0[i]);
+            }
+        }
+        let model = Model {
+            w,
+            c,
+            xspace,
+            mixing,
+            mean: mom.mean.clone(),
+            cov: mom.cov.clone(),
+        };
+        self.fade = self.model.as_ref().map(|old| {
+            let (w0, c0) = (old.w.clone(), old.c.clone());
+            Fade {
+                start: self.pos,
+                len: (self.opts.update_every as u64 / 4).max(1),
+                dw: model.w.iter().zip(&w0).map(|(a, b)| a - b).collect(),
+                dc: model.c.iter().zip(&c0).map(|(a, b)| a - b).collect(),
+                w0,
+                c0,
+            }
+        });
+        self.model = Some(model);
+    }
+}
+
+/// One entry of a saved stream state.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    Int(i64),
+    Float(f64),
+    Array(Vec<f64>),
+    Text(String),
+    Missing,
+}
+
+/// Format version of [`StreamSeparator::state`].
+pub const STATE_VERSION: i64 = 1;
+
+fn concat_sums(s: &RawSums) -> Vec<f64> {
+    [&s.s1, &s.s2, &s.s3, &s.s4]
+        .iter()
+        .flat_map(|v| v.iter().copied())
+        .collect()
+}
+
+fn split_sums(dst: &mut RawSums, values: &[f64]) -> bool {
+    let sizes = [dst.s1.len(), dst.s2.len(), dst.s3.len(), dst.s4.len()];
+    if values.len() != sizes.iter().sum::<usize>() {
+        return false;
+    }
+    let mut at = 0;
+    for (v, len) in [&mut dst.s1, &mut dst.s2, &mut dst.s3, &mut dst.s4]
+        .into_iter()
+        .zip(sizes)
+    {
+        v.copy_from_slice(&values[at..at + len]);
+        at += len;
+    }
+    true
+}
+
+impl StreamSeparator {
+    /// Everything needed to resume the stream elsewhere with bit-identical output.
+    pub fn state(&self) -> Vec<(&'static str, Value)> {
+        use Value::*;
+        let o = &self.opts;
+        let (memory, window, forgetting) = match o.memory {
+            Memory::Adaptive => ("adaptive", Missing, Missing),
+            Memory::Window(w) => ("window", Int(w as i64), Missing),
+            Memory::Forgetting(l) => ("forgetting", Missing, Float(l)),
+        };
+        let opt_array = |v: Option<Vec<f64>>| v.map_or(Missing, Array);
+        let mut out = vec![
+            ("version", Int(STATE_VERSION)),
+            ("n_channels", Int(o.n_channels as i64)),
+            ("n_sources", Int(self.k as i64)),
+            ("kurtsign", opt_array(o.kurtsign.clone())),
+            (
+                "deflation",
+                Text(
+                    match o.deflation {
+                        Deflation::Orthogonalization => "orthogonalization",
+                        Deflation::Regression => "regression",
+                    }
+                    .into(),
+                ),
+            ),
+            ("memory", Text(memory.into())),
+            ("window", window),
+            ("forgetting", forgetting),
+            ("update_every", Int(o.update_every as i64)),
+            ("tol", Float(o.tol)),
+            ("max_iter", Int(o.max_iter as i64)),
+            ("dtype", Text(self.elem.name().into())),
+            ("n_seen", Int(self.pos as i64)),
+            ("n_updates", Int(self.n_updates as i64)),
+            ("n_restarts", Int(self.n_restarts as i64)),
+            ("last_error", self.last_error.clone().map_or(Missing, Text)),
+            (
+                "lanes",
+                Array(self.lanes.lanes().iter().flatten().copied().collect()),
+            ),
+            ("pending", Array(self.pending.clone())),
+            ("total", Array(concat_sums(&self.total))),
+            ("weight", Float(self.weight)),
+        ];
+        let ring: Vec<f64> = (0..self.ring_len)
+            .flat_map(|j| concat_sums(&self.ring[(self.ring_head + j) % self.ring.len()]))
+            .collect();
+        out.push(("ring", Array(ring)));
+        match &self.pilot {
+            Some(p) => {
+                out.push(("pilot_mean", Array(p.mean.clone())));
+                out.push(("pilot_whitening", Array(p.whitening.data.clone())));
+                out.push(("pilot_inverse", Array(p.inverse.data.clone())));
+                out.push(("warm", Missing));
+            }
+            None => {
+                out.push(("pilot_mean", Missing));
+                out.push(("pilot_whitening", Missing));
+                out.push(("pilot_inverse", Missing));
+                out.push(("warm", Array(self.warm.clone())));
+            }
+        }
+        match &self.model {
+            Some(m) => {
+                out.push(("model_w", Array(m.w.clone())));
+                out.push(("model_c", Array(m.c.clone())));
+                out.push(("model_xspace", Array(m.xspace.data.clone())));
+                out.push(("model_mixing", Array(m.mixing.data.clone())));
+                out.push(("model_mean", Array(m.mean.clone())));
+                out.push(("model_cov", Array(m.cov.data.clone())));
+            }
+            None => {
+                for key in [
+                    "model_w",
+                    "model_c",
+                    "model_xspace",
+                    "model_mixing",
+                    "model_mean",
+                    "model_cov",
+                ] {
+                    out.push((key, Missing));
+                }
+            }
+        }
+        match &self.fade {
+            Some(f) => {
+                out.push(("fade_start", Int(f.start as i64)));
+                out.push(("fade_len", Int(f.len as i64)));
+                out.push(("fade_w0", Array(f.w0.clone())));
+                out.push(("fade_c0", Array(f.c0.clone())));
+                out.push(("fade_dw", Array(f.dw.clone())));
+                out.push(("fade_dc", Array(f.dc.clone())));
+            }
+            None => {
+                for key in [
+                    "fade_start",
+                    "fade_len",
+                    "fade_w0",
+                    "fade_c0",
+                    "fade_dw",
+                    "fade_dc",
+                ] {
+                    out.push((key, Missing));
+                }
+            }
+        }
+        out
+    }
+
+    /// A separator resumed from [`state`](Self::state); `get` looks an entry up by name.
+    pub fn from_state(get: &dyn Fn(&str) -> Option<Value>) -> Result<Self> {
+        let bad = |what: &str| {
+            CoreError::invalid(format!(
+                "not a StreamSeparator state (entry {what:?} is missing or malformed); pass a \
+                 dict made by StreamSeparator.state_dict()"
+            ))
+        };
+        let int = |key: &str| match get(key) {
+            Some(Value::Int(v)) if v >= 0 => Ok(v as u64),
+            _ => Err(bad(key)),
+        };
+        let float = |key: &str| match get(key) {
+            Some(Value::Float(v)) => Ok(v),
+            Some(Value::Int(v)) => Ok(v as f64),
+            _ => Err(bad(key)),
+        };
+        let text = |key: &str| match get(key) {
+            Some(Value::Text(v)) => Ok(v),
+            _ => Err(bad(key)),
+        };
+        let array = |key: &str, len: usize| match get(key) {
+            Some(Value::Array(v)) if v.len() == len => Ok(Some(v)),
+            Some(Value::Missing) | None => Ok(None),
+            _ => Err(bad(key)),
+        };
+        let version = int("version")?;
+        if version != STATE_VERSION as u64 {
+            return Err(CoreError::invalid(format!(
+                "StreamSeparator state version {version} is not supported (this effprof reads \
+                 version {STATE_VERSION})"
+            )));
+        }
+        let n = int("n_channels")? as usize;
+        let k = int("n_sources")? as usize;
+        let memory = match text("memory")?.as_str() {
+            "adaptive" => Memory::Adaptive,
+            "window" => Memory::Window(int("window")? as usize),
+            "forgetting" => Memory::Forgetting(float("forgetting")?),
+            _ => return Err(bad("memory")),
+        };
+        let opts = StreamOptions {
+            n_channels: n,
+            n_sources: Some(k),
+            kurtsign: array("kurtsign", k)?,
+            deflation: text("deflation")?.parse()?,
+            memory,
+            update_every: int("update_every")? as usize,
+            tol: float("tol")?,
+            max_iter: int("max_iter")? as usize,
+        };
+        let elem = match text("dtype")?.as_str() {
+            "float32" => Elem::F32,
+            "float64" => Elem::F64,
+            _ => return Err(bad("dtype")),
+        };
+        let mut s = Self::new(opts, elem)?;
+        s.pos = int("n_seen")?;
+        s.n_updates = int("n_updates")?;
+        s.n_restarts = int("n_restarts")?;
+        s.last_error = match get("last_error") {
+            Some(Value::Text(t)) => Some(t),
+            _ => None,
+        };
+        let lanes = array("lanes", s.lanes.lanes().len() * 8)?.ok_or_else(|| bad("lanes"))?;
+        s.lanes.set_lanes(&lanes);
+        s.pending = array("pending", n * 8)?.ok_or_else(|| bad("pending"))?;
+        let monomials = concat_sums(&s.total).len();
+        let total = array("total", monomials)?.ok_or_else(|| bad("total"))?;
+        split_sums(&mut s.total, &total);
+        s.weight = float("weight")?;
+        let ring = match get("ring") {
+            Some(Value::Array(v)) if v.len() % monomials.max(1) == 0 => v,
+            _ => return Err(bad("ring")),
+        };
+        let blocks = ring.len() / monomials;
+        if blocks > s.ring.len() {
+            return Err(bad("ring"));
+        }
+        for (j, part) in ring.chunks_exact(monomials).enumerate() {
+            split_sums(&mut s.ring[j], part);
+            s.ring[j].count = s.opts.update_every;
+        }
+        s.ring_len = blocks;
+        if let Some(mean) = array("pilot_mean", n)? {
+            let whitening =
+                array("pilot_whitening", n * n)?.ok_or_else(|| bad("pilot_whitening"))?;
+            let inverse = array("pilot_inverse", n * n)?.ok_or_else(|| bad("pilot_inverse"))?;
+            s.pilot = Some(Pilot {
+                mean,
+                whitening: Dense {
+                    rows: n,
+                    cols: n,
+                    data: whitening,
+                },
+                inverse: Dense {
+                    rows: n,
+                    cols: n,
+                    data: inverse,
+                },
+                steady: vec![false; n],
+            });
+            s.warm = Vec::new();
+        } else {
+            s.warm = array("warm", n * s.pilot_len)?.ok_or_else(|| bad("warm"))?;
+        }
+        if let Some(w) = array("model_w", k * n)? {
+            let dense = |key: &str, rows: usize, cols: usize| -> Result<Dense<f64>> {
+                let data = array(key, rows * cols)?.ok_or_else(|| bad(key))?;
+                Ok(Dense { rows, cols, data })
+            };
+            s.model = Some(Model {
+                w,
+                c: array("model_c", k)?.ok_or_else(|| bad("model_c"))?,
+                xspace: dense("model_xspace", n, k)?,
+                mixing: dense("model_mixing", n, k)?,
+                mean: array("model_mean", n)?.ok_or_else(|| bad("model_mean"))?,
+                cov: dense("model_cov", n, n)?,
+            });
+        }
+        if let Some(w0) = array("fade_w0", k * n)? {
+            s.fade = Some(Fade {
+                start: int("fade_start")?,
+                len: int("fade_len")?.max(1),
+                w0,
+                c0: array("fade_c0", k)?.ok_or_else(|| bad("fade_c0"))?,
+                dw: array("fade_dw", k * n)?.ok_or_else(|| bad("fade_dw"))?,
+                dc: array("fade_dc", k)?.ok_or_else(|| bad("fade_dc"))?,
+            });
+        }
+        if s.pilot.is_none() && s.pos > s.pilot_len as u64 || s.model.is_some() && s.pilot.is_none()
+        {
+            return Err(bad("pilot_mean"));
+        }
+        Ok(s)
+    }
+}
+
+/// `dst = λ dst + src` over the sums (count and `bad` untouched).
+fn merge_scaled(dst: &mut RawSums, decay: f64, src: &RawSums) {
+    for (a, b) in [
+        (&mut dst.s1, &src.s1),
+        (&mut dst.s2, &src.s2),
+        (&mut dst.s3, &src.s3),
+        (&mut dst.s4, &src.s4),
+    ] {
+        for (x, y) in a.iter_mut().zip(b) {
+            *x = decay * *x + *y;
+        }
+    }
+}
+
+fn copy_sums(dst: &mut RawSums, src: &RawSums) {
+    dst.count = src.count;
+    dst.s1.copy_from_slice(&src.s1);
+    dst.s2.copy_from_slice(&src.s2);
+    dst.s3.copy_from_slice(&src.s3);
+    dst.s4.copy_from_slice(&src.s4);
+}
+
+/// `dst[b] = Σ_i w[i] xs[i][b] − c` (channels in order).
+#[inline(always)]
+fn rows_combination(xs: &[f64], n: usize, w: &[f64], c: f64, dst: &mut [f64]) {
+    let m = dst.len();
+    let first = &xs[..m];
+    let w0 = w[0];
+    for (d, &x) in dst.iter_mut().zip(first) {
+        *d = w0 * x;
+    }
+    for i in 1..n {
+        let wi = w[i];
+        let row = &xs[i * PIECE..i * PIECE + m];
+        for (d, &x) in dst.iter_mut().zip(row) {
+            *d += wi * x;
+        }
+    }
+    for d in dst.iter_mut() {
+        *d -= c;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Independent non-Gaussian sources mixed into `n` offset channels, row-major `n × len`.
+    fn mixture(n: usize, len: usize, seed: u64) -> Vec<f64> {
+        let mut s = seed | 1;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let sources: Vec<f64> = (0..n * len)
+            .map(|j| match (j / len) % 3 {
+                0 => next() * 3.4,                  // uniform
+                1 => (next() * 12.0).round() / 4.0, // discrete
+                _ => {
+                    let u = next() + 0.5;
+                    (-(u.max(1e-12)).ln()) * if next() > 0.0 { 1.0 } else { -1.0 }
+                    // Laplace
+                }
+            })
+            .collect();
+        let mut x = vec![0.0; n * len];
+        for i in 0..n {
+            for j in 0..n {
+                let a = if i == j {
+                    1.0
+                } else {
+                    0.3 + 0.1 * ((i * 7 + j * 3) % 5) as f64
+                };
+                for t in 0..len {
+                    x[i * len + t] += a * sources[j * len + t];
+                }
+            }
+            for t in 0..len {
+                x[i * len + t] += 5.0 + i as f64;
+            }
+        }
+        x
+    }
+
+    fn run(sep: &mut StreamSeparator, x: &[f64], n: usize, len: usize, cuts: &[usize]) -> Vec<f64> {
+        let k = sep.n_sources();
+        let mut y = vec![0.0; k * len];
+        let all = MatRef::from_row_major_slice(x, n, len);
+        let mut t = 0;
+        for &c in cuts.iter().chain(std::iter::once(&len)) {
+            let c = c.min(len);
+            if c <= t {
+                continue;
+            }
+            let mut part = vec![0.0; k * (c - t)];
+            let chunk = Chunk::f64(all.subcols(t, c - t));
+            let mut out = Out::f64(faer::MatMut::from_row_major_slice_mut(&mut part, k, c - t));
+            sep.push(&chunk, &mut out).unwrap();
+            for r in 0..k {
+                y[r * len + t..r * len + c].copy_from_slice(&part[r * (c - t)..(r + 1) * (c - t)]);
+            }
+            t = c;
+        }
+        y
+    }
+
+    fn random_cuts(len: usize, seed: u64, max: usize) -> Vec<usize> {
+        let mut s = seed | 1;
+        let mut cuts = Vec::new();
+        let mut t = 0;
+        while t < len {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            t += 1 + (s % max as u64) as usize;
+            cuts.push(t);
+        }
+        cuts
+    }
+
+    #[test]
+    fn assignment_is_the_best_permutation() {
+        let w = [0.1, 0.9, 0.3, 0.8, 0.7, 0.2, 0.5, 0.6, 0.95];
+        assert_eq!(assignment(&w, 3), vec![1, 0, 2]);
+        let w4: Vec<f64> = (0..16).map(|j| ((j * 37) % 11) as f64).collect();
+        let perm = assignment(&w4, 4);
+        let score = |p: &[usize]| {
+            p.iter()
+                .enumerate()
+                .map(|(r, &c)| w4[r * 4 + c])
+                .sum::<f64>()
+        };
+        let mut best = 0.0f64;
+        for a in 0..4 {
+            for b in 0..4 {
+                for c in 0..4 {
+                    for d in 0..4 {
+                        let p = [a, b, c, d];
+                        let mut seen = [false; 4];
+                        if p.iter().all(|&v| !std::mem::replace(&mut seen[v], true)) {
+                            best = best.max(score(&p));
+                        }
+                    }
+                }
+            }
+        }
+        assert_eq!(score(&perm), best);
+    }
+
+    /// The memory's sums equal the direct sums of the pilot coordinates' monomials over the
+    /// samples each memory keeps (every sample, the last window, exponential weights).
+    #[test]
+    fn memory_sums_match_direct_sums() {
+        let (n, len, b) = (3, 10 * 256 + 100, 256);
+        let x = mixture(n, len, 7);
+        for memory in [
+            Memory::Forgetting(1.0),
+            Memory::Window(3 * b),
+            Memory::Forgetting(0.999),
+        ] {
+            let mut opts = StreamOptions::new(n);
+            opts.update_every = b;
+            opts.memory = memory;
+            let mut sep = StreamSeparator::new(opts, Elem::F64).unwrap();
+            run(&mut sep, &x, n, len, &random_cuts(len, 3, 300));
+            let p = sep.pilot.as_ref().unwrap();
+            let blocks = len / b;
+            let index = &sep.index;
+            let mut direct = RawSums::zeros(index);
+            let mut weight = 0.0;
+            for t in 0..blocks * b {
+                let block = t / b;
+                let w = match memory {
+                    Memory::Window(wl) if block < blocks - wl / b => continue,
+                    Memory::Forgetting(l) => l.powi(((blocks - 1 - block) * b) as i32),
+                    _ => 1.0,
+                };
+                weight += w;
+                let d: Vec<f64> = (0..n).map(|i| x[i * len + t] - p.mean[i]).collect();
+                let z = p.whitening.mul_vec(&d);
+                for i in 0..n {
+                    direct.s1[i] += w * z[i];
+                }
+                for (q, &[i, j]) in index.pairs.iter().enumerate() {
+                    direct.s2[q] += w * z[i] * z[j];
+                }
+                for (r, &(q, k)) in index.triples.iter().enumerate() {
+                    let [i, j] = index.pairs[q];
+                    direct.s3[r] += w * z[i] * z[j] * z[k];
+                }
+                for (r, &[i, j, k, l]) in index.quads.iter().enumerate() {
+                    direct.s4[r] += w * z[i] * z[j] * z[k] * z[l];
+                }
+            }
+            assert!((sep.weight - weight).abs() <= 1e-9 * weight, "{memory:?}");
+            for (a, b) in concat_sums(&sep.total)
+                .iter()
+                .zip(concat_sums(&direct).iter())
+            {
+                assert!(
+                    (a - b).abs() <= 1e-9 * (1.0 + b.abs()),
+                    "{memory:?}: {a} vs {b}"
+                );
+            }
+        }
+    }
+
+    /// One sample at a time, random cuts and one piece give the same output and state, bit for
+    /// bit (and a resumed state continues identically).
+    #[test]
+    fn output_and_state_do_not_depend_on_the_chunking() {
+        for (n, b) in [(3, 200), (5, 100)] {
+            let len = 7 * b + 33;
+            let x = mixture(n, len, 11);
+            let make = || {
+                let mut opts = StreamOptions::new(n);
+                opts.update_every = b;
+                StreamSeparator::new(opts, Elem::F64).unwrap()
+            };
+            let mut whole = make();
+            let y_whole = run(&mut whole, &x, n, len, &[]);
+            assert!(whole.ready());
+            assert!(y_whole[..b].iter().all(|v| v.is_nan()));
+            assert!(y_whole[b..].iter().all(|v| v.is_finite()));
+            let mut single = make();
+            let ones: Vec<usize> = (1..len).collect();
+            let y_single = run(&mut single, &x, n, len, &ones);
+            let mut random = make();
+            let y_random = run(&mut random, &x, n, len, &random_cuts(len, 5, 97));
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&y_whole), bits(&y_single), "n = {n}");
+            assert_eq!(bits(&y_whole), bits(&y_random), "n = {n}");
+            assert_eq!(whole.state(), single.state());
+            // resume half-way from a saved state
+            let half = 3 * b + 17;
+            let mut a = make();
+            let xa: Vec<f64> = (0..n)
+                .flat_map(|i| x[i * len..i * len + half].to_vec())
+                .collect();
+            run(&mut a, &xa, n, half, &[]);
+            let saved: std::collections::HashMap<&str, Value> = a.state().into_iter().collect();
+            let mut resumed = StreamSeparator::from_state(&|k| saved.get(k).cloned()).unwrap();
+            assert_eq!(resumed.state(), a.state());
+            let rest = len - half;
+            let xb: Vec<f64> = (0..n)
+                .flat_map(|i| x[i * len + half..(i + 1) * len].to_vec())
+                .collect();
+            let y_rest = run(&mut resumed, &xb, n, rest, &[]);
+            for r in 0..n {
+                assert_eq!(
+                    bits(&y_rest[r * rest..(r + 1) * rest]),
+                    bits(&y_whole[r * len + half..(r + 1) * len])
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_bad_chunk_changes_nothing() {
+        let (n, len) = (3, 3000);
+        let mut x = mixture(n, len, 13);
+        let mut opts = StreamOptions::new(n);
+        opts.update_every = 512;
+        let mut sep = StreamSeparator::new(opts, Elem::F64).unwrap();
+        run(&mut sep, &x[..], n, len, &[1500]);
+        let before = sep.state();
+        x[len + 700] = f64::NAN;
+        let mut y = vec![0.0; n * len];
+        let chunk = Chunk::f64(MatRef::from_row_major_slice(&x, n, len));
+        let mut out = Out::f64(faer::MatMut::from_row_major_slice_mut(&mut y, n, len));
+        let err = sep.push(&chunk, &mut out).unwrap_err().to_string();
+        assert!(err.contains("channel 1, sample 700"), "{err}");
+        assert_eq!(sep.state(), before);
+        let wrong = Chunk::f64(MatRef::from_row_major_slice(&x[..2 * len], 2, len));
+        assert!(sep.push(&wrong, &mut out).is_err());
+        assert_eq!(sep.state(), before);
+    }
+
+    /// An abrupt change of the mixing is detected and the separation recovers.
+    #[test]
+    fn an_abrupt_change_restarts_the_memory() {
+        let (n, len, b) = (3, 40 * 1024, 1024);
+        let x1 = mixture(n, len, 17);
+        let mut opts = StreamOptions::new(n);
+        opts.update_every = b;
+        let mut sep = StreamSeparator::new(opts, Elem::F64).unwrap();
+        run(&mut sep, &x1, n, len, &[]);
+        assert_eq!(sep.n_restarts(), 0, "no restart on stationary data");
+        // the same sources remixed: channels permuted and combined anew
+        let mut x2 = vec![0.0; n * len];
+        for t in 0..len {
+            let (a, b2, c) = (x1[t], x1[len + t], x1[2 * len + t]);
+            x2[t] = c - 0.5 * a;
+            x2[len + t] = a + 0.8 * b2;
+            x2[2 * len + t] = b2 - 0.7 * c;
+        }
+        run(&mut sep, &x2, n, len, &[]);
+        assert!(sep.n_restarts() >= 1);
+    }
+}
