@@ -19,8 +19,8 @@ Two plain NumPy implementations, written from the papers:
   kurtosis sign, a constant forgetting factor ``lambda`` (the tracking setting of ORICA) and
   symmetric orthogonalisation of the weights after each block, as in the authors' code.
 
-Both update on mini-blocks of 8 samples (the block form of the authors' code; at the step sizes
-used here it behaves like the per-sample rule). Every method sees the same record: independent
+EASI updates once per sample; ORICA on blocks of 8 samples (the block form of the authors'
+code). Every method sees the same record: independent
 sources (uniform, Laplace, phase-modulated sine, in turn), mixed by ``A1`` for the first half and
 by an unrelated ``A2`` from then on. Reported per method and setting:
 
@@ -83,33 +83,33 @@ def amari_index(g: np.ndarray) -> float:
 
 
 def easi(x: np.ndarray, mu: float):
-    """Normalised EASI; yields the separating matrix every CHECK samples."""
+    """Normalised EASI, one update per sample; yields the separating matrix every CHECK samples."""
     n, T = x.shape
     w = np.eye(n)
     m2 = np.ones(n)
     m4 = 3 * np.ones(n)
     eye = np.eye(n)
     beta = 1e-3
-    for t0 in range(0, T, BLOCK):
-        y = w @ x[:, t0 : t0 + BLOCK]
+    for t in range(T):
+        y = w @ x[:, t]
         y2 = y * y
-        m2 += beta * (y2.mean(axis=1) - m2)
-        m4 += beta * ((y2 * y2).mean(axis=1) - m4)
-        sign = -np.sign(m4 / (m2 * m2) - 3.0)
-        g = sign[:, None] * y * y2
-        h = np.zeros((n, n))
-        for b in range(y.shape[1]):
-            yb, gb = y[:, b], g[:, b]
-            h += (np.outer(yb, yb) - eye) / (1 + mu * (yb @ yb))
-            h += (np.outer(gb, yb) - np.outer(yb, gb)) / (1 + mu * abs(yb @ gb))
-        # the block's samples share one W: the sum of their per-sample steps
+        m2 += beta * (y2 - m2)
+        m4 += beta * (y2 * y2 - m4)
+        g = -np.sign(m4 / (m2 * m2) - 3.0) * y * y2
+        yy = y @ y
+        yg = y @ g
+        h = (np.outer(y, y) - eye) / (1 + mu * yy) + (np.outer(g, y) - np.outer(y, g)) / (
+            1 + mu * abs(yg)
+        )
         w -= mu * h @ w
-        if (t0 + BLOCK) % CHECK == 0:
+        if (t + 1) % CHECK == 0:
             yield w
 
 
-def orica(x: np.ndarray, lam: float):
-    """ORICA with a constant forgetting factor; yields the separating matrix every CHECK samples."""
+def orica(x: np.ndarray, lam: float, cooling: bool = False):
+    """ORICA with a constant forgetting factor ``lam`` (or, with ``cooling``, the authors' default
+    schedule ``0.995 / t**0.6`` floored at ``lam``); yields the separating matrix every CHECK
+    samples."""
     n, T = x.shape
     sphere = np.eye(n)
     weights = np.eye(n)
@@ -117,11 +117,15 @@ def orica(x: np.ndarray, lam: float):
     m4 = 3 * np.ones(n)
     beta = 1e-3
     lam_k = np.full(BLOCK, lam)
+    floor = lam
     for t0 in range(0, T, BLOCK):
         block = x[:, t0 : t0 + BLOCK]
         npts = block.shape[1]
+        if cooling:
+            lam = max(0.995 / ((t0 + BLOCK) ** 0.6), floor)
+            lam_k = np.full(BLOCK, lam)
         v = sphere @ block
-        q = lam / (1 - lam) + np.trace(v.T @ v) / npts
+        q = (1 - lam) / lam + np.trace(v.T @ v) / npts
         sphere = (sphere - v @ v.T / npts / q @ sphere) / (1 - lam)
         v = sphere @ block
         y = weights @ v
@@ -150,9 +154,11 @@ def effprof_stream(x: np.ndarray):
 def score(trace, a1: np.ndarray, a2: np.ndarray, half: int) -> dict:
     amari = []
     for w in trace:
-        a = a1 if len(amari) * CHECK < half else a2
+        # the matrix after (i + 1) CHECK samples: the new mixing once it has seen one of its samples
+        a = a1 if (len(amari) + 1) * CHECK <= half else a2
         amari.append(amari_index(w @ a) if np.isfinite(w).all() else np.nan)
     amari = np.asarray(amari)
+    assert half % CHECK == 0
     per_half = half // CHECK
     q = per_half // 4
     steady = float(np.nanmean(amari[per_half - q : per_half]))
@@ -178,6 +184,7 @@ def run(n: int, half: int, seed: int) -> list[dict]:
     methods = [("effprof StreamSeparator (defaults)", lambda: effprof_stream(x))]
     for mu in (0.0005, 0.001, 0.002, 0.005):
         methods.append((f"EASI mu={mu}", lambda mu=mu: easi(x, mu)))
+    methods.append(("ORICA cooling (0.995/t^0.6, floor 0.001)", lambda: orica(x, 0.001, True)))
     for lam in (0.0005, 0.001, 0.002, 0.005):
         methods.append((f"ORICA lambda={lam}", lambda lam=lam: orica(x, lam)))
     for name, make in methods:
@@ -199,7 +206,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--seeds", type=int, default=2)
     args = parser.parse_args()
-    half = 60_000 if args.quick else 150_000
+    half = 240 * CHECK if args.quick else 600 * CHECK  # 61 440 or 153 600 samples
     sizes = (3,) if args.quick else (3, 8)
     rows = []
     for n in sizes:

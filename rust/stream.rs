@@ -1578,8 +1578,11 @@ mod tests {
             let mut whole = make();
             let y_whole = run(&mut whole, &x, n, len, &[]);
             assert!(whole.ready());
-            assert!(y_whole[..b].iter().all(|v| v.is_nan()));
-            assert!(y_whole[b..].iter().all(|v| v.is_finite()));
+            for r in 0..n {
+                let row = &y_whole[r * len..(r + 1) * len];
+                assert!(row[..b].iter().all(|v| v.is_nan()));
+                assert!(row[b..].iter().all(|v| v.is_finite()));
+            }
             let mut single = make();
             let ones: Vec<usize> = (1..len).collect();
             let y_single = run(&mut single, &x, n, len, &ones);
