@@ -18,6 +18,8 @@
 //! whole. `push` allocates nothing: every buffer is made when the separator is.
 // Channel loops index several per-channel arrays with the same index.
 #![allow(clippy::needless_range_loop)]
+// `!(v <= limit)` is meant: it is true for NaN as well.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use crate::accumulate::{LaneAccumulator, TensorKernel, TilePlan, MAX_STREAM_CHANNELS};
 use crate::error::{CoreError, Result};
@@ -704,7 +706,7 @@ impl StreamSeparator {
             if self.pilot.is_none() && self.pos == self.pilot_len as u64 {
                 self.start_pilot();
             }
-            if self.pos % b == 0 {
+            if self.pos.is_multiple_of(b) {
                 self.complete_block();
             }
         }

@@ -144,7 +144,7 @@ impl StreamSeparator {
             })?;
             let (_, _, ors, ocs) = layout(&target, "out")?;
             let xview = chunk_of(guard.data() as *const T, n, len, rs, cs);
-            let mut oview = out_of(wguard.data() as *mut T, k, len, ors, ocs);
+            let mut oview = out_of(wguard.data(), k, len, ors, ocs);
             let core = &mut self.core;
             py.detach(|| core.push(&xview, &mut oview)).map_err(to_py)?;
             drop(wguard);
