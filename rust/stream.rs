@@ -1149,7 +1149,7 @@ impl StreamSeparator {
                 "lanes",
                 Array(self.lanes.lanes().iter().flatten().copied().collect()),
             ),
-            ("pending", Array(self.pending.clone())),
+            ("pending", Array(self.pending_valid())),
             ("total", Array(concat_sums(&self.total))),
             ("weight", Float(self.weight)),
         ];
@@ -1216,6 +1216,19 @@ impl StreamSeparator {
             }
         }
         out
+    }
+
+    /// The pending group with the slots not yet filled in this group zeroed (they hold values
+    /// of an earlier group, overwritten before use), so that equal streams save equal states.
+    fn pending_valid(&self) -> Vec<f64> {
+        let off = ((self.pos % self.opts.update_every as u64) % 8) as usize;
+        let mut p = self.pending.clone();
+        for (j, v) in p.iter_mut().enumerate() {
+            if j % 8 >= off {
+                *v = 0.0;
+            }
+        }
+        p
     }
 
     /// A separator resumed from [`state`](Self::state); `get` looks an entry up by name.
