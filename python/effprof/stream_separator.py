@@ -25,7 +25,7 @@ def _dtype_name(dtype: Any) -> str:
         raise TypeError(f"dtype must be np.float32 or np.float64, got {dtype!r}") from exc
     if resolved not in (np.dtype(np.float32), np.dtype(np.float64)):
         raise TypeError(f"dtype must be np.float32 or np.float64, got {resolved}")
-    return resolved.name
+    return str(resolved.name)
 
 
 class StreamSeparator(_core.StreamSeparator):
