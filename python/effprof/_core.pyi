@@ -11,7 +11,14 @@ import numpy as np
 from numpy.typing import NDArray
 from typing_extensions import Self, disjoint_base
 
-__all__ = ["__version__", "whiten", "robustica", "clear_buffer_cache", "simd_path"]
+__all__ = [
+    "__version__",
+    "whiten",
+    "robustica",
+    "clear_buffer_cache",
+    "simd_path",
+    "StreamSeparator",
+]
 
 __version__: str
 
