@@ -230,7 +230,7 @@ def crash_on_r03(job: RunJob) -> RunOutcome:
     return process_run(job)
 
 
-def test_killed_workers_lose_no_result_and_a_crashing_run_is_recorded(campaign, local, tmp_path):
+def test_a_worker_killed_mid_batch_loses_no_result(campaign, local, tmp_path):
     names = [f"r{i:02d}" for i in range(7)]
     manifest = _subset(campaign, tmp_path / "c", names)
     killed = []
@@ -242,14 +242,23 @@ def test_killed_workers_lose_no_result_and_a_crashing_run_is_recorded(campaign, 
             killed.append(workers[0].pid)
 
     result = run_campaign(
-        manifest,
-        tmp_path / "out",
-        workers=2,
-        figures=False,
-        on_outcome=kill_a_worker,
-        task=crash_on_r03,
+        manifest, tmp_path / "out", workers=2, figures=False, on_outcome=kill_a_worker
     )
     assert killed
+    rows = _table(tmp_path / "out")
+    assert len(rows) == len(names) + 1  # r00 is listed twice
+    assert result.exit_code == 0 and result.counts == {"ok": len(rows)}
+    reference = {(r["run"], r["repeat"]): r for r in local["table"]}
+    for row in rows:
+        assert row == reference[row["run"], row["repeat"]]
+
+
+def test_a_run_that_kills_its_worker_is_recorded_and_the_others_carry_on(campaign, local, tmp_path):
+    # separate from the external kill above: a kill landing on the crashing run's lone retry
+    # would (correctly) record a second run as crashed, which makes the counts timing-dependent
+    names = [f"r{i:02d}" for i in range(7)]
+    manifest = _subset(campaign, tmp_path / "c", names)
+    result = run_campaign(manifest, tmp_path / "out", workers=2, figures=False, task=crash_on_r03)
     rows = _table(tmp_path / "out")
     assert len(rows) == len(names) + 1  # r00 is listed twice
     assert result.exit_code == 1 and result.counts == {"ok": len(rows) - 1, "error": 1}

@@ -8,7 +8,6 @@ import os
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -193,10 +192,8 @@ def test_unsupported_method_and_bad_arguments():
 
 
 def _cli(*args, stdin=None, cwd=None):
+    # the environment as it is: the installed package in CI, a PYTHONPATH tree in development
     env = dict(os.environ)
-    env["PYTHONPATH"] = (
-        str(Path(__file__).resolve().parents[1] / "python") + os.pathsep + env.get("PYTHONPATH", "")
-    )
     return subprocess.run(
         [sys.executable, "-m", "effprof.cli", *args],
         input=stdin,
@@ -259,7 +256,6 @@ def test_cli_writes_profiles_block_by_block(runs, tmp_path):
     frames = _raw(run, np.float64).tobytes()
     out = tmp_path / "live"
     env = dict(os.environ)
-    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1] / "python")
     proc = subprocess.Popen(
         [sys.executable, "-m", "effprof.cli", "stream", "-", "--format", "f64", "--fs", str(FS),
          "--speed-kmh", "3.58", "--latency", "5", "-o", str(out), "-q"],
