@@ -225,7 +225,7 @@ def test_cli_stream_on_standard_input(runs, tmp_path, monkeypatch):
     out = tmp_path / "out"
     proc = _cli(
         "stream", "-", "--format", "f32", "--channels", "left,right,noise", "--fs", str(FS),
-        "--speed-kmh", "5.41", "-o", str(out), stdin=frames.tobytes(),
+        "--speed-kmh", "5.41", "-o", str(out), "--sources", stdin=frames.tobytes(),
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr.decode()
     lines = (out / "profiles.csv").read_text().splitlines()
@@ -241,14 +241,41 @@ def test_cli_stream_on_standard_input(runs, tmp_path, monkeypatch):
     assert report["stream"]["n_samples"] == len(frames) and report["stream"]["finished"]
     assert report["roughness"]["left"]["iso_class"]
     assert (out / ".effprof-output").is_file()
+    _check_sources(out, f64.T, FS)
     # the same run through its run description gives the same profile (speed per sample)
     out2 = tmp_path / "out2"
-    assert _main(["stream", run.meta["toml"], "-o", str(out2), "-q"], monkeypatch) == 0
+    assert _main(["stream", run.meta["toml"], "-o", str(out2), "-q", "--sources"], monkeypatch) == 0
     data2 = np.loadtxt(out2 / "profiles.csv", delimiter=",", skiprows=1)
     assert data2.shape == data.shape
     np.testing.assert_allclose(
         data2[:, 1], data[:, 1], rtol=0, atol=1e-3 * np.abs(data[:, 1]).max()
     )
+    # --sources: the accelerations separated online, one row per input sample, exactly what
+    # effprof.StreamSeparator gives in process (up to the 9 significant digits written)
+    _check_sources(out2, np.vstack([run.accel[r] for r in ("left", "right", "noise")]), FS)
+
+
+def _check_sources(out, accel, fs):
+    from effprof import StreamSeparator
+
+    with open(out / "sources.csv") as fh:
+        assert fh.readline().strip() == "time_s,source_1,source_2,source_3"
+    table = np.loadtxt(out / "sources.csv", delimiter=",", skiprows=1)
+    assert table.shape == (accel.shape[1], 4)
+    np.testing.assert_allclose(table[:, 0], np.arange(accel.shape[1]) / fs, rtol=1e-8)
+    sep = StreamSeparator(3)
+    expected = np.concatenate(
+        [sep.push(accel[:, i : i + 4000]) for i in range(0, accel.shape[1], 4000)], axis=1
+    )
+    np.testing.assert_array_equal(np.isnan(table[:, 1:]), np.isnan(expected.T))
+    assert np.isnan(table[:4096, 1:]).all() and np.isfinite(table[4096:, 1:]).all()
+    np.testing.assert_allclose(table[4096:, 1:], expected.T[4096:], rtol=1e-8, atol=1e-8)
+    report = json.loads((out / "report.json").read_text())["sources"]
+    assert report["file"] == "sources.csv" and report["ready"]
+    assert report["separated_channels"] == ["left", "right", "noise"]
+    np.testing.assert_allclose(report["mixing"], sep.mixing)
+    marker = json.loads((out / ".effprof-output").read_text())
+    assert "sources.csv" in marker["entries"]
 
 
 def test_cli_writes_profiles_block_by_block(runs, tmp_path):
@@ -303,10 +330,11 @@ def test_cli_stream_errors_and_output_contract(runs, tmp_path, monkeypatch, caps
     assert sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]
     # an earlier stream output is replaced
     out = tmp_path / "out"
-    assert _main([*base, "-o", str(out)], monkeypatch, frames) == 0
+    assert _main([*base, "-o", str(out), "--sources"], monkeypatch, frames) == 0
     (out / "profiles.csv").write_text("old")
     assert _main([*base, "-o", str(out)], monkeypatch, frames) == 0
     assert (out / "profiles.csv").read_text().startswith("distance_m,left_m,right_m\n")
+    assert not (out / "sources.csv").exists()  # not asked for this time: the old one went
     # a truncated frame: clear error, the profile so far kept, the report says so
     assert _main([*base, "-o", str(out)], monkeypatch, frames[:-3]) == 1
     assert "middle of a sample frame" in err()

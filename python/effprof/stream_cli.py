@@ -4,15 +4,19 @@ Input: raw interleaved samples (``--format f32|f64``, little-endian, one frame =
 ``--channels`` entry) from standard input (``-``) or a file, read in fixed blocks; an ``.npy``
 array (samples × channels, memory-mapped); or any run ``effprof estimate`` reads (TOML run
 description, CSV, NPZ, ...; read whole, then streamed). Output: ``OUT/profiles.csv`` (the columns
-``effprof estimate`` writes), appended and flushed block by block, and ``OUT/report.json`` at the
-end. OUT follows the output-folder contract of :mod:`effprof._atomic`: it is created with the
-effprof marker before anything is written into it; an existing OUT is used only when empty or
-an earlier effprof output (which is then replaced at the start, since a stream writes in place).
+``effprof estimate`` writes), appended and flushed block by block, with ``--sources`` also
+``OUT/sources.csv`` (the acceleration channels separated online by
+:class:`effprof.StreamSeparator`, one row per input sample, written the same way), and
+``OUT/report.json`` at the end. OUT follows the output-folder contract of
+:mod:`effprof._atomic`: it is created with the effprof marker before anything is written into
+it; an existing OUT is used only when empty or an earlier effprof output (which is then
+replaced at the start, since a stream writes in place).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import select
@@ -32,6 +36,9 @@ FORMATS = {"f32": np.dtype("<f4"), "f64": np.dtype("<f8")}
 #: samples per block read from a raw or .npy input
 READ_SAMPLES = 65536
 ENTRIES = ("profiles.csv", "report.json", ".report.json.partial")
+SOURCES_FILE = "sources.csv"
+#: the channels --sources separates, in this order (those the input has)
+SEPARATED = ("left", "right", "noise")
 PROGRESS_EVERY_S = 2.0
 
 EXAMPLES = """\
@@ -41,9 +48,12 @@ examples:
       --speed-kmh 3.58 -o out/
   effprof stream log.f64 --format f64 --channels left,right,noise,speed --fs 500 -o out/
   effprof stream run.npy --channels left,right,noise --fs 1000 --speed-kmh 5 -o out/
+  effprof stream field-road.toml -o out/ --sources
 
 writes OUT/profiles.csv (distance_m,left_m,right_m) as the profile becomes final (flushed block
-by block) and OUT/report.json at the end (roughness statistics, stream summary)."""
+by block) and OUT/report.json at the end (roughness statistics, stream summary); with --sources
+also OUT/sources.csv (time_s,source_1,...: the left/right/noise accelerations separated online,
+one row per input sample, written block by block; NaN until the separator is ready)."""
 
 
 def add_arguments(sub: argparse.ArgumentParser) -> None:
@@ -64,6 +74,14 @@ def add_arguments(sub: argparse.ArgumentParser) -> None:
         metavar="S",
         help="seconds after the front axle passed a point until its profile is final "
         f"({DEFAULT_LATENCY_S:g}; shorter agrees less with 'effprof estimate')",
+    )
+    sub.add_argument(
+        "--sources",
+        action="store_true",
+        help="also separate the acceleration channels (left, right, noise) online with "
+        "effprof.StreamSeparator at its defaults and write them to OUT/sources.csv "
+        "(time_s,source_1,...; one row per input sample, block by block; NaN until the "
+        "separator is ready, after its first 4096 samples)",
     )
     sub.add_argument(
         "--format",
@@ -258,11 +276,14 @@ class _Source:
 # --------------------------------------------------------------------------- output folder
 
 
-def open_stream_folder(out: str | os.PathLike[str], inputs: list[Any]) -> Path:
+def open_stream_folder(
+    out: str | os.PathLike[str], inputs: list[Any], extra: tuple[str, ...] = ()
+) -> Path:
     """Create OUT (or take over an empty one / an earlier effprof output) for in-place writing.
 
-    The effprof marker, listing what a stream writes, is in place before anything else, so a
-    stream killed half-way leaves a folder that the next run recognises as its own.
+    The effprof marker, listing what a stream writes (``ENTRIES`` plus ``extra``), is in place
+    before anything else, so a stream killed half-way leaves a folder that the next run
+    recognises as its own.
     """
     from effprof import _atomic
 
@@ -283,7 +304,7 @@ def open_stream_folder(out: str | os.PathLike[str], inputs: list[Any]) -> Path:
 
         shutil.rmtree(backup, ignore_errors=True)
     real.mkdir(parents=True, exist_ok=True)
-    _atomic._write_marker(real, "stream", [*ENTRIES, _atomic.MARKER])
+    _atomic._write_marker(real, "stream", [*ENTRIES, *extra, _atomic.MARKER])
     return real
 
 
@@ -295,6 +316,72 @@ def _write_report(folder: Path, report: dict[str, Any]) -> None:
         json.dump(to_jsonable(report), fh, indent=2, allow_nan=False)
         fh.write("\n")
     os.replace(partial, folder / "report.json")
+
+
+# -------------------------------------------------------------------------------- sources
+
+
+class _SourcesWriter:
+    """``--sources``: the acceleration channels through one :class:`effprof.StreamSeparator`,
+    its output appended to ``OUT/sources.csv`` (``time_s,source_1,...``) block by block.
+
+    The buffers (channels in, sources out, the table written) are allocated once, at the
+    largest block the input delivers."""
+
+    def __init__(self, roles: list[str], fs_hz: float, fh: IO[str]) -> None:
+        from effprof import StreamSeparator
+
+        self.channels = [r for r in SEPARATED if r in roles]
+        self.fs_hz = fs_hz
+        self.separator = StreamSeparator(len(self.channels))
+        self.fh = fh
+        k = self.separator.n_sources
+        fh.write(",".join(["time_s", *(f"source_{j + 1}" for j in range(k))]) + "\n")
+        fh.flush()
+        self._fmt = ",".join(["%.9g"] * (k + 1))
+        self._size = 0
+        self._alloc(READ_SAMPLES)
+
+    def _alloc(self, size: int) -> None:
+        n, k = len(self.channels), self.separator.n_sources
+        self._x = np.empty((n, size))
+        self._y = np.empty((k, size))
+        self._table = np.empty((size, k + 1))
+        self._size = size
+
+    def push(self, columns: dict[str, np.ndarray]) -> None:
+        m = len(columns[self.channels[0]])
+        if m == 0:
+            return
+        if m > self._size:
+            self._alloc(m)
+        x, y, table = self._x[:, :m], self._y[:, :m], self._table[:m]
+        np.stack([columns[r] for r in self.channels], out=x)
+        start = self.separator.n_seen
+        self.separator.push(x, out=y)
+        np.add(np.arange(m), start, out=table[:, 0])
+        table[:, 0] /= self.fs_hz
+        table[:, 1:] = y.T
+        np.savetxt(self.fh, table, delimiter=",", fmt=self._fmt)
+        self.fh.flush()
+
+    def report(self) -> dict[str, Any]:
+        sep = self.separator
+        return {
+            "file": SOURCES_FILE,
+            "columns": ["time_s", *(f"source_{j + 1}" for j in range(sep.n_sources))],
+            "time": "seconds from the stream's first sample",
+            "separated_channels": self.channels,
+            "separator": repr(sep),
+            "n_seen": int(sep.n_seen),
+            "ready": bool(sep.ready),
+            "n_updates": int(sep.n_updates),
+            "n_restarts": int(sep.n_restarts),
+            "mixing": np.asarray(sep.mixing).tolist() if sep.ready else None,
+            "separating": np.asarray(sep.separating).tolist() if sep.ready else None,
+            "mean": np.asarray(sep.mean).tolist() if sep.ready else None,
+            "last_error": sep.last_error,
+        }
 
 
 # ------------------------------------------------------------------------------------ run
@@ -312,13 +399,21 @@ def run_stream(args: argparse.Namespace, config: Any, overrides: dict[str, Any],
         latency_s=args.latency,
         vehicle=source.vehicle,
     )
-    folder = open_stream_folder(args.out, [p for p in source.inputs if p])
+    want_sources = bool(getattr(args, "sources", False))
+    folder = open_stream_folder(
+        args.out, [p for p in source.inputs if p], (SOURCES_FILE,) if want_sources else ()
+    )
     show = not args.quiet
     started = last_shown = time.perf_counter()
     error: BaseException | None = None
-    with open(folder / "profiles.csv", "w", encoding="utf-8", newline="") as csv:
+    sources: _SourcesWriter | None = None
+    with contextlib.ExitStack() as files:
+        csv = files.enter_context(open(folder / "profiles.csv", "w", encoding="utf-8", newline=""))
         csv.write("distance_m,left_m,right_m\n")
         csv.flush()
+        if want_sources:
+            fh = files.enter_context(open(folder / SOURCES_FILE, "w", encoding="utf-8", newline=""))
+            sources = _SourcesWriter(source.roles, source.fs_hz, fh)
 
         def write(block: Any) -> None:
             if len(block):
@@ -336,6 +431,8 @@ def run_stream(args: argparse.Namespace, config: Any, overrides: dict[str, Any],
                         columns.get("speed"),
                     )
                 )
+                if sources is not None:
+                    sources.push(columns)
                 now = time.perf_counter()
                 if show and now - last_shown >= PROGRESS_EVERY_S:
                     last_shown = now
@@ -348,6 +445,8 @@ def run_stream(args: argparse.Namespace, config: Any, overrides: dict[str, Any],
     report["run"] = {**source.description, "fs_hz": source.fs_hz, "vehicle": source.vehicle}
     report["elapsed_s"] = elapsed
     report["times_real_time"] = estimator.n_seen / source.fs_hz / elapsed if elapsed > 0 else None
+    if sources is not None:
+        report["sources"] = sources.report()
     if error is not None:
         report["error"] = str(error) or type(error).__name__
     _write_report(folder, report)
@@ -372,7 +471,11 @@ def run_stream(args: argparse.Namespace, config: Any, overrides: dict[str, Any],
         f"{stream['distance_m']:.1f} m) at {report['times_real_time'] or 0:.0f}x real time; "
         f"latency {estimator.latency_s:g} s",
     )
-    say(args, f"wrote {args.out}: profiles.csv ({stream['n_points']} points), report.json")
+    written = f"profiles.csv ({stream['n_points']} points), "
+    if sources is not None:
+        separated = ",".join(sources.channels)
+        written += f"{SOURCES_FILE} ({separated} separated), "
+    say(args, f"wrote {args.out}: {written}report.json")
     for track, stats in report["roughness"].items():
         if stats:
             say(
