@@ -20,13 +20,18 @@ Two plain NumPy implementations, written from the papers:
   symmetric orthogonalisation of the weights after each block, as in the authors' code.
 
 EASI updates once per sample; ORICA on blocks of 8 samples (the block form of the authors'
-code). Every method sees the same record: independent
-sources (uniform, Laplace, phase-modulated sine, in turn), mixed by ``A1`` for the first half and
-by an unrelated ``A2`` from then on. Reported per method and setting:
+code). Every method sees the same record (:func:`effprof.mixtures.abrupt_change`, the generator
+the tests use too): independent sources (uniform, Laplace, phase-modulated sine, in turn), mixed
+by ``A1`` for the first half and by an unrelated ``A2`` from then on. Reported per method and
+setting:
 
 - steady-state Amari index of ``W A1`` (mean over the last quarter of the first half);
-- recovery: samples after the change until the Amari index of ``W A2`` is first back under 0.05,
-  and its mean over the last quarter of the second half.
+- recovery, first dip: samples after the change until the Amari index of ``W A2`` is first back
+  under 0.05;
+- recovery, settled: samples after the change until the index is under 0.05 and stays under it
+  at every check of the next ``SETTLE`` = 16 384 samples (a method whose steady state hovers at
+  the threshold dips under it early by chance; this counts only a lasting recovery);
+- the index's mean over the last quarter of the second half.
 
 effprof runs at its defaults (``StreamSeparator(n)``), its ``separating`` matrix read after
 every chunk of 256 samples.
@@ -43,43 +48,13 @@ from pathlib import Path
 import numpy as np
 
 import effprof
+from effprof.mixtures import abrupt_change, amari_index
 
 BLOCK = 8
 CHECK = 256
 THRESHOLD = 0.05
-
-
-def make_sources(n: int, T: int, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    t = np.arange(T)
-    rows = []
-    for k in range(n):
-        if k % 3 == 0:
-            rows.append(rng.uniform(-1, 1, T))
-        elif k % 3 == 1:
-            rows.append(rng.laplace(size=T))
-        else:
-            phase = rng.normal(0, 0.02, T).cumsum()
-            rows.append(np.sin(2 * np.pi * (0.003 + 0.0007 * k) * t + phase))
-    s = np.asarray(rows)
-    s -= s.mean(axis=1, keepdims=True)
-    return s / s.std(axis=1, keepdims=True)
-
-
-def make_mixing(n: int, rng: np.random.Generator) -> np.ndarray:
-    """A random mixing with condition number below 10 (as a sensor array would give)."""
-    while True:
-        a = rng.normal(size=(n, n))
-        if np.linalg.cond(a) < 10:
-            return a
-
-
-def amari_index(g: np.ndarray) -> float:
-    p = np.abs(g)
-    n = p.shape[0]
-    rows = (p.sum(axis=1) / p.max(axis=1) - 1).sum()
-    cols = (p.sum(axis=0) / p.max(axis=0) - 1).sum()
-    return float((rows + cols) / (2 * n * (n - 1)))
+#: "settled": below THRESHOLD at every check of the next SETTLE samples
+SETTLE = 16_384
 
 
 def easi(x: np.ndarray, mu: float):
@@ -168,6 +143,7 @@ def score(trace, a1: np.ndarray, a2: np.ndarray, half: int) -> dict:
     return {
         "steady_amari": steady,
         "recovery_samples": recovery,
+        "settled_samples": settled(after),
         "after_change_amari": float(np.nanmean(after[-q:])),
         "first_below_samples": int((np.flatnonzero(amari < THRESHOLD)[0] + 1) * CHECK)
         if (amari < THRESHOLD).any()
@@ -175,11 +151,19 @@ def score(trace, a1: np.ndarray, a2: np.ndarray, half: int) -> dict:
     }
 
 
+def settled(after: np.ndarray) -> int | None:
+    """Samples after the change until the index is below THRESHOLD at every check of the next
+    SETTLE samples (the check that starts the stretch included); None if that never happens."""
+    span = SETTLE // CHECK
+    ok = np.isfinite(after) & (after < THRESHOLD)
+    for i in range(after.size - span + 1):
+        if ok[i : i + span].all():
+            return int((i + 1) * CHECK)
+    return None
+
+
 def run(n: int, half: int, seed: int) -> list[dict]:
-    rng = np.random.default_rng(seed)
-    s = make_sources(n, 2 * half, seed)
-    a1, a2 = make_mixing(n, rng), make_mixing(n, rng)
-    x = np.concatenate([a1 @ s[:, :half], a2 @ s[:, half:]], axis=1)
+    x, _, a1, a2 = abrupt_change(n, half, seed)
     rows = []
     methods = [("effprof StreamSeparator (defaults)", lambda: effprof_stream(x))]
     for mu in (0.0005, 0.001, 0.002, 0.005):
@@ -193,8 +177,9 @@ def run(n: int, half: int, seed: int) -> list[dict]:
         result.update(method=name, n=n, seed=seed, seconds=time.perf_counter() - t0)
         rows.append(result)
         print(
-            f"n={n} seed={seed} {name:36s} steady {result['steady_amari']:.4f}  recovery "
-            f"{result['recovery_samples']}  after {result['after_change_amari']:.4f}  "
+            f"n={n} seed={seed} {name:36s} steady {result['steady_amari']:.4f}  first dip "
+            f"{result['recovery_samples']}  settled {result['settled_samples']}  after "
+            f"{result['after_change_amari']:.4f}  "
             f"({result['seconds']:.1f} s)",
             flush=True,
         )
@@ -217,15 +202,22 @@ def main() -> None:
         "machine": platform.platform(),
         "half_samples": half,
         "threshold": THRESHOLD,
+        "settle_samples": SETTLE,
         "rows": rows,
     }
     here.with_suffix(".json").write_text(json.dumps(summary, indent=1))
-    lines = [f"{'method':38s} {'n':>2s} {'seed':>4s} {'steady':>8s} {'recovery':>9s} {'after':>8s}"]
+    lines = [
+        f"{'method':42s} {'n':>2s} {'seed':>4s} {'steady':>8s} {'first dip':>9s} "
+        f"{'settled':>9s} {'after':>8s}"
+    ]
     for r in rows:
-        rec = "never" if r["recovery_samples"] is None else str(r["recovery_samples"])
+        dip, ok = (
+            "never" if r[key] is None else str(r[key])
+            for key in ("recovery_samples", "settled_samples")
+        )
         lines.append(
-            f"{r['method']:38s} {r['n']:2d} {r['seed']:4d} {r['steady_amari']:8.4f} {rec:>9s} "
-            f"{r['after_change_amari']:8.4f}"
+            f"{r['method']:42s} {r['n']:2d} {r['seed']:4d} {r['steady_amari']:8.4f} {dip:>9s} "
+            f"{ok:>9s} {r['after_change_amari']:8.4f}"
         )
     here.with_suffix(".txt").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -8,35 +8,14 @@ import numpy as np
 import pytest
 
 import effprof
-from effprof import StreamSeparator
-
-
-def sources(n: int, T: int, seed: int) -> np.ndarray:
-    """Independent unit-variance non-Gaussian sources: uniform, Laplace, a sine, alternating."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(T)
-    rows = []
-    for k in range(n):
-        if k % 3 == 0:
-            rows.append(rng.uniform(-1, 1, T))
-        elif k % 3 == 1:
-            rows.append(rng.laplace(size=T))
-        else:
-            rows.append(np.sin(2 * np.pi * 0.0037 * t + rng.normal(0, 0.02, T).cumsum()))
-    s = np.asarray(rows)
-    s -= s.mean(axis=1, keepdims=True)
-    return s / s.std(axis=1, keepdims=True)
-
-
-def mixing(n: int, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    return rng.normal(size=(n, n)) + 2 * np.eye(n)
+from effprof import StreamSeparator, mixtures
 
 
 def mixture(n: int = 3, T: int = 60_000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    s = sources(n, T, seed)
-    a = mixing(n, seed + 1)
-    return a @ s + np.arange(1, n + 1)[:, None], s
+    """Offset channels of independent sources and the sources (effprof.mixtures, shared with
+    benches/online_ica.py)."""
+    x, s, _ = mixtures.mixture(n, T, seed)
+    return x, s
 
 
 def push_all(sep: StreamSeparator, x: np.ndarray, lengths) -> np.ndarray:
@@ -188,9 +167,10 @@ def test_out_dtype_and_layouts():
     sep32 = StreamSeparator(3, update_every=1024, dtype=np.float32)
     y32 = sep32.push(x.astype(np.float32))
     assert y32.dtype == np.float32 and sep32.dtype == np.float32
-    # (the input differs by float32 rounding: the iterations stop at a slightly different point)
+    # (the input differs by float32 rounding: the iterations stop at a slightly different point,
+    # and the first separation's signs are arbitrary, so may differ; later ones follow it)
     c = abs_corr(y32[:, 1024:].astype(np.float64), ref[:, 1024:])
-    assert (np.diag(c) > 0.999).all(), c
+    assert (np.abs(np.diag(c)) > 0.999).all(), c
     assert sep.flush().shape == (3, 0)
 
 
@@ -219,14 +199,29 @@ def test_window_forgetting_reset_and_options():
 
 
 def test_recovers_after_an_abrupt_change_of_the_mixing():
-    n, T = 3, 60_000
-    s = sources(n, 2 * T, 21)
-    a1, a2 = mixing(n, 22), mixing(n, 23)
-    x = np.concatenate([a1 @ s[:, :T], a2 @ s[:, T:]], axis=1)
+    x, _, a1, a2 = mixtures.abrupt_change(3, 60_000, seed=21)
     sep = StreamSeparator(3)
-    push_all(sep, x, [4096] * 30)
+    push_all(sep, x[:, : 14 * 4096], [4096] * 14)
+    assert sep.n_restarts == 0 and mixtures.amari_index(sep.separating @ a1) < 0.05
+    push_all(sep, x[:, 14 * 4096 :], [4096] * 16)
     assert sep.n_restarts >= 1
-    g = sep.separating @ a2
-    p = np.abs(g)
-    amari = ((p.sum(1) / p.max(1) - 1).sum() + (p.sum(0) / p.max(0) - 1).sum()) / (2 * n * (n - 1))
-    assert amari < 0.05
+    assert mixtures.amari_index(sep.separating @ a2) < 0.05
+
+
+def test_the_shared_mixtures():
+    s = mixtures.independent_sources(8, 50_000, seed=1)
+    np.testing.assert_allclose(s.mean(axis=1), 0, atol=1e-12)
+    np.testing.assert_allclose(s.std(axis=1), 1)
+    # independent: uncorrelated, and the kurtoses alternate sub/super/sub-Gaussian
+    c = np.corrcoef(s)
+    assert np.abs(c - np.eye(8)).max() < 0.05
+    kurt = (s**4).mean(axis=1) - 3
+    assert (kurt[0::3] < -1).all() and (kurt[1::3] > 2).all() and (kurt[2::3] < -1).all()
+    a = mixtures.random_mixing(5, 3)
+    assert np.linalg.cond(a) < mixtures.MAX_CONDITION
+    perm = np.eye(4)[[2, 0, 3, 1]] * np.array([1.0, -3.0, 0.5, 2.0])
+    assert mixtures.amari_index(perm) == 0.0
+    assert mixtures.amari_index(np.ones((4, 4))) == 1.0
+    assert 0 < mixtures.amari_index(perm + 0.1) < 0.2
+    with pytest.raises(ValueError, match="square"):
+        mixtures.amari_index(np.ones((2, 3)))
