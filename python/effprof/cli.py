@@ -285,6 +285,19 @@ def _add_common(parser: argparse.ArgumentParser, top: bool = False) -> None:
     )
 
 
+def _add_figure_options(parser: argparse.ArgumentParser, no_figures_help: str) -> None:
+    """--no-figures and --formats, for the commands that write figures into OUT."""
+    parser.add_argument("--no-figures", action="store_true", help=no_figures_help)
+    parser.add_argument(
+        "--formats",
+        nargs="+",
+        default=["png", "svg"],
+        metavar="FMT",
+        choices=["png", "svg", "pdf"],
+        help="figure formats (png svg)",
+    )
+
+
 def _add_run_options(parser: argparse.ArgumentParser) -> set[str]:
     group = parser.add_argument_group("run description (override or replace the TOML fields)")
     for flag, key, metavar, kind, help_text in _RUN_OPTIONS:
@@ -370,15 +383,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub.add_argument("run", metavar="RUN", help="run description (.toml) or data file")
     sub.add_argument("-o", "--out", required=True, metavar="OUT", help="output directory")
-    sub.add_argument("--no-figures", action="store_true", help="do not draw figures")
-    sub.add_argument(
-        "--formats",
-        nargs="+",
-        default=["png", "svg"],
-        metavar="FMT",
-        choices=["png", "svg", "pdf"],
-        help="figure formats (png svg)",
-    )
+    _add_figure_options(sub, "do not draw figures")
     sub.add_argument(
         "--export",
         metavar="LIST",
@@ -471,15 +476,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="metadata columns of the grouped summary, comma separated (all runs together)",
     )
-    sub.add_argument("--no-figures", action="store_true", help="no per-run or summary figures")
-    sub.add_argument(
-        "--formats",
-        nargs="+",
-        default=["png", "svg"],
-        metavar="FMT",
-        choices=["png", "svg", "pdf"],
-        help="figure formats (png svg)",
-    )
+    _add_figure_options(sub, "no per-run or summary figures")
     _add_config_options(sub, _add_run_options(sub))
     sub.set_defaults(handler=_cmd_batch)
 
