@@ -149,32 +149,19 @@ def _run(pristine: Path, command: str, files: dict[str, bytes], options: list[st
                 assert not out.exists(), "an output folder from a failed run"
 
 
-@budget(120)
-@given(
-    command=COMMANDS,
-    mutations=st.lists(
-        st.one_of(mutation, st.tuples(st.floats(0, 1), st.just("replace"), interesting_bytes)),
-        min_size=1,
-        max_size=6,
-    ),
+MUTATIONS = st.lists(
+    st.one_of(mutation, st.tuples(st.floats(0, 1), st.just("replace"), interesting_bytes)),
+    min_size=1,
+    max_size=6,
 )
-def test_fuzz_csv_bytes(pristine, command, mutations):
-    data = (pristine / "run.csv").read_bytes()
-    _run(pristine, command, {"run.csv": _mutate(data, mutations)}, [])
 
 
+@pytest.mark.parametrize("name", ["run.csv", "run.toml"])
 @budget(120)
-@given(
-    command=COMMANDS,
-    mutations=st.lists(
-        st.one_of(mutation, st.tuples(st.floats(0, 1), st.just("replace"), interesting_bytes)),
-        min_size=1,
-        max_size=6,
-    ),
-)
-def test_fuzz_toml_bytes(pristine, command, mutations):
-    data = (pristine / "run.toml").read_bytes()
-    _run(pristine, command, {"run.toml": _mutate(data, mutations)}, [])
+@given(command=COMMANDS, mutations=MUTATIONS)
+def test_fuzz_file_bytes(pristine, name, command, mutations):
+    data = (pristine / name).read_bytes()
+    _run(pristine, command, {name: _mutate(data, mutations)}, [])
 
 
 NUMBERS = st.one_of(
