@@ -1,8 +1,9 @@
-"""Separated sources -> effective profiles in metres: the names of the earlier single module.
+"""Compatibility shim: the names of the former single module ``effprof.profile``.
 
-The estimation methods live in :mod:`effprof.methods` (one module per method) and the vehicle
-dynamics with the inverse filter in :mod:`effprof.dynamics`; this module re-exports their
-functions under the names code written against ``effprof.profile`` uses.
+Nothing is defined here. The estimation methods live in :mod:`effprof.methods` (one module per
+method) and the vehicle dynamics with the inverse filter in :mod:`effprof.dynamics`; this module
+re-exports their public functions and constants under the names that code written against
+``effprof.profile`` imports. New code should import from the owning modules.
 """
 
 from __future__ import annotations
