@@ -3,8 +3,9 @@
 An estimated track is a linear combination ``y = Σ wᵢ xᵢ`` of the channel displacements, each
 the double integral of its accelerometer's signal, band-passed on the distance grid and,
 optionally, inverse-filtered. The accelerometers' own noise is white with one-sided PSD σᵢ²
-((m/s²)²/Hz), measured from the kinematic residual (``profile.sensor_noise_levels``), and
-independent between sensors, so the track carries noise of PSD over distance
+((m/s²)²/Hz), measured from the kinematic residual
+(``effprof.methods.kinematic.sensor_noise_levels``), and independent between sensors, so the
+track carries noise of PSD over distance
 
     N(n) = Σ wᵢ² σᵢ² · v / (2π n v)⁴ · |G(n v)|²
 
@@ -21,7 +22,7 @@ from typing import Any, cast
 
 import numpy as np
 
-from effprof import profile as profile_mod
+from effprof.dynamics import DEFAULT_MAX_INVERSE_GAIN, transmissibility
 
 __all__ = ["TrackNoise", "NOISE_LEVEL_REL_SE"]
 
@@ -39,7 +40,7 @@ class TrackNoise:
     speed_mps: float
     source: str
     modes: list[Any] = field(default_factory=list)  # inverse-filter modes, [] if not applied
-    max_gain: float = profile_mod.DEFAULT_MAX_INVERSE_GAIN
+    max_gain: float = DEFAULT_MAX_INVERSE_GAIN
     rel_se: float = NOISE_LEVEL_REL_SE
 
     def __post_init__(self) -> None:
@@ -62,7 +63,7 @@ class TrackNoise:
             if mode is None:
                 total += 1.0
                 continue
-            t = profile_mod.transmissibility(f_hz, mode)
+            t = transmissibility(f_hz, mode)
             total += np.abs(np.conj(t) / (np.abs(t) ** 2 + eps)) ** 2
         return 0.5 * total
 

@@ -22,7 +22,8 @@ from typing import Any, cast
 import numpy as np
 
 from effprof import noise_model, psd
-from effprof import profile as profile_mod
+from effprof.dynamics import Mode
+from effprof.methods.kinematic import sensor_noise_levels
 
 __all__ = ["track_roughness", "noise_models", "segments", "effective_vs_original"]
 
@@ -94,7 +95,7 @@ def noise_models(
     v_mean = float(np.mean(speed))
     modes = []
     if inverse_info.get("applied"):
-        modes = [profile_mod.Mode(**m) for m in inverse_info.get("modes", [])]
+        modes = [Mode(**m) for m in inverse_info.get("modes", [])]
     if method == "kinematic" and "weights" in info and "accel_noise_psd" in info:
         levels: np.ndarray | None = np.asarray(info["accel_noise_psd"], dtype=float)
         out = {}
@@ -111,7 +112,7 @@ def noise_models(
     if "noise" not in names:
         return None, "no axle-midpoint channel: the sensors' noise cannot be measured"
     min_hz = max(10.0, 4.0 * float(np.max(speed)) * cfg.band_cpm[1])
-    levels, note = profile_mod.sensor_noise_levels(accel, names, fs, min_hz=min_hz)
+    levels, note = sensor_noise_levels(accel, names, fs, min_hz=min_hz)
     if levels is None:
         return None, note
     return {
