@@ -10,7 +10,6 @@ The whole output folder is built under a temporary name and renamed into place a
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -68,7 +67,7 @@ def run_demo(
     JSON-serialisable summary with ``summary`` (the printed text), ``table1`` rows, ``roughness``
     rows and ``out_dir``.
     """
-    from effprof import batch, report, simulate
+    from effprof import batch, report, serialize, simulate
     from effprof.pipeline import EstimateConfig
 
     length = float(length_m) if length_m is not None else (60.0 if quick else 200.0)
@@ -125,12 +124,12 @@ def run_demo(
             "figures": [str(p.relative_to(staging)) for p in table_figures],
             "elapsed_s": time.perf_counter() - started,
         }
-        (staging / "summary.json").write_text(json.dumps(report.to_jsonable(payload), indent=2))
+        (staging / "summary.json").write_text(serialize.dumps(payload))
         bar.update()
         bar.close()
     payload["out_dir"] = str(target)
     payload["summary"] = text
-    return cast("dict[str, Any]", report.to_jsonable(payload))
+    return cast("dict[str, Any]", serialize.to_jsonable(payload))
 
 
 def _table1_figure(rows: list[dict[str, Any]], staging: Path) -> list[Path]:
@@ -146,33 +145,23 @@ def _table1_figure(rows: list[dict[str, Any]], staging: Path) -> list[Path]:
         return []
 
 
+#: the demo's roughness rows per track: the profiler's original profile, the estimate, the truth
+ROUGHNESS_PROFILES = (
+    ("reference", "original (profiler)"),
+    ("", "effective (estimated)"),
+    ("truth", "effective (true)"),
+)
+
+
 def roughness_rows(results: list[Any]) -> list[dict[str, Any]]:
     """Original (profiler) vs effective (estimated, and true when known) roughness per track."""
-    rows = []
-    for result in results:
-        rough = result.estimate.roughness
-        for track in ("left", "right"):
-            for kind, key in (
-                ("original (profiler)", f"reference_{track}"),
-                ("effective (estimated)", track),
-                ("effective (true)", f"truth_{track}"),
-            ):
-                stats = rough.get(key)
-                if stats is None:
-                    continue
-                rows.append(
-                    {
-                        "run": result.name,
-                        "track": track,
-                        "profile": kind,
-                        "rms_mm": stats.rms_m * 1e3,
-                        "C_1e-8_m3": stats.C_m3 * 1e8,
-                        "W": stats.W,
-                        "r2": stats.r2,
-                        "iso_class": stats.iso_class,
-                    }
-                )
-    return rows
+    from effprof.tables import roughness_records
+
+    return [
+        {"run": result.name, **record}
+        for result in results
+        for record in roughness_records(result.estimate.roughness, ROUGHNESS_PROFILES)
+    ]
 
 
 def summary_text(
@@ -184,6 +173,7 @@ def summary_text(
 ) -> str:
     """The printed demo summary: Table-1 analogue and roughness comparison."""
     from effprof import batch
+    from effprof.tables import format_roughness
 
     band = results[0].estimate.config.band_cpm
     lines = [
@@ -196,23 +186,7 @@ def summary_text(
         "",
         "Roughness, original vs effective (paper's grass field: C 1182/1254 -> 438/452 e-8 m3,",
         "W 1.78/1.95 -> 1.91/2.01, RMS 24.7/26 -> 19.8/20.7 mm):",
-        batch.format_table(
-            ["run", "track", "profile", "RMS mm", "C e-8 m3", "W", "R2", "ISO"],
-            [
-                [
-                    r["run"],
-                    r["track"],
-                    r["profile"],
-                    f"{r['rms_mm']:.1f}",
-                    f"{r['C_1e-8_m3']:.0f}",
-                    f"{r['W']:.2f}",
-                    f"{r['r2']:.2f}",
-                    r["iso_class"],
-                ]
-                for r in rough_rows
-            ],
-            align="lllrrrrl",
-        ),
+        format_roughness(rough_rows),
     ]
     warned = [(r.name, sorted(set(r.estimate.report.get("warnings", [])))) for r in results]
     if any(w for _, w in warned):

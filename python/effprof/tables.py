@@ -1,8 +1,10 @@
 """Plain-text tables: the one table formatter and the roughness table built on it.
 
-:func:`format_table` lays out any table (header, dashes, aligned columns); :func:`roughness_table`
-is the roughness statistics of an estimate's profiles in that layout, used by ``effprof
-estimate``/``effprof psd`` and the summaries of :mod:`effprof.report`.
+:func:`format_table` lays out any table (header, dashes, aligned columns). The roughness
+statistics of an estimate's profiles are :func:`roughness_records` (one record per track and
+profile, also what the demo writes to roughness.csv) and :func:`format_roughness` their table,
+with a run column for several runs (the demo's summary); :func:`roughness_table` is both for
+one estimate (``effprof estimate``/``effprof psd`` and the summaries of :mod:`effprof.report`).
 """
 
 from __future__ import annotations
@@ -11,7 +13,14 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-__all__ = ["ROUGHNESS_PROFILES", "format_number", "format_table", "roughness_table"]
+__all__ = [
+    "ROUGHNESS_PROFILES",
+    "format_number",
+    "format_roughness",
+    "format_table",
+    "roughness_records",
+    "roughness_table",
+]
 
 #: the roughness-table rows per track: (key prefix in ``Estimate.roughness``, label)
 ROUGHNESS_PROFILES: tuple[tuple[str, str], ...] = (
@@ -61,36 +70,66 @@ def format_number(value: Any, digits: int = 2, scale: float = 1.0) -> str:
     return f"{number:.{digits}f}" if math.isfinite(number) else "-"
 
 
-def roughness_table(
+def roughness_records(
     roughness: Mapping[str, Any],
     profiles: Sequence[tuple[str, str]] = ROUGHNESS_PROFILES,
-) -> str:
-    """Roughness statistics (``effprof.psd.Roughness`` by key, as in ``Estimate.roughness``)
-    per track and profile: RMS, C, W, R², Gd(n0), ISO 8608 class with w = 2 and with the fitted W.
+) -> list[dict[str, Any]]:
+    """The roughness statistics (``effprof.psd.Roughness`` by key, as in ``Estimate.roughness``)
+    as one record per track and profile, in display units: RMS in mm, C in 1e-8 m³, W, R², the
+    ISO 8608 class with w = 2, Gd(n0) in 1e-6 m³ and the ISO class with the fitted W.
 
     ``profiles`` lists the rows of each track as (key prefix, label): the prefix "" is the
     estimate itself (key "left"/"right"), others name keys like "reference_left"; profiles the
     estimate does not have are left out.
     """
-    fmt = format_number
-    rows = []
+    records = []
     for track in ("left", "right"):
         for prefix, label in profiles:
-            key = f"{prefix}_{track}" if prefix else track
-            stats = roughness.get(key)
+            stats = roughness.get(f"{prefix}_{track}" if prefix else track)
             if stats is None:
                 continue
-            rows.append(
-                [
-                    track,
-                    label,
-                    fmt(stats.rms_m, 2, 1e3),
-                    fmt(stats.C_m3, 1, 1e8),
-                    fmt(stats.W, 2),
-                    fmt(stats.r2, 3),
-                    fmt(stats.Gd_n0_m3, 1, 1e6),
-                    stats.iso_class,
-                    stats.iso_class_free_w,
-                ]
+            records.append(
+                {
+                    "track": track,
+                    "profile": label,
+                    "rms_mm": stats.rms_m * 1e3,
+                    "C_1e-8_m3": stats.C_m3 * 1e8,
+                    "W": stats.W,
+                    "r2": stats.r2,
+                    "iso_class": stats.iso_class,
+                    "Gd_n0_1e-6_m3": stats.Gd_n0_m3 * 1e6,
+                    "iso_class_free_w": stats.iso_class_free_w,
+                }
             )
-    return format_table(_ROUGHNESS_HEADERS, rows, align="llrrrrrll")
+    return records
+
+
+def format_roughness(records: Sequence[Mapping[str, Any]]) -> str:
+    """:func:`roughness_records` as a text table; records with a "run" key get a run column."""
+    fmt = format_number
+    by_run = any("run" in r for r in records)
+    rows = [
+        ([str(r.get("run", ""))] if by_run else [])
+        + [
+            r["track"],
+            r["profile"],
+            fmt(r["rms_mm"], 2),
+            fmt(r["C_1e-8_m3"], 1),
+            fmt(r["W"], 2),
+            fmt(r["r2"], 3),
+            fmt(r["Gd_n0_1e-6_m3"], 1),
+            r["iso_class"],
+            r["iso_class_free_w"],
+        ]
+        for r in records
+    ]
+    headers = (("run",) if by_run else ()) + _ROUGHNESS_HEADERS
+    return format_table(headers, rows, align=("l" if by_run else "") + "llrrrrrll")
+
+
+def roughness_table(
+    roughness: Mapping[str, Any],
+    profiles: Sequence[tuple[str, str]] = ROUGHNESS_PROFILES,
+) -> str:
+    """The roughness statistics of one estimate as a text table (see :func:`roughness_records`)."""
+    return format_roughness(roughness_records(roughness, profiles))
