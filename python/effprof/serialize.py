@@ -2,7 +2,8 @@
 
 :func:`to_jsonable` turns NumPy scalars and arrays, tuples, paths, complex numbers and objects
 with a ``to_dict`` method into JSON types (NaN and infinities become ``null``);
-:func:`dumps` gives the text written (two-space indent, strict JSON, final newline).
+:func:`dumps` gives the text written (two-space indent, strict JSON, final newline), and
+:func:`dumps_line` one JSON Lines record (a campaign's journal).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["dumps", "to_jsonable"]
+__all__ = ["dumps", "dumps_line", "to_jsonable"]
 
 
 def to_jsonable(value: Any) -> Any:
@@ -46,3 +47,8 @@ def to_jsonable(value: Any) -> Any:
 def dumps(data: Any) -> str:
     """The JSON text of ``data`` as effprof writes it (report.json, ``--json``)."""
     return json.dumps(to_jsonable(data), indent=2, allow_nan=False) + "\n"
+
+
+def dumps_line(data: Any) -> str:
+    """``data`` as one JSON Lines record: compact strict JSON on one line, final newline."""
+    return json.dumps(to_jsonable(data), allow_nan=False) + "\n"

@@ -383,7 +383,7 @@ def _table(
 def _finish(folder: CampaignFolder, result: CampaignResult, plan: _Plan) -> None:
     """campaign.json, the grouped summary and (complete campaigns only) its figures."""
     from effprof import __version__
-    from effprof.report import to_jsonable
+    from effprof.serialize import dumps
 
     group_by = plan.group_by
     result.summary_rows = summary.grouped(result.rows, group_by)
@@ -418,7 +418,7 @@ def _finish(folder: CampaignFolder, result: CampaignResult, plan: _Plan) -> None
     }
     folder.write_text(
         "campaign.json",
-        json.dumps(to_jsonable(document), indent=2, allow_nan=False) + "\n",
+        dumps(document),
         b'"effprof_campaign"',
     )
 

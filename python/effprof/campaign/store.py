@@ -105,9 +105,9 @@ class CampaignFolder:
 
     def record(self, entry: Mapping[str, Any]) -> None:
         """Append one entry and make it durable before returning."""
-        from effprof.report import to_jsonable
+        from effprof.serialize import dumps_line
 
-        line = json.dumps(to_jsonable(dict(entry)), allow_nan=False) + "\n"
+        line = dumps_line(dict(entry))
         fd = os.open(self.root / JOURNAL, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
         try:
             os.write(fd, line.encode("utf-8"))
@@ -117,11 +117,11 @@ class CampaignFolder:
 
     def compact(self, entries: Iterable[Mapping[str, Any]]) -> None:
         """Rewrite the journal (atomically) with just these entries."""
-        from effprof.report import to_jsonable
+        from effprof.serialize import dumps_line
 
         with atomic_file(self.root / JOURNAL, signature=_JOURNAL_SIGNATURE) as out:
             for entry in entries:
-                out.write(json.dumps(to_jsonable(dict(entry)), allow_nan=False) + "\n")
+                out.write(dumps_line(dict(entry)))
 
     # ---------------------------------------------------------------------- run folders
 
