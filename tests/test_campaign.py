@@ -15,7 +15,9 @@ import multiprocessing
 import os
 import shutil
 import signal
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -27,6 +29,13 @@ from effprof.cli import main
 
 N_GOOD = 20
 CORRUPT = ("missing-data", "truncated", "no-channel", "bad-toml")
+# the native thread pools a worker limits (tests that run a task in this process restore them)
+THREAD_VARIABLES = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "RAYON_NUM_THREADS",
+)
 
 
 def _simulate(directory: Path, index: int) -> Path:
@@ -312,20 +321,73 @@ def test_changed_inputs_and_parameters_rerun(campaign, tmp_path, capsys):
     capsys.readouterr()
 
 
-def test_interrupted_batch_resumes(campaign, tmp_path):
-    manifest = _subset(campaign, tmp_path / "c", [f"r{i:02d}" for i in range(8, 12)])
+def _processes_in_group(group: int) -> list[int]:
+    """Live (not zombie) processes of a process group, from /proc."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rpartition(")")[2].split()
+        except OSError:  # the process ended meanwhile
+            continue
+        if int(fields[2]) == group and fields[0] != "Z":
+            found.append(int(stat.parent.name))
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+def test_ctrl_c_stops_every_worker_and_the_batch_resumes(campaign, local, tmp_path):
+    """A real SIGINT to ``effprof batch``'s process group (what Ctrl-C in a terminal sends)."""
+    manifest = _subset(campaign, tmp_path / "c", [f"r{i:02d}" for i in range(6)])
     out = tmp_path / "out"
+    argv = [sys.executable, "-m", "effprof.cli", "batch", str(manifest), "-o", str(out)]
+    batch = subprocess.Popen(
+        [*argv, "--workers", "2", "--no-figures", "-q"],
+        start_new_session=True,  # its own process group, as a terminal's foreground job
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        journal = out / "journal.jsonl"
+        deadline = time.monotonic() + 120
+        while not (journal.is_file() and journal.read_text().strip()):
+            assert batch.poll() is None, batch.communicate()
+            assert time.monotonic() < deadline, "no run finished within 120 s"
+            time.sleep(0.02)
+        assert len(_processes_in_group(batch.pid)) >= 3  # effprof and its two workers
+        os.killpg(batch.pid, signal.SIGINT)
+        _, stderr = batch.communicate(timeout=60)
+    finally:
+        if batch.poll() is None:
+            os.killpg(batch.pid, signal.SIGKILL)
+            batch.wait()
+    assert batch.returncode == 130, stderr
+    assert "rerun the same command to resume" in stderr and "Traceback" not in stderr, stderr
+    deadline = time.monotonic() + 10
+    while _processes_in_group(batch.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _processes_in_group(batch.pid) == [], "a worker process outlived the batch"
 
-    def interrupt(outcome: RunOutcome) -> None:
-        raise KeyboardInterrupt
-
-    with pytest.raises(KeyboardInterrupt):
-        run_campaign(manifest, out, workers=1, figures=False, on_outcome=interrupt)
-    statuses = [r["status"] for r in _table(out)]
-    assert statuses.count("ok") == 1 and statuses.count("pending") == 3
+    # consistent: every finished run is in the table, the journal and a complete folder
+    rows = _table(out)
+    finished = [r for r in rows if r["status"] == "ok"]
+    assert finished and len(finished) < len(rows)
+    assert {r["status"] for r in rows} == {"ok", "pending"}
+    journal_entries = [json.loads(line) for line in journal.read_text().splitlines()]
+    assert sorted(e["name"] for e in journal_entries if e["status"] == "ok") == sorted(
+        Path(r["output"]).name for r in finished
+    )
+    reference = {(r["run"], r["repeat"]): r for r in local["table"]}
+    for row in finished:
+        assert row == reference[row["run"], row["repeat"]]
+        assert {"profiles.csv", "report.json"} <= {p.name for p in (out / row["output"]).iterdir()}
+    assert not [p.name for p in (out / "runs").iterdir() if p.name.startswith(".")]
     assert not json.loads((out / "campaign.json").read_text())["complete"]
+
     resumed = run_campaign(manifest, out, workers=1, figures=False)
-    assert resumed.skipped == 1 and resumed.processed == 3 and resumed.exit_code == 0
+    assert resumed.skipped == len(finished) and resumed.processed == len(rows) - len(finished)
+    assert resumed.exit_code == 0
+    assert [dict(r) for r in _table(out)] == [reference[r["run"], r["repeat"]] for r in rows]
 
 
 def test_summary_figures(local, tmp_path):
@@ -345,7 +407,7 @@ def test_runs_read_through_urls(campaign, local, monkeypatch):
     pytest.importorskip("fsspec")
     from effprof.campaign import inputs
 
-    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "RAYON_NUM_THREADS"):
+    for name in THREAD_VARIABLES:
         monkeypatch.setenv(name, os.environ.get(name, ""))
     path = campaign["root"] / "runs" / "r07.toml"
     url = path.as_uri()
@@ -363,7 +425,7 @@ def test_runs_read_through_urls(campaign, local, monkeypatch):
 def test_each_runs_estimate_section_applies_under_the_fixed_options(
     campaign, tmp_path, monkeypatch
 ):
-    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "RAYON_NUM_THREADS"):
+    for name in THREAD_VARIABLES:
         monkeypatch.setenv(name, os.environ.get(name, ""))
     source = campaign["root"] / "runs" / "r07.toml"
     data = source.with_suffix(".npz")
@@ -378,6 +440,51 @@ def test_each_runs_estimate_section_applies_under_the_fixed_options(
         assert outcome.status == "ok", outcome.error
         parameters = json.loads(outcome.files["report.json"])["parameters"]
         assert parameters["dx_m"] == dx and parameters["method"] == "integrate"
+
+
+def test_a_manifest_on_an_fsspec_filesystem(campaign, local, tmp_path, monkeypatch):
+    """Manifest, run descriptions and data behind ``memory://`` URLs (an fsspec filesystem that
+    is not the local one), processed on an in-process Dask cluster (which shares that memory):
+    the same rows as from local paths, and reports naming the URLs."""
+    fsspec = pytest.importorskip("fsspec")
+    distributed = pytest.importorskip("distributed")
+    for name in THREAD_VARIABLES:
+        monkeypatch.setenv(name, os.environ.get(name, ""))
+    names = ["r05", "r06", "no-channel"]
+    memory = fsspec.filesystem("memory")
+    root = f"/effprof-campaign-{os.getpid()}"
+    for source in (campaign["root"] / "runs").iterdir():
+        memory.pipe(f"{root}/runs/{source.name}", source.read_bytes())
+    entries = [e for e in campaign["entries"] if Path(e[0]).stem in names]
+    text = "run,field,speed_kmh,repeat\n" + "".join(",".join(e) + "\n" for e in entries)
+    memory.pipe(f"{root}/campaign.csv", text.encode())
+    out = tmp_path / "out"
+    try:
+        with (
+            distributed.LocalCluster(
+                n_workers=1,
+                processes=False,
+                threads_per_worker=1,
+                protocol="tcp://",
+                host="127.0.0.1",
+                dashboard_address="127.0.0.1:0",
+            ) as in_process,
+            distributed.Client(in_process, set_as_default=False) as client,
+        ):
+            result = run_campaign(
+                f"memory://{root}/campaign.csv", out, scheduler=client, figures=False
+            )
+    finally:
+        memory.rm(root, recursive=True)
+    assert result.counts == {"ok": 2, "error": 1}
+    reference = {(r["run"], r["repeat"]): r for r in local["table"]}
+    for row in _table(out):
+        if row["status"] == "error":  # its message names the downloaded copy, not the path
+            assert "acc_front_left" in row["error"], row
+            continue
+        assert row == reference[row["run"], row["repeat"]]
+        report = json.loads((out / row["output"] / "report.json").read_text())
+        assert report["run"]["file"] == f"memory://{root}/runs/{Path(row['run']).stem}.npz"
 
 
 # ------------------------------------------------------------------------- usage, exit 2

@@ -2,11 +2,13 @@
 
 Both yield :class:`~effprof.campaign.task.RunOutcome` objects as runs finish, in any order.
 
-Local (:func:`run_local`): a ``concurrent.futures.ProcessPoolExecutor`` (spawned processes,
-one thread each). At most one run per worker is outstanding, so when a worker process dies (a
-crash, the out-of-memory killer, SIGKILL) the runs that were in flight are known: they are
-retried one at a time in a separate single-process pool while the others carry on; a run whose
-worker dies again there is recorded as an error.
+Local (:func:`run_local`): spawned worker processes (one thread each) that effprof starts and
+owns, each with a pipe over which it receives one job at a time and returns its outcome. A
+worker that dies (a crash, the out-of-memory killer, SIGKILL) therefore loses exactly the run it
+was processing: that run is retried once in a fresh worker while the others carry on, and
+recorded as an error when its worker dies again. When the caller stops (Ctrl-C, an error, the
+generator closed) every worker is terminated before :func:`run_local` returns, so no process
+outlives the campaign.
 
 Dask (:func:`run_dask`): every run is a task submitted to a ``dask.distributed.Client``; the
 scheduler reruns the task of a worker that dies (up to ``distributed.scheduler.allowed-failures``
@@ -19,9 +21,8 @@ from __future__ import annotations
 import multiprocessing
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, CancelledError, Future, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
-from typing import Any
+from multiprocessing.connection import Connection, wait
+from typing import Any, cast
 
 from effprof.campaign.task import (
     RunJob,
@@ -44,25 +45,77 @@ class SchedulerUnavailable(ConnectionError):
     """The Dask scheduler cannot be reached."""
 
 
-def _pool(workers: int) -> ProcessPoolExecutor:
-    # spawn, not fork: a forked child would inherit the parent's thread pools (rayon, BLAS) in
-    # whatever state they were, and the environment limits below must hold from the start
-    return ProcessPoolExecutor(
-        workers,
-        mp_context=multiprocessing.get_context("spawn"),
-        initializer=worker_initializer,
-    )
+class _Worker:
+    """One spawned worker process that runs the jobs sent over its pipe, one at a time."""
+
+    def __init__(self, context: Any, task: Task) -> None:
+        self.connection, child = context.Pipe()
+        # spawn, not fork: a forked child would inherit the parent's thread pools (rayon, BLAS)
+        # in whatever state they were, and the thread limits must hold from the start
+        self.process = context.Process(
+            target=_serve, args=(child, task), name="effprof-campaign-worker", daemon=True
+        )
+        self.process.start()
+        child.close()
+        self.job: RunJob | None = None
+        self.retry = False  # the job is a retry after a worker died on it
+
+    def start(self, job: RunJob, retry: bool) -> None:
+        self.job, self.retry = job, retry
+        try:
+            self.connection.send(job)
+        except OSError:  # the worker died while idle: its sentinel reports it
+            pass
+
+    def outcome(self) -> RunOutcome | None:
+        """The finished job's outcome, or None when the worker died before sending one."""
+        try:
+            if self.connection.poll():
+                return cast("RunOutcome", self.connection.recv())
+        except (EOFError, OSError):
+            pass
+        return None
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Terminate the process (if still alive) and wait for it."""
+        if self.process.is_alive():
+            self.process.terminate()
+            self.process.join(timeout)
+            if self.process.is_alive():
+                self.process.kill()
+        self.process.join()
+        self.connection.close()
+
+    def close(self) -> None:
+        """Ask an idle worker to exit, then make sure it has."""
+        try:
+            self.connection.send(None)
+        except OSError:
+            pass
+        self.process.join(5.0)
+        self.stop()
 
 
-def _stop(pool: ProcessPoolExecutor | None) -> None:
-    """Stop a pool now: queued runs cancelled, running ones killed (they are rerun later)."""
-    if pool is None:
-        return
-    pool.shutdown(wait=False, cancel_futures=True)
-    # ProcessPoolExecutor has no public way to stop running workers before Python 3.14
-    for process in list((getattr(pool, "_processes", None) or {}).values()):
-        if process.is_alive():
-            process.terminate()
+def _serve(connection: Connection, task: Task) -> None:
+    """A worker's loop: receive a job, run it, send its outcome; ``None`` ends the loop."""
+    worker_initializer()
+    while True:
+        try:
+            job = connection.recv()
+        except (EOFError, OSError):  # the coordinator is gone
+            return
+        if job is None:
+            return
+        try:
+            outcome = task(job)
+        except Exception as exc:  # process_run records its own errors; a test task may not
+            outcome = RunOutcome(job.row, "error", f"{type(exc).__name__}: {exc}")
+        try:
+            connection.send(outcome)
+        except (EOFError, OSError):
+            return
+        except Exception as exc:  # e.g. a result that cannot be pickled (nothing was sent)
+            connection.send(RunOutcome(job.row, "error", f"{type(exc).__name__}: {exc}"))
 
 
 def run_local(
@@ -71,54 +124,37 @@ def run_local(
     """Process ``jobs`` on ``workers`` local processes; yields outcomes as runs finish."""
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    pending = deque(jobs)
-    suspects: deque[RunJob] = deque()  # in flight when a worker died: rerun one at a time
-    running: dict[Future[Any], tuple[RunJob, ProcessPoolExecutor]] = {}
-    main: ProcessPoolExecutor | None = None
-    alone: ProcessPoolExecutor | None = None
+    context = multiprocessing.get_context("spawn")
+    pending = deque((job, False) for job in jobs)  # (job, is a retry)
+    busy: list[_Worker] = []
+    idle: list[_Worker] = []
     try:
-        while pending or suspects or running:
-            isolating = bool(suspects) or any(p is alone for _, p in running.values())
-            limit = max(1, workers - 1) if isolating else workers
-            in_main = sum(1 for _, p in running.values() if p is main)
-            while pending and in_main < limit:
-                main = main or _pool(workers)
-                job = pending.popleft()
-                running[main.submit(task, job)] = (job, main)
-                in_main += 1
-            if suspects and not any(p is alone for _, p in running.values()):
-                alone = alone or _pool(1)
-                job = suspects.popleft()
-                running[alone.submit(task, job)] = (job, alone)
-            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
-            for future in done:
-                job, pool = running.pop(future)
-                outcome = None
-                try:
-                    outcome = future.result()
-                except CancelledError:  # queued in a pool stopped after a worker died
-                    (suspects if pool is alone else pending).appendleft(job)
-                except BrokenProcessPool:
-                    if pool is alone:
-                        outcome = crashed_outcome(job, "it died again when retried alone")
-                        _stop(alone)
-                        alone = None
-                    else:
-                        suspects.append(job)
-                        if pool is main:
-                            _stop(main)
-                            main = None
-                except Exception as exc:  # e.g. a result that cannot be pickled
-                    outcome = RunOutcome(job.row, "error", f"{type(exc).__name__}: {exc}")
+        while pending or busy:
+            while pending and len(busy) < workers:
+                while idle and not idle[-1].process.is_alive():  # killed while idle: no job lost
+                    idle.pop().stop()
+                worker = idle.pop() if idle else _Worker(context, task)
+                worker.start(*pending.popleft())
+                busy.append(worker)
+            ready = set(wait([w.connection for w in busy] + [w.process.sentinel for w in busy]))
+            for worker in [w for w in busy if {w.connection, w.process.sentinel} & ready]:
+                busy.remove(worker)
+                outcome = worker.outcome()
+                job = cast("RunJob", worker.job)
                 if outcome is not None:
+                    idle.append(worker)
                     yield outcome
-        for leftover in (main, alone):
-            if leftover is not None:
-                leftover.shutdown(wait=True)
-        main = alone = None
+                    continue
+                worker.stop()
+                if worker.retry:
+                    yield crashed_outcome(job, "it died again when retried")
+                else:
+                    pending.appendleft((job, True))
+        while idle:
+            idle.pop().close()
     finally:
-        _stop(main)
-        _stop(alone)
+        for worker in busy + idle:
+            worker.stop()
 
 
 def connect(address: str) -> Any:
