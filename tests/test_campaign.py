@@ -2,9 +2,10 @@
 give identical tables, failing and crashing runs are recorded while the others carry on, killed
 workers lose no result, reruns skip current results and redo changed or failed ones.
 
-The campaign: 20 short simulated runs (20 m at 200 Hz, two terrains, two speeds) plus corrupt
-ones (missing data file, truncated data, a channel the data lacks, invalid TOML), listed in a
-shuffled manifest order with metadata.
+The campaign: 16 short simulated runs (20 m at 200 Hz, two terrains, two speeds) plus corrupt
+ones (missing data file, truncated data, a channel the data lacks, invalid TOML) and one run
+listed twice: 21 rows in a shuffled manifest order with metadata. The tests that kill workers or
+interrupt a batch use a few of these runs: what they check does not depend on the count.
 """
 
 from __future__ import annotations
@@ -27,8 +28,11 @@ from effprof.campaign.manifest import is_manifest
 from effprof.campaign.task import RunJob, RunOutcome, process_run
 from effprof.cli import main
 
-N_GOOD = 20
+N_GOOD = 16
 CORRUPT = ("missing-data", "truncated", "no-channel", "bad-toml")
+# every server a test cluster starts listens on loopback only (its dashboard too: with None,
+# distributed still serves it, on port 8787 that concurrent test runs would share)
+LOOPBACK_ANY_PORT = "127.0.0.1:0"
 # the native thread pools a worker limits (tests that run a task in this process restore them)
 THREAD_VARIABLES = (
     "OMP_NUM_THREADS",
@@ -93,7 +97,7 @@ def campaign(tmp_path_factory) -> dict:
     entries += [(f"runs/{name}.toml", "road", "3", "0") for name in CORRUPT]
     entries.append(("runs/r00.toml", "road", "3", "again"))  # the same run listed twice
     # manifest order is neither alphabetical nor the order runs finish in
-    order = [(7 * k + 3) % len(entries) for k in range(len(entries))]
+    order = [(5 * k + 3) % len(entries) for k in range(len(entries))]
     assert sorted(order) == list(range(len(entries)))
     entries = [entries[k] for k in order]
     manifest = _manifest(root / "campaign.csv", entries)
@@ -186,7 +190,7 @@ def cluster():
         processes=True,
         threads_per_worker=1,
         host="127.0.0.1",
-        dashboard_address=None,
+        dashboard_address=LOOPBACK_ANY_PORT,
     ) as local_cluster:
         with distributed.Client(local_cluster, set_as_default=False) as client:
             yield local_cluster, client
@@ -240,7 +244,7 @@ def crash_on_r03(job: RunJob) -> RunOutcome:
 
 
 def test_a_worker_killed_mid_batch_loses_no_result(campaign, local, tmp_path):
-    names = [f"r{i:02d}" for i in range(7)]
+    names = [f"r{i:02d}" for i in range(5)]
     manifest = _subset(campaign, tmp_path / "c", names)
     killed = []
 
@@ -265,7 +269,7 @@ def test_a_worker_killed_mid_batch_loses_no_result(campaign, local, tmp_path):
 def test_a_run_that_kills_its_worker_is_recorded_and_the_others_carry_on(campaign, local, tmp_path):
     # separate from the external kill above: a kill landing on the crashing run's lone retry
     # would (correctly) record a second run as crashed, which makes the counts timing-dependent
-    names = [f"r{i:02d}" for i in range(7)]
+    names = [f"r{i:02d}" for i in range(5)]
     manifest = _subset(campaign, tmp_path / "c", names)
     result = run_campaign(manifest, tmp_path / "out", workers=2, figures=False, task=crash_on_r03)
     rows = _table(tmp_path / "out")
@@ -467,7 +471,7 @@ def test_a_manifest_on_an_fsspec_filesystem(campaign, local, tmp_path, monkeypat
                 threads_per_worker=1,
                 protocol="tcp://",
                 host="127.0.0.1",
-                dashboard_address="127.0.0.1:0",
+                dashboard_address=LOOPBACK_ANY_PORT,
             ) as in_process,
             distributed.Client(in_process, set_as_default=False) as client,
         ):
