@@ -361,3 +361,19 @@ def test_export_writers_refuse_foreign_files(estimate_from_files, tmp_path):
         assert path.read_text() == "mine"
     written = export.write_psd_csv(estimate_from_files, tmp_path / "psd.csv")
     assert export.write_psd_csv(estimate_from_files, tmp_path / "psd.csv") == written
+
+
+def test_simulate_write_run_replaces_only_its_own_files(tmp_path):
+    from effprof.simulate import simulate_run, write_run
+
+    sim = simulate_run(length_m=20.0, seed=1, name="run")
+    toml = write_run(sim, tmp_path)
+    assert write_run(sim, tmp_path) == toml  # an earlier write_run: replaced
+    (tmp_path / "notes.toml").write_text("mine")
+    (tmp_path / "logger.npz").write_bytes(b"user data")
+    for name, kept in (("notes", "notes.toml"), ("logger", "logger.npz")):
+        with pytest.raises(OutputRefused, match="not written by effprof"):
+            write_run(sim, tmp_path, name=name)
+        assert sorted(p.name for p in tmp_path.iterdir() if p.stem == name) == [kept]
+    assert (tmp_path / "notes.toml").read_text() == "mine"
+    assert (tmp_path / "logger.npz").read_bytes() == b"user data"

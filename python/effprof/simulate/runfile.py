@@ -10,12 +10,13 @@ from __future__ import annotations
 import math
 import os
 import re
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from effprof._atomic import atomic_file
+from effprof._atomic import Signature, atomic_file, check_output_file
 from effprof.simulate.scenario import SimulatedRun
 
 __all__ = ["write_run", "toml_dumps"]
@@ -96,10 +97,28 @@ def toml_dumps(document: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _atomic_write(path: Path, write: Any, binary: bool) -> None:
-    """Write through a temporary sibling file, then rename, so readers never see half a file."""
-    with atomic_file(path, binary=binary) as f:
+#: in every run description write_run writes ([simulation] generator)
+_SIGNATURE = b'generator = "effprof.simulate"'
+
+
+def _atomic_write(path: Path, write: Any, binary: bool, signature: Signature) -> None:
+    """Write through a temporary sibling file, then rename, so readers never see half a file;
+    an existing file is replaced only when it carries ``signature`` (effprof wrote it)."""
+    with atomic_file(path, binary=binary, signature=signature) as f:
         write(f)
+
+
+def _data_signature(toml_path: Path) -> Callable[[Path], bool]:
+    """A data file is effprof's when the run description next to it is and names it."""
+
+    def written_by_effprof(data_path: Path) -> bool:
+        try:
+            text = toml_path.read_bytes()
+        except OSError:
+            return False
+        return _SIGNATURE in text and f'file = "{data_path.name}"'.encode() in text
+
+    return written_by_effprof
 
 
 def _description(run: SimulatedRun, data_name: str) -> dict[str, Any]:
@@ -162,6 +181,8 @@ def write_run(
     ``fmt`` is ``"npz"`` (one 1-D float64 array per column) or ``"csv"`` (header row, units row,
     then numbers with 12 significant digits). ``name`` defaults to the run's name. Returns the
     path of the TOML run description (the file to give to ``effprof.io.read_run``).
+    ``overwrite`` replaces only the files of an earlier ``write_run`` (the README's output
+    contract): an existing file effprof did not write raises ``effprof._atomic.OutputRefused``.
     """
     if not isinstance(sim_result, SimulatedRun):
         raise TypeError(f"sim_result must be a SimulatedRun, got {type(sim_result).__name__}")
@@ -181,12 +202,15 @@ def write_run(
         for p in (data_path, toml_path):
             if p.exists():
                 raise FileExistsError(f"{p} exists; pass overwrite=True or choose another name")
+    data_signature = _data_signature(toml_path)
+    check_output_file(toml_path, signature=_SIGNATURE)  # both before anything is written
+    check_output_file(data_path, signature=data_signature)
     columns: dict[str, Any] = {
         k: np.ascontiguousarray(v, dtype=np.float64) for k, v in sim_result.columns().items()
     }
     units = sim_result.units()
     if fmt == "npz":
-        _atomic_write(data_path, lambda f: np.savez(f, **columns), binary=True)
+        _atomic_write(data_path, lambda f: np.savez(f, **columns), True, data_signature)
     else:
         names = list(columns)
         table = np.column_stack([columns[n] for n in names])
@@ -196,8 +220,8 @@ def write_run(
             f.write(",".join(units[n] for n in names) + "\n")
             np.savetxt(f, table, fmt="%.12g", delimiter=",")
 
-        _atomic_write(data_path, write_csv, binary=False)
+        _atomic_write(data_path, write_csv, False, data_signature)
     description = _description(sim_result, data_path.name)
     description["run"]["name"] = stem
-    _atomic_write(toml_path, lambda f: f.write(toml_dumps(description)), binary=False)
+    _atomic_write(toml_path, lambda f: f.write(toml_dumps(description)), False, _SIGNATURE)
     return toml_path
