@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from effprof.tables import format_number as _fixed
+
 __all__ = [
     "estimate_html",
     "estimate_repr",
@@ -34,14 +36,6 @@ def _num(value: Any, digits: int = 3, scale: float = 1.0) -> str:
     if not math.isfinite(number):
         return "-"
     return f"{number:.{digits}g}" if abs(number) >= 1e-3 or number == 0 else f"{number:.2e}"
-
-
-def _fixed(value: Any, digits: int = 2, scale: float = 1.0) -> str:
-    try:
-        number = float(value) * scale
-    except (TypeError, ValueError):
-        return "-"
-    return f"{number:.{digits}f}" if math.isfinite(number) else "-"
 
 
 def _table_html(title: str, headers: list[str], rows: list[list[str]], notes: list[str]) -> str:
@@ -217,7 +211,7 @@ def _estimate_notes(est: Any) -> list[str]:
 
 
 def estimate_summary(est: Any) -> str:
-    from effprof.batch import format_table
+    from effprof.tables import format_table
 
     lines = [f"estimate {est.run_name}"] + [f"  {n}" for n in _estimate_notes(est)]
     rows = [_roughness_row(k, r) for k, r in est.roughness.items()]
