@@ -538,16 +538,6 @@ def roughness(
     arr, dx = _check_profile(profile, dx_m)
     band = _check_band(band_cpm)
     rms_band = band if rms_band_cpm is None else _check_band(rms_band_cpm, "rms_band_cpm")
-    if not 0 < confidence < 1:
-        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
-    if not (math.isfinite(noise_rel_se) and noise_rel_se >= 0):
-        raise ValueError(f"noise_rel_se must be >= 0, got {noise_rel_se!r}")
-    nyq = 0.5 / dx
-    if band[1] > nyq:
-        raise ValueError(
-            f"fit band upper edge {band[1]:g} cycles/m exceeds the grid's Nyquist wavenumber "
-            f"{nyq:g} cycles/m (dx = {dx:g} m); use a smaller dx or a lower band edge"
-        )
     nperseg = segment_length(arr.size, min_segments)
     seg_len = nperseg * dx
     warnings = []
@@ -559,6 +549,80 @@ def roughness(
         )
     n, G = welch_psd(arr, dx, nperseg=nperseg)
     n_segments = (arr.size - nperseg) // (nperseg - nperseg // 2) + 1
+    return roughness_from_spectrum(
+        n,
+        G,
+        dx,
+        n_segments=int(n_segments),
+        segment_length_m=seg_len,
+        band_cpm=band,
+        rms_m=band_rms(arr, dx, rms_band, filter_order),
+        rms_band_cpm=rms_band,
+        rms_band_filtered=True,
+        bins_per_decade=bins_per_decade,
+        filter_order=filter_order,
+        passband_cpm=passband_cpm,
+        passband_min_gain=passband_min_gain,
+        noise_psd=noise_psd,
+        noise_rel_se=noise_rel_se,
+        min_snr=min_snr,
+        confidence=confidence,
+        noise_note=noise_note,
+        max_fit_cpm=max_fit_cpm,
+        max_fit_reason=max_fit_reason,
+        warnings=warnings,
+    )
+
+
+def roughness_from_spectrum(
+    n: np.ndarray,
+    G: np.ndarray,
+    dx_m: float,
+    *,
+    n_segments: int,
+    segment_length_m: float,
+    band_cpm: tuple[float, float],
+    rms_m: float,
+    rms_band_cpm: tuple[float, float],
+    rms_band_filtered: bool = True,
+    bins_per_decade: int = DEFAULT_BINS_PER_DECADE,
+    filter_order: int = 4,
+    passband_cpm: tuple[float, float] | None = None,
+    passband_min_gain: float = DEFAULT_PASSBAND_MIN_GAIN,
+    noise_psd: Callable[[np.ndarray], np.ndarray] | None = None,
+    noise_rel_se: float = 0.0,
+    min_snr: float = DEFAULT_MIN_SNR,
+    confidence: float = DEFAULT_CONFIDENCE,
+    noise_note: str = "",
+    max_fit_cpm: float | None = None,
+    max_fit_reason: str = "",
+    warnings: list[str] | None = None,
+) -> Roughness:
+    """:func:`roughness` from a Welch spectrum already averaged (a stream's running PSD).
+
+    ``n``, ``G``: the one-sided Welch PSD without the zero frequency, averaged over
+    ``n_segments`` half-overlapping Hann segments of ``segment_length_m``; ``rms_m`` the
+    profile's RMS in ``rms_band_cpm``, measured after a band-pass over that band when
+    ``rms_band_filtered`` (as :func:`band_rms`), else of the profile as it is (the noise's
+    share is then removed without that band-pass's response).
+    """
+    dx = float(dx_m)
+    band = _check_band(band_cpm)
+    rms_band = _check_band(rms_band_cpm, "rms_band_cpm")
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+    if not (math.isfinite(noise_rel_se) and noise_rel_se >= 0):
+        raise ValueError(f"noise_rel_se must be >= 0, got {noise_rel_se!r}")
+    nyq = 0.5 / dx
+    if band[1] > nyq:
+        raise ValueError(
+            f"fit band upper edge {band[1]:g} cycles/m exceeds the grid's Nyquist wavenumber "
+            f"{nyq:g} cycles/m (dx = {dx:g} m); use a smaller dx or a lower band edge"
+        )
+    warnings = [] if warnings is None else warnings
+    n = np.asarray(n, dtype=float)
+    G = np.asarray(G, dtype=float)
+    seg_len = float(segment_length_m)
     gain = np.ones_like(n)
     if passband_cpm is not None:
         gain = passband_power(n, dx, passband_cpm, filter_order)
@@ -650,10 +714,14 @@ def roughness(
     probs = _class_probabilities(log_gd, se_log_gd)
     iso = iso8608_class(gd_fixed)
     # RMS: the band-passed profile's, with the noise's share removed
-    rms_raw = band_rms(arr, dx, rms_band, filter_order)
+    rms_raw = float(rms_m)
     rms = rms_raw
     if noise_psd is not None:
-        rms_gain = passband_power(n, dx, rms_band, filter_order) if rms_band[1] < nyq else 1.0
+        rms_gain = (
+            passband_power(n, dx, rms_band, filter_order)
+            if rms_band_filtered and rms_band[1] < nyq
+            else 1.0
+        )
         noise_var = float(np.trapezoid(noise * rms_gain, n))
         rms = math.sqrt(max(rms_raw**2 - noise_var, 0.0))
     corrections = {

@@ -25,7 +25,13 @@ from effprof import noise_model, psd
 from effprof.dynamics import Mode
 from effprof.methods.kinematic import sensor_noise_levels
 
-__all__ = ["track_roughness", "noise_models", "segments", "effective_vs_original"]
+__all__ = [
+    "track_roughness",
+    "spectrum_roughness",
+    "noise_models",
+    "segments",
+    "effective_vs_original",
+]
 
 #: Welch segments per roughness segment (a 50 m stretch then resolves 0.05 cycles/m)
 SEGMENT_MIN_WELCH = 4
@@ -47,6 +53,33 @@ def _noise_psd(cfg: Any, noise: noise_model.TrackNoise | None) -> Any:
     return noise_psd
 
 
+def _fit_cap(noise: noise_model.TrackNoise | None) -> tuple[float | None, str]:
+    """Upper end of the fit band set by the inverse filter's resonances (None: no cap)."""
+    if noise is None or not noise.modes:
+        return None, ""
+    lowest = min(noise.modes, key=lambda m: m.fn_hz)
+    return DYNAMICS_FIT_FRACTION * lowest.fn_hz / noise.speed_mps, (
+        f"below {DYNAMICS_FIT_FRACTION:g} x the {lowest.name} resonance "
+        f"({lowest.fn_hz:.3g} Hz) that the inverse filter undid with a single-mode model"
+    )
+
+
+def _fit_options(cfg: Any, noise: noise_model.TrackNoise | None) -> dict[str, Any]:
+    """The options of the noise-corrected fit shared by the batch and the stream."""
+    cap, reason = _fit_cap(noise)
+    return {
+        "rms_band_cpm": cfg.band_cpm,
+        "bins_per_decade": cfg.psd_bins_per_decade,
+        "filter_order": cfg.filter_order,
+        "passband_cpm": cfg.band_cpm,
+        "noise_psd": _noise_psd(cfg, noise),
+        "noise_rel_se": noise.rel_se if noise is not None else 0.0,
+        "noise_note": noise.source if noise is not None else "",
+        "max_fit_cpm": cap,
+        "max_fit_reason": reason,
+    }
+
+
 def track_roughness(
     y: np.ndarray,
     cfg: Any,
@@ -56,28 +89,37 @@ def track_roughness(
 ) -> psd.Roughness:
     """Roughness of a band-passed profile on the grid: the band-pass's response divided out,
     the fit kept inside it, and the noise PSD subtracted when a noise model is given."""
-    cap, reason = None, ""
-    if noise is not None and noise.modes:
-        lowest = min(noise.modes, key=lambda m: m.fn_hz)
-        cap = DYNAMICS_FIT_FRACTION * lowest.fn_hz / noise.speed_mps
-        reason = (
-            f"below {DYNAMICS_FIT_FRACTION:g} x the {lowest.name} resonance "
-            f"({lowest.fn_hz:.3g} Hz) that the inverse filter undid with a single-mode model"
-        )
     return psd.roughness(
         y,
         cfg.dx_m,
         cfg.psd_band_cpm,
-        rms_band_cpm=cfg.band_cpm,
         min_segments=cfg.psd_min_segments if min_segments is None else min_segments,
-        bins_per_decade=cfg.psd_bins_per_decade,
-        filter_order=cfg.filter_order,
-        passband_cpm=cfg.band_cpm,
-        noise_psd=_noise_psd(cfg, noise),
-        noise_rel_se=noise.rel_se if noise is not None else 0.0,
-        noise_note=noise.source if noise is not None else "",
-        max_fit_cpm=cap,
-        max_fit_reason=reason,
+        **_fit_options(cfg, noise),
+    )
+
+
+def spectrum_roughness(
+    n_cpm: np.ndarray,
+    psd_m3: np.ndarray,
+    n_segments: int,
+    segment_length_m: float,
+    rms_m: float,
+    cfg: Any,
+    noise: noise_model.TrackNoise | None = None,
+) -> psd.Roughness:
+    """:func:`track_roughness` from a running Welch spectrum of the band-passed profile (a
+    stream's): the same corrections, fit band and intervals; ``rms_m`` is the RMS of the
+    band-passed profile itself."""
+    return psd.roughness_from_spectrum(
+        n_cpm,
+        psd_m3,
+        cfg.dx_m,
+        n_segments=n_segments,
+        segment_length_m=segment_length_m,
+        band_cpm=cfg.psd_band_cpm,
+        rms_m=rms_m,
+        rms_band_filtered=False,
+        **_fit_options(cfg, noise),
     )
 
 

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from scipy import integrate
 
-from effprof import dynamics, preprocess, psd
+from effprof import dynamics, noise_model, preprocess, psd, roughness_stats, stages
 from effprof import profile as profile_mod
 from effprof.methods import kinematic
 from effprof.pipeline import EstimateConfig
@@ -123,49 +123,36 @@ class RunningRoughness:
                 self._tail[: self.nperseg - step] = self._tail[step:]
                 self._n_tail = self.nperseg - step
 
-    def result(self) -> psd.Roughness | None:
-        """The statistics so far (None before the first complete segment)."""
+    def result(self, noise: noise_model.TrackNoise | None = None) -> psd.Roughness | None:
+        """The statistics so far (None before the first complete segment), corrected for the
+        estimate's noise (``noise``) and the band-pass like the batch's
+        (:func:`effprof.roughness_stats.spectrum_roughness`)."""
         if self._psd_sum is None or self._n_cpm is None:
             return None
         cfg = self.config
-        n, G = self._n_cpm, self._psd_sum / self.n_segments
         try:
-            C, W, r2 = psd.fit_power_law(
-                n, G, cfg.psd_band_cpm, bins_per_decade=cfg.psd_bins_per_decade
-            )
-            fit_n, fit_g = psd.log_band_average(n, G, cfg.psd_band_cpm, cfg.psd_bins_per_decade)
-            gd_fixed = psd.gd_n0_fixed_w(
-                n, G, cfg.psd_band_cpm, bins_per_decade=cfg.psd_bins_per_decade
+            r = roughness_stats.spectrum_roughness(
+                self._n_cpm,
+                self._psd_sum / self.n_segments,
+                self.n_segments,
+                self.nperseg * self.dx_m,
+                math.sqrt(self._sum_sq / max(self.n_points, 1)),
+                cfg,
+                noise,
             )
         except ValueError:
             return None
-        gd_free = C * psd.ISO_N0_CPM ** (-W)
-        warnings = []
         if self.n_segments < cfg.psd_min_segments:
-            warnings.append(
+            r.warnings.append(
                 f"only {self.n_segments} Welch segments so far (fewer than psd_min_segments = "
                 f"{cfg.psd_min_segments}): the spectrum is still uncertain"
             )
-        return psd.Roughness(
-            n_cpm=n,
-            psd_m3=G,
-            band_cpm=cfg.psd_band_cpm,
-            C_m3=C,
-            W=W,
-            r2=r2,
-            Gd_n0_m3=gd_fixed,
-            iso_class=psd.iso8608_class(gd_fixed),
-            Gd_n0_free_w_m3=gd_free,
-            iso_class_free_w=psd.iso8608_class(gd_free),
-            rms_m=math.sqrt(self._sum_sq / max(self.n_points, 1)),
-            fit_n_cpm=fit_n,
-            fit_psd_m3=fit_g,
-            rms_band_cpm=cfg.band_cpm,
-            segment_length_m=self.nperseg * self.dx_m,
-            n_segments=self.n_segments,
-            warnings=warnings,
-            extra={"streamed": True, "rms_note": "RMS of the emitted (band-limited) profile"},
-        )
+        if noise is None:
+            r.warnings.append(
+                "not corrected for the estimate's noise (no sensor noise levels in the stream)"
+            )
+        r.extra.update({"streamed": True, "rms_note": "RMS of the emitted (band-limited) profile"})
+        return r
 
 
 def _positive(value: Any, name: str) -> float:
@@ -288,6 +275,8 @@ class StreamEstimator:
         self._g_cap = self._context_pts + int(math.ceil((reach_m + 2.0) / dx)) + 64
         psd_points = int(2 ** math.ceil(math.log2(2.0 * longest / dx)))
         self._rough = {t: RunningRoughness(dx, psd_points, cfg) for t in ("left", "right")}
+        self._noise_weights: tuple[dict[str, Any], np.ndarray] | None = None
+        self._inverse_modes: list[dict[str, Any]] = []
         self._names: list[str] | None = None
         self._ring = np.empty(self.lookahead + 1)  # distance of the last samples (the lag)
         self._total = 0
@@ -710,11 +699,15 @@ class StreamEstimator:
         disp = preprocess.detrend(window[:nch], cfg.detrend_order, abscissa=window[nch + 1])
         disp = preprocess.bandpass(disp, 1.0 / dx, cfg.band_cpm, cfg.filter_order, cfg.pad_periods)
         warnings: list[str] = []
+        unshrunk = None
         if cfg.method == "kinematic":
             levels, note = self._levels()
             left, right, info = kinematic.kinematic_from_levels(
                 disp, names, levels, note, speed, cfg, warnings
             )
+            unshrunk = info.get("_unshrunk")
+            if "weights" in info and levels is not None:
+                self._noise_weights = (info["weights"], np.asarray(levels, dtype=float))
             if info.get("fallback"):
                 self._count.integrate_blocks += 1
                 offsets = disp.mean(axis=1)[[names.index("left"), names.index("right")]]
@@ -733,27 +726,53 @@ class StreamEstimator:
             # so the block's own mean goes back in (the band-limited profile's mean is ~0)
             left = left + offsets[0]
             right = right + offsets[1]
+            if unshrunk is not None:
+                unshrunk = (unshrunk[0] + offsets[0], unshrunk[1] + offsets[1])
+        inverse: dict[str, Any] = {"applied": False}
         if cfg.inverse_filter != "none":
             inverse, left, right = dynamics.apply_inverse_filter(
                 None, cfg, left, right, speed, self.fs_hz, warnings, self._current_modes()
             )
             self._count.inverse_applied_blocks += bool(inverse.get("applied"))
+        self._inverse_modes = inverse.get("modes", []) if inverse.get("applied") else []
+        # the roughness statistics describe the unshrunk estimate, as the batch's
+        for_stats = stages.statistics_profiles(left, right, unshrunk, inverse, cfg)
         self._count.blocks += 1
         self._warn(warnings)
         k = self._g_k0 + np.arange(lo, hi)
         sel = (k > self._last_k) & (k <= k_to)
         out = ProfileBlock(k[sel] * dx, left[sel].copy(), right[sel].copy())
         self._last_k = int(k[sel][-1])
-        self._rough["left"].update(out.left_m)
-        self._rough["right"].update(out.right_m)
+        for track in ("left", "right"):
+            self._rough[track].update(for_stats[track][sel])
         return out
 
     # -------------------------------------------------------------------------------- results
 
     def roughness(self) -> dict[str, psd.Roughness | None]:
         """Roughness statistics of the profiles emitted so far (None per track until a PSD
-        segment of ``psd_segment_m`` metres is complete)."""
-        return {t: r.result() for t, r in self._rough.items()}
+        segment of ``psd_segment_m`` metres is complete): the running Welch PSD of the
+        unshrunk estimate, with the band-pass's response divided out and the noise PSD of the
+        kinematic projection (running sensor noise levels, the latest block's weights and
+        inverse filter) subtracted, fitted and given intervals as the batch's."""
+        noises = self._track_noises()
+        return {t: r.result(noises[t] if noises else None) for t, r in self._rough.items()}
+
+    def _track_noises(self) -> dict[str, noise_model.TrackNoise] | None:
+        if self._noise_weights is None or not self._total:
+            return None
+        weights, levels = self._noise_weights
+        modes = [profile_mod.Mode(**m) for m in self._inverse_modes]
+        return {
+            track: noise_model.TrackNoise(
+                float(np.sum(np.asarray(weights[track], dtype=float) ** 2 * levels)),
+                self._speed_sum / self._total,
+                "kinematic projection (stream): running sensor noise levels, GLS weights",
+                modes,
+                self.config.inverse_max_gain,
+            )
+            for track in ("left", "right")
+        }
 
     def report(self) -> dict[str, Any]:
         """A JSON-friendly summary of the stream so far (``report.json`` of ``effprof stream``)."""
