@@ -268,3 +268,120 @@ def test_encoder_distance_column_with_a_stop(tmp_path):
     )
     with pytest.raises(RunError, match="distance column 'odo' goes back"):
         read(toml)
+
+
+def _variant(tmp_path, kind):
+    """One logger file of each kind the tests above write, and its [run.csv] options."""
+    from effprof.io.readers.csv import CsvOptions
+
+    data = signals()
+    path = tmp_path / "log.csv"
+    if kind == "decimal-comma-cp1252-preamble-units":
+        write_logger(
+            path,
+            data,
+            preamble=["Logger XY-1000 (c) Müller", "Datum;2024-05-01"],
+            units={"time": "s", "acc_l": "m/s²", "acc_r": "m/s²", "acc_mid": "m/s²"},
+        )
+        options = CsvOptions(delimiter=";", decimal=",", encoding="cp1252", skip_rows=2)
+    elif kind == "iso-times-comments":
+        start = np.datetime64("2024-05-01T10:15:00.000")
+        stamps = [str(start + np.timedelta64(int(20 * i), "ms")) for i in range(N)]
+        write_logger(
+            path, data, delimiter=",", decimal=".", encoding="utf-8", times=stamps,
+            comments_every=400,
+        )  # fmt: skip
+        options = CsvOptions()
+    else:  # tab-separated, plain
+        write_logger(path, data, delimiter="\t", decimal=".", encoding="utf-8")
+        options = CsvOptions(delimiter="\t")
+    return path, options
+
+
+@pytest.mark.parametrize(
+    "kind", ["decimal-comma-cp1252-preamble-units", "iso-times-comments", "tab-plain"]
+)
+def test_pyarrow_numpy_and_careful_readers_agree_bit_for_bit(tmp_path, monkeypatch, kind):
+    pytest.importorskip("pyarrow")
+    from effprof.io.readers import csv as csv_reader
+
+    path, options = _variant(tmp_path, kind)
+    columns = ["time", "acc_l", "acc_r", "acc_mid"]
+    by_arrow = csv_reader.read_csv(path, False, options, columns, "time").columns
+    careful = csv_reader._read_with_options_slowly(path, options, "time").columns
+    with monkeypatch.context() as patch:
+        patch.setitem(__import__("sys").modules, "pyarrow", None)
+        by_numpy = csv_reader.read_csv(path, False, options, columns, "time").columns
+    for name in columns:
+        assert by_arrow[name].dtype == by_numpy[name].dtype == np.float64
+        np.testing.assert_array_equal(by_arrow[name], by_numpy[name], err_msg=name)
+        np.testing.assert_array_equal(by_arrow[name], careful[name], err_msg=name)
+    np.testing.assert_allclose(by_arrow["acc_l"], signals()["acc_l"], atol=1e-9)
+
+
+def test_comment_lines_are_skipped_by_every_reader(tmp_path, reader):
+    # a plain CSV (no [run.csv]) with '#' notes before the header and among the data, one of
+    # them with as many commas as a row: the fast readers hand that file to the careful parser,
+    # which skips the notes too instead of naming them as bad rows
+    data = signals()
+    lines = ["# exported by logger v2", "time,acc_l,acc_r,acc_mid"]
+    for i in range(N):
+        if i == 700:
+            lines.append("# pause, operator, note, here")
+        lines.append(",".join(f"{data[k][i]:.9f}" for k in data))
+    (tmp_path / "log.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    toml = tmp_path / "run.toml"
+    toml.write_text(
+        '[run]\nfile = "log.csv"\nspeed_kmh = 4.0\ntime_column = "time"\n'
+        '[channels]\nleft = "acc_l"\nright = "acc_r"\nnoise = "acc_mid"\n',
+        encoding="utf-8",
+    )
+    run = read(toml)
+    assert run.n_samples == N and run.fs_hz == pytest.approx(FS)
+    np.testing.assert_allclose(run.accel["right"], data["acc_r"], atol=1e-9)
+    from effprof.io.readers.csv import read_csv_slowly
+
+    careful = read_csv_slowly(tmp_path / "log.csv", False)
+    np.testing.assert_array_equal(careful.columns["acc_r"], run.accel["right"])
+    bad = lines[:900] + ["1.0,2.0,oops,4.0"] + lines[900:]
+    (tmp_path / "log.csv").write_text("\n".join(bad) + "\n", encoding="utf-8")
+    with pytest.raises(RunError, match=r"'oops' at data row 898 \(line 901 of the file\)"):
+        read_csv_slowly(tmp_path / "log.csv", False)
+
+
+def test_gnss_jitter_at_a_standstill_counts_as_a_stop(tmp_path):
+    from effprof import pipeline
+
+    data = signals()
+    write_logger(tmp_path / "log.csv", data, delimiter=",", decimal=".", encoding="utf-8")
+    # GNSS at 10 Hz: 4.5 km/h, a 6 s standstill where the Doppler speed jitters around 0
+    # (|N(0, 0.03 m/s)|, in km/h as the receiver writes it), then on again
+    rate, kmh = 10.0, 4.5
+    t = np.arange(int(30 * rate) + 1) / rate
+    speed = np.full(t.size, kmh)
+    stop = (t >= 12.0) & (t < 18.0)
+    jitter = np.abs(np.random.default_rng(5).normal(0.0, 0.03, stop.sum())) * 3.6
+    speed[stop] = jitter
+    rows = ["t,speed", "s,km/h"] + [f"{a:.1f},{v:.4f}" for a, v in zip(t, speed, strict=True)]
+    (tmp_path / "gnss.csv").write_text("\n".join(rows) + "\n", encoding="utf-8")
+    toml = describe(tmp_path, "", extra_run='time_column = "time"\n')
+    text = toml.read_text().replace("speed_kmh = 4.0\n", "")
+    toml.write_text(text + '[speed]\nfile = "gnss.csv"\ntime_column = "t"\ncolumn = "speed"\n')
+    run = read(toml)
+    assert np.count_nonzero((run.speed_mps > 0) & (run.speed_mps < 0.1)) > 200  # creeping
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est = pipeline.estimate(run)
+        exact = pipeline.estimate(run, pipeline.EstimateConfig(stop_speed_mps=0.0))
+    stops = est.report["preprocessing"]["stops"]
+    assert stops["stop_speed_mps"] == 0.1 and stops["stretches"] == 1
+    assert stops["stopped_s"] == pytest.approx(6.0, abs=0.3)
+    assert any("counted as stopped" in w and "dropped" in w for w in est.report["warnings"])
+    # the creep during the stop is not distance: the grid is shorter by it
+    creep = float(np.sum(run.speed_mps[(run.speed_mps < 0.1)]) / run.fs_hz)
+    assert creep > 0.05
+    assert exact.distance_m[-1] - est.distance_m[-1] == pytest.approx(creep, abs=0.05)
+    moving = float(np.sum(np.where(run.speed_mps < 0.1, 0.0, run.speed_mps)) / run.fs_hz)
+    assert est.distance_m[-1] == pytest.approx(moving, abs=0.05)
+    with pytest.raises(ValueError, match="stop_speed_mps must lie between 0 and 0.5"):
+        pipeline.EstimateConfig(stop_speed_mps=1.0)

@@ -23,6 +23,7 @@ __all__ = [
     "DEFAULT_INVERSE_MAX_GAIN",
     "DEFAULT_KINEMATIC_THRESHOLD",
     "DEFAULT_METHOD",
+    "DEFAULT_STOP_SPEED_MPS",
     "DEFLATIONS",
     "INVERSE_FILTERS",
     "METHODS",
@@ -55,6 +56,13 @@ DEFAULT_INVERSE_FILTER: InverseFilter = "auto"
 DEFAULT_KINEMATIC_THRESHOLD = 0.45
 #: maximum gain of the regularised inverse filter
 DEFAULT_INVERSE_MAX_GAIN = 10.0
+#: speeds below this count as standing still (m/s): GNSS Doppler speed jitters by a few cm/s
+#: around 0 at a standstill, and at a creep below ~0.4 km/h the terrain excites the wheels
+#: below ~0.2 Hz over the whole band, where the accelerations carry no profile above the
+#: sensors' noise
+DEFAULT_STOP_SPEED_MPS = 0.1
+#: a stop threshold at or above 0.5 m/s (1.8 km/h) would drop slow field work, not stops
+MAX_STOP_SPEED_MPS = 0.5
 
 
 # Bounds of the size-like options: past them an option only costs time or memory (a 1e-9 m grid
@@ -70,6 +78,7 @@ OPTION_BOUNDS: dict[str, tuple[float, float]] = {
     "psd_bins_per_decade": (1, 1000),
     "inverse_max_gain": (1e-6, 1e6),
     "max_lag_m": (0.0, 1e4),
+    "stop_speed_mps": (0.0, MAX_STOP_SPEED_MPS),
 }
 #: at most one kurtosis sign per channel of the pipeline (left, right, noise)
 MAX_KURTSIGN = 3
@@ -153,6 +162,21 @@ class EstimateConfig:
     pad_periods: float = field(
         default=preprocess.DEFAULT_PAD_PERIODS,
         metadata=_help("filter padding in periods of the lowest band frequency"),
+    )
+    stop_speed_mps: float = field(
+        default=DEFAULT_STOP_SPEED_MPS,
+        metadata=_help(
+            "speeds below this (m/s) count as stops: creeping and GNSS jitter at a standstill "
+            f"are dropped from the distance grid like exact zeros (0 to {MAX_STOP_SPEED_MPS:g})"
+        ),
+    )
+    decimate: bool = field(
+        default=True,
+        metadata=_help(
+            "bring recordings sampled far above what the band, the noise floor and the vehicle "
+            "modes need down to an analysis rate first (anti-aliased, zero phase; "
+            "--no-decimate analyses every sample)"
+        ),
     )
     antialias_fraction: float = field(
         default=preprocess.DEFAULT_ANTIALIAS_FRACTION,
@@ -270,13 +294,24 @@ class EstimateConfig:
             or self.n_sources < 2
         ):
             raise ValueError(f"n_sources must be None or an integer >= 2, got {self.n_sources!r}")
+        stop = self.stop_speed_mps
+        if isinstance(stop, bool) or not isinstance(stop, (int, float)) or not math.isfinite(stop):
+            raise ValueError(f"stop_speed_mps must be a number of m/s, got {stop!r}")
         for name in OPTION_BOUNDS:
             if getattr(self, name) is not None:
                 _check_bounds(name, getattr(self, name))
         self.kurtsign = _check_kurtsign(self.kurtsign)
         if not 0 < self.antialias_fraction <= 1:
             raise ValueError(f"antialias_fraction must be in (0, 1], got {self.antialias_fraction}")
-        for name in ("kinematic_threshold", "gaussian_se", "ef_threshold_rel", "max_lag_m"):
+        if not isinstance(self.decimate, bool):
+            raise ValueError(f"decimate must be true or false, got {self.decimate!r}")
+        for name in (
+            "kinematic_threshold",
+            "gaussian_se",
+            "ef_threshold_rel",
+            "max_lag_m",
+            "stop_speed_mps",
+        ):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a non-negative number, got {value!r}")

@@ -160,7 +160,8 @@ def check(run: Any, config: EstimateConfig | None = None) -> checks_mod.CheckRep
     if not isinstance(cfg, EstimateConfig):
         raise TypeError(f"config must be an EstimateConfig, got {type(cfg).__name__}")
     warnings: list[str] = list(getattr(run, "meta", {}).get("warnings", []) or [])
-    _, _, _, disp, _ = stages.displacements(run, names, cfg, warnings)
+    analysed, _ = stages.analysis_run(run, cfg, warnings)
+    _, _, _, disp, _ = stages.displacements(analysed, names, cfg, warnings)
     report = checks_mod.check_assumptions(disp, names, cfg.n_sources, gaussian_se=cfg.gaussian_se)
     report.warnings[:0] = list(dict.fromkeys(warnings))
     return report
@@ -179,13 +180,15 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
     step = _Progress(progress)
     names = stages.channel_roles(run)
     warnings: list[str] = list(getattr(run, "meta", {}).get("warnings", []) or [])
-    fs = float(run.fs_hz)
-    speed = np.asarray(run.speed_mps, dtype=float)
     method = methods.get_method(cfg.method)
+    # the run at the analysis rate, stops applied; `run` itself stays as read (report, .run)
+    analysed, analysis = stages.analysis_run(run, cfg, warnings)
+    fs = float(analysed.fs_hz)
+    speed = np.asarray(analysed.speed_mps, dtype=float)
 
-    accel, x, grid, disp, rs_info = stages.displacements(run, names, cfg, warnings, step)
-    reference = stages.profiles_on_grid(getattr(run, "reference", None), x, cfg, "reference")
-    truth = stages.profiles_on_grid(getattr(run, "truth", None), x, cfg, "truth")
+    accel, x, grid, disp, rs_info = stages.displacements(analysed, names, cfg, warnings, step)
+    reference = stages.profiles_on_grid(getattr(analysed, "reference", None), x, cfg, "reference")
+    truth = stages.profiles_on_grid(getattr(analysed, "truth", None), x, cfg, "truth")
     for d in (reference, truth):
         if d:
             for r in d:
@@ -212,7 +215,7 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
     if separation is not None:
         stages.record_method_fields(separation, result.info)
     inverse_info, left, right = dynamics.apply_inverse_filter(
-        run, cfg, result.left, result.right, speed, fs, warnings
+        analysed, cfg, result.left, result.right, speed, fs, warnings
     )
 
     step("statistics")
@@ -241,7 +244,7 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
         validation=None,
         run=run,
     )
-    preprocessing = stages.preprocessing_report(cfg, speed, rs_info, inverse_info)
+    preprocessing = stages.preprocessing_report(cfg, speed, rs_info, inverse_info, analysis)
     est.report = stages.build_report(est, run, preprocessing, warnings)
     est.report["projection"] = result.projection
     if cfg.roughness_segment_m is not None:

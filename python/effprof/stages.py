@@ -1,9 +1,11 @@
 """The stages of an estimation, each a function that can be called on its own.
 
 ``effprof.pipeline.estimate`` chains them: :func:`channel_roles` (the run's channels checked),
-:func:`displacements` (accelerations integrated twice, resampled to the distance grid,
-band-limited), :func:`profiles_on_grid` (reference/truth profiles treated alike), the assumption
-checks (:func:`effprof.checks.check_assumptions`, :func:`check_warnings`), :func:`separate`
+:func:`analysis_run` (speeds below ``stop_speed_mps`` as stops; a recording sampled far above
+what the analysis needs decimated, :mod:`effprof.decimation`), :func:`displacements`
+(accelerations integrated twice, resampled to the distance grid, band-limited),
+:func:`profiles_on_grid` (reference/truth profiles treated alike), the assumption checks
+(:func:`effprof.checks.check_assumptions`, :func:`check_warnings`), :func:`separate`
 (RobustICA, for the methods that need it), the method (:mod:`effprof.methods`), the inverse
 filter (:func:`effprof.dynamics.apply_inverse_filter`), the statistics
 (:func:`statistics_profiles`, :func:`roughness_by_profile`) and the report
@@ -13,13 +15,14 @@ filter (:func:`effprof.dynamics.apply_inverse_filter`), the statistics
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from effprof import checks, dynamics, noise_model, preprocess, psd, roughness_stats
+from effprof import checks, decimation, dynamics, noise_model, preprocess, psd, roughness_stats
 from effprof._limits import MAX_ACCEL_MPS2, MAX_PROFILE_M
 from effprof.config import EstimateConfig
 
@@ -28,6 +31,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "SINGULAR_CONDITION",
+    "analysis_run",
     "build_report",
     "channel_roles",
     "check_source_count",
@@ -83,6 +87,91 @@ def channel_roles(run: Any) -> list[str]:
     if np.asarray(run.speed_mps).shape != t.shape:
         raise ValueError("speed_mps must have one value per sample")
     return names
+
+
+def analysis_run(run: Any, cfg: EstimateConfig, warnings: list[str]) -> tuple[Any, dict[str, Any]]:
+    """The run the analysis works on, and what was done to it (the report's ``stops`` and
+    ``decimation`` entries of ``preprocessing``).
+
+    Speeds above zero but below ``cfg.stop_speed_mps`` (a creeping tractor, GNSS jitter around
+    0 at a standstill) are set to 0, so those stretches add no distance and are dropped from
+    the distance grid like exact zeros. Then, with ``cfg.decimate``, a recording sampled at
+    least :data:`effprof.decimation.MIN_FACTOR` times above the analysis rate is decimated
+    (anti-aliased, zero phase) to it: accelerations, reference and true profiles filtered, time
+    and speed taken at the kept samples. Otherwise the run's arrays are used as they are.
+    """
+    speed = np.asarray(run.speed_mps, dtype=float)
+    fs = float(run.fs_hz)
+    info: dict[str, Any] = {"stops": _stops(speed, fs, cfg.stop_speed_mps), "decimation": None}
+    creeping = info["stops"]["creeping_samples"]
+    if creeping:
+        speed = np.where(speed < cfg.stop_speed_mps, 0.0, speed)
+        stops = info["stops"]
+        warnings.append(
+            f"{creeping} samples move at less than stop_speed_mps = {cfg.stop_speed_mps:g} m/s "
+            "but not at 0 (creeping, or GNSS jitter at a standstill): counted as stopped; "
+            f"{stops['stretches']} stop(s), {stops['stopped_s']:.1f} s in all, are dropped "
+            "from the distance grid"
+        )
+    rate, highest = decimation.analysis_rate_hz(
+        cfg.band_cpm,
+        float(np.max(speed)) if speed.size else 0.0,
+        _mode_frequencies(run),
+        cfg.dx_m,
+    )
+    q = decimation.decimation_factor(fs, rate) if cfg.decimate else 1
+    if q == 1:
+        if creeping:
+            run = dataclasses.replace(run, speed_mps=speed)
+        return run, info
+    info["decimation"] = decimation.Decimation(
+        input_rate_hz=fs,
+        analysis_rate_hz=fs / q,
+        factor=q,
+        highest_frequency_used_hz=highest,
+        filter=decimation.filter_text(q),
+    ).to_dict()
+
+    def profiles(d: dict[str, np.ndarray] | None) -> dict[str, np.ndarray] | None:
+        if not d:
+            return d
+        return {r: decimation.decimate(np.asarray(v, dtype=float), q) for r, v in d.items()}
+
+    decimated = dataclasses.replace(
+        run,
+        fs_hz=fs / q,
+        time_s=np.ascontiguousarray(np.asarray(run.time_s, dtype=float)[::q]),
+        accel={r: decimation.decimate(np.asarray(a, dtype=float), q) for r, a in run.accel.items()},
+        speed_mps=np.ascontiguousarray(speed[::q]),
+        reference=profiles(getattr(run, "reference", None)),
+        truth=profiles(getattr(run, "truth", None)),
+    )
+    return decimated, info
+
+
+def _stops(speed: np.ndarray, fs: float, threshold: float) -> dict[str, Any]:
+    """Stretches of samples below ``threshold`` m/s (exact zeros included)."""
+    stopped = speed < threshold if threshold > 0 else speed <= 0
+    edges = np.diff(stopped.astype(np.int8))
+    stretches = int(np.count_nonzero(edges == 1)) + int(bool(stopped.size and stopped[0]))
+    return {
+        "stop_speed_mps": float(threshold),
+        "stretches": stretches,
+        "stopped_samples": int(np.count_nonzero(stopped)),
+        "stopped_s": float(np.count_nonzero(stopped) / fs),
+        "creeping_samples": int(np.count_nonzero(stopped & (speed > 0))),
+    }
+
+
+def _mode_frequencies(run: Any) -> list[float]:
+    """The natural frequencies (Hz) of the run's [vehicle] modes; none without [vehicle]."""
+    vehicle = dict(getattr(run, "vehicle", None) or {})
+    if not vehicle:
+        return []
+    try:
+        return [m.fn_hz for m in dynamics.vehicle_modes(vehicle)]
+    except (ValueError, TypeError, ZeroDivisionError):
+        return []
 
 
 def displacements(
@@ -362,10 +451,15 @@ def implausible_roughness(rough: dict[str, Any], cfg: EstimateConfig, run: Any) 
 
 
 def preprocessing_report(
-    cfg: EstimateConfig, speed: np.ndarray, rs_info: Any, inverse_info: dict[str, Any]
+    cfg: EstimateConfig,
+    speed: np.ndarray,
+    rs_info: Any,
+    inverse_info: dict[str, Any],
+    analysis: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The report's ``preprocessing`` entry."""
+    """The report's ``preprocessing`` entry (``analysis``: what :func:`analysis_run` did)."""
     return {
+        **(analysis or {}),
         "integration": "cumulative trapezoidal x2 after removing the mean acceleration, then "
         f"polynomial detrend of order {cfg.detrend_order}; zero-phase Butterworth band-pass of "
         f"order {cfg.filter_order} on the distance grid",

@@ -282,7 +282,11 @@ class _Assembly:
             if unit == "mV":
                 accel[role] = values * (STANDARD_GRAVITY / self._sensitivity(role, column))
                 continue
-            accel[role] = values * ACCEL_UNITS[unit]
+            factor = ACCEL_UNITS[unit]
+            # a file's column is ours: used as it is in m/s² (no copy of a long record); an
+            # array in memory is the caller's, so the run gets its own copy
+            owned = table.format != "memory"
+            accel[role] = values if factor == 1.0 and owned else values * factor
             units_where = "[channels] units" if self.toml_path else "--units"
             _check_magnitude(
                 accel[role], MAX_ACCEL_MPS2, "m/s²", column, f"{role} acceleration", table,
@@ -519,7 +523,8 @@ class _Assembly:
                     f"speed_kmh = {value:g} km/h is slow for a tractor on a field (below "
                     f"{_SLOW_KMH:g} km/h); is it in m/s? {value:g} m/s = {value * 3.6:.3g} km/h"
                 )
-            return np.full(n, value / 3.6), f"{value:g} km/h (constant)"
+            # a constant speed is one value broadcast over the samples (read-only, no memory)
+            return np.broadcast_to(np.float64(value / 3.6), (n,)), f"{value:g} km/h (constant)"
         raise RunError(
             f"{source}: no speed: set speed_kmh or speed_column in [run], or give --speed-kmh "
             "KMH or --speed-column COLUMN (m/s)."

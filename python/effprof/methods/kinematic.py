@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 from scipy import signal
 
+from effprof import spectra
 from effprof.methods.base import MethodInput, MethodResult, register
 from effprof.methods.integrate import profiles_from_integration
 from effprof.preprocess import butter_sos
@@ -95,7 +96,7 @@ def sensor_noise_levels(
         return None, f"no frequency range above {min_hz:.3g} Hz below 0.45 fs to estimate noise"
     levels = np.empty(len(names))
     for i in range(len(names)):
-        f, p = signal.csd(r, a[i], fs=fs_hz, nperseg=nperseg)
+        f, p = spectra.csd(r, a[i], fs_hz, nperseg)  # scipy's estimate, batched (long runs)
         sel = (f >= min_hz) & (f <= hi)
         if np.count_nonzero(sel) < 16:
             return None, "too few frequency bins to estimate sensor noise levels"
@@ -108,7 +109,8 @@ def sensor_noise_levels(
                 f"the {names[i]} sensor's noise is not resolved above {min_hz:.3g} Hz "
                 "(terrain-driven motion dominates there)"
             )
-    f, p_rr = signal.welch(r, fs=fs_hz, nperseg=nperseg)
+    f, p_rr = spectra.csd(r, r, fs_hz, nperseg)
+    p_rr = p_rr.real
     total = float(np.median(p_rr[(f >= min_hz) & (f <= hi)]))
     if not np.all(np.isfinite(levels)) or total <= 0:
         return None, "sensor noise levels not finite"

@@ -74,7 +74,13 @@ def _read_csv(
         if options != DEFAULT_OPTIONS:
             return _read_with_options_slowly(path, options, time_column)
         return read_csv_slowly(path, show_progress, columns)
-    delimiter, names, units, header_lines, data_line = head
+    delimiter, names, units, header_lines, data_line, first_row = head
+    if time_column in names and len(first_row) == len(names):
+        cell = first_row[names.index(time_column)].strip().replace(options.decimal, ".")
+        if is_number(cell):
+            # seconds as numbers: read as a float column (what Arrow's type inference of a
+            # long column would cost in memory is several times the column)
+            time_column = None
     requested = None if columns is None else {nfc(c) for c in columns}
     if requested is not None and not requested <= set(names):
         requested = None  # a name the file lacks: read all, so the message can list them
@@ -106,9 +112,10 @@ class _Irregular(Exception):
 
 def _logger_head(
     path: Path, options: CsvOptions
-) -> tuple[str, list[str], dict[str, str], int, int | None] | None:
-    """Delimiter, names, units, lines before the data and the first data line (1-based);
-    None when anything is unusual (the careful parser then says what)."""
+) -> tuple[str, list[str], dict[str, str], int, int | None, list[str]] | None:
+    """Delimiter, names, units, lines before the data, the first data line (1-based) and the
+    cells of the first data row; None when anything is unusual (the careful parser then says
+    what)."""
     try:
         with open(path, newline="", encoding=options.encoding) as handle:
             lines = [handle.readline() for _ in range(options.skip_rows + 64)]
@@ -158,10 +165,15 @@ def _logger_head(
         consumed = second[0]
         third = next_line()
         first_data = third[0] if third else None
+        try:
+            first_row = next(csv.reader([third[1]], delimiter=delimiter)) if third else []
+        except csv.Error:
+            return None
     else:
-        first_data = second[0]
+        first_data, first_row = second[0], cells
     # row numbers in messages are exact only when no comment line sits among the data
-    return delimiter, names, units, consumed, first_data if comment_lines == 0 else None
+    exact = first_data if comment_lines == 0 else None
+    return delimiter, names, units, consumed, exact, first_row
 
 
 def _sniff(header: str, decimal: str) -> str:
@@ -249,18 +261,23 @@ def _read_pyarrow(
             table = pacsv.read_csv(path, **arguments)
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError, pa.ArrowTypeError) as exc:
         raise _Irregular(str(exc)) from exc
+    if table.num_rows == 0:
+        return None
     out: dict[str, np.ndarray] = {}
     for name in wanted:
+        # one column at a time, its Arrow buffers released before the next is converted: the
+        # peak holds the NumPy columns plus one Arrow column, not two copies of the table
         column = table.column(name)
+        table = table.drop_columns([name])
         if pa.types.is_timestamp(column.type) or pa.types.is_string(column.type):
             out[name] = _seconds_from_times(column.to_numpy(zero_copy_only=False), name)
         else:
             out[name] = np.ascontiguousarray(
                 column.to_numpy(zero_copy_only=False), dtype=np.float64
             )
-    if not out or table.num_rows == 0:
-        return None
-    return out
+        del column
+    pa.default_memory_pool().release_unused()
+    return out or None
 
 
 #: first value (ns since the epoch) of each date-time column read in this thread, by name
@@ -413,59 +430,8 @@ def _read_with_options_slowly(path: Path, options: CsvOptions, time_column: str 
                 continue
             except _Irregular:
                 pass
-        values = np.empty(len(cells))
-        for i, cell in enumerate(cells):
-            text_cell = cell.strip()
-            if not text_cell:
-                values[i] = np.nan
-                continue
-            try:
-                values[i] = float(text_cell.replace(options.decimal, "."))
-            except ValueError:
-                hint = (
-                    ' (a decimal comma? set decimal = "," in [run.csv])'
-                    if "," in text_cell and options.decimal == "."
-                    else ""
-                )
-                raise RunError(
-                    f"{path.name}: column {name!r} holds the non-numeric value {text_cell!r} "
-                    f"at data row {i + 1} (line {body[i][0]} of the file){hint}."
-                ) from None
-        columns[name] = values
+        columns[name] = _parse_cells_slowly(path, name, cells, body, options.decimal)
     return Table(path, "csv", columns, units, first_data_line=None)
-
-
-def _csv_head(path: Path) -> tuple[str, list[str], dict[str, str], int] | None:
-    """Delimiter, column names, units and header line count; None when anything is unusual."""
-    try:
-        with open(path, newline="", encoding="utf-8-sig") as handle:
-            first = handle.readline()
-            second = handle.readline()
-    except (OSError, UnicodeDecodeError):
-        return None
-    if not first.strip():
-        return None
-    delimiter = ","
-    if "," not in first:
-        for candidate in ("\t", ";"):
-            if candidate in first:
-                delimiter = candidate
-                break
-    rows = list(csv.reader([first, second], delimiter=delimiter))
-    names = [cell.strip() for cell in rows[0]]
-    if any(not n or is_number(n) for n in names) or len(set(names)) != len(names):
-        return None
-    units: dict[str, str] = {}
-    skip = 1
-    if len(rows) > 1:
-        cells = [c.strip() for c in rows[1]]
-        filled = [c for c in cells if c]
-        if filled and not any(is_number(c) for c in filled):
-            if len(cells) != len(names):
-                return None
-            units = {n: clean_unit(c) for n, c in zip(names, cells, strict=True) if c}
-            skip = 2
-    return delimiter, names, units, skip
 
 
 def read_csv_slowly(
@@ -479,9 +445,20 @@ def read_csv_slowly(
         handle = open(path, newline="", encoding="utf-8-sig")  # noqa: SIM115 (closed below)
     except OSError as exc:
         raise RunError(f"cannot open {str(path)!r}: {exc.strerror or exc}.") from exc
+    comment = DEFAULT_OPTIONS.comment
+
+    def is_comment(line: str) -> bool:
+        return bool(comment) and line.lstrip().startswith(comment)
+
     with handle:
+        # comment lines (a logger's notes) read as blank lines: skipped like them, and the
+        # line numbers in messages stay the file's
+        rows: list[list[str]] = []
         try:
             first = handle.readline()
+            while first and (is_comment(first) or not first.strip()):
+                rows.append([])
+                first = handle.readline()
         except UnicodeDecodeError as exc:
             raise RunError(
                 f"{path.name} is not a UTF-8 text file ({exc.reason}); is it really a CSV file?"
@@ -493,11 +470,12 @@ def read_csv_slowly(
                     delimiter = candidate
                     break
         lines = progress_lines(handle, size, path.name, show_progress)
-        reader = csv.reader(lines, delimiter=delimiter)
+        reader = csv.reader(("\n" if is_comment(x) else x for x in lines), delimiter=delimiter)
+        before = len(rows) + 1  # file lines before the reader's first
         try:
-            rows = list(csv.reader([first], delimiter=delimiter))
+            rows += list(csv.reader([first], delimiter=delimiter))
         except csv.Error as exc:
-            raise RunError(_csv_error_text(path, exc, 1)) from exc
+            raise RunError(_csv_error_text(path, exc, before)) from exc
         try:
             rows += list(reader)
         except UnicodeDecodeError as exc:
@@ -505,7 +483,7 @@ def read_csv_slowly(
                 f"{path.name} is not a UTF-8 text file ({exc.reason}); is it really a CSV file?"
             ) from exc
         except csv.Error as exc:
-            raise RunError(_csv_error_text(path, exc, reader.line_num + 1)) from exc
+            raise RunError(_csv_error_text(path, exc, reader.line_num + before)) from exc
 
     # drop blank lines (often at the end of a file) but remember the file line numbers
     numbered = [(i + 1, row) for i, row in enumerate(rows) if any(cell.strip() for cell in row)]
@@ -585,9 +563,15 @@ def _csv_error_text(path: Path, exc: csv.Error, line: int) -> str:
 
 
 def _parse_cells_slowly(
-    path: Path, name: str, cells: list[str], body: list[tuple[int, list[str]]]
+    path: Path,
+    name: str,
+    cells: list[str],
+    body: list[tuple[int, list[str]]],
+    decimal: str | None = None,
 ) -> np.ndarray:
-    """Parse one column cell by cell: empty cells -> NaN; text -> error naming row and column."""
+    """Parse one column cell by cell: empty cells -> NaN; text -> error naming row and column.
+    ``decimal``: the decimal sign of [run.csv] (None: the plain reader, which takes points
+    only)."""
     values = np.empty(len(cells))
     for i, cell in enumerate(cells):
         text = cell.strip()
@@ -595,10 +579,13 @@ def _parse_cells_slowly(
             values[i] = np.nan
             continue
         try:
-            values[i] = float(text)
+            values[i] = float(text if decimal is None else text.replace(decimal, "."))
         except ValueError:
             hint = ""
-            if "," in text:
+            if decimal is not None:
+                if "," in text and decimal == ".":
+                    hint = ' (a decimal comma? set decimal = "," in [run.csv])'
+            elif "," in text:
                 hint = " (decimal commas are not supported; use a point)"
             elif i == 0:
                 hint = (
