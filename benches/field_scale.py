@@ -3,8 +3,11 @@
 Writes (once, cached in --dir) a CSV like a logger's: a time column and the three vertical
 accelerations of a tractor at 4 km/h over a 4 km field (about 230 MB), plus its run
 description; then runs `effprof estimate RUN -o OUT --no-figures` in a fresh process, timing
-the wall clock and reading the child's peak resident memory, and, as the baseline in the same
-process, a plain read of the same columns with numpy.loadtxt (what reading cost before).
+the wall clock and reading the child's peak resident memory (and that of a process that only
+imports the same libraries, the fixed cost of Python, NumPy, SciPy and pyarrow), with the load
+average beside every timing, and, as the baseline in the same process, a plain read of the same
+columns with numpy.loadtxt (what reading cost before). ``--full-rate`` also times the run with
+``--no-decimate`` (every one of the 3.6 million samples analysed).
 
 Targets (issue 16 §5): wall <= 8 s with reading included; peak memory <= 3x the raw float64
 size of the columns used (4 x 3.6e6 x 8 B = 115 MB -> 346 MB).
@@ -17,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import time
@@ -70,30 +72,41 @@ def write_recording(directory: Path, seconds: float) -> Path:
     return toml_path
 
 
-def run_estimate(toml: Path, out: Path) -> dict:
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+def _child_peak_mb(command: list[str]) -> tuple[float, float, subprocess.CompletedProcess]:
+    """Wall time and peak resident memory (MB) of one child process."""
     start = time.perf_counter()
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "effprof",
-            "estimate",
-            str(toml),
-            "-o",
-            str(out),
-            "--no-figures",
-            "--quiet",
-        ],
-        capture_output=True,
-        text=True,
-    )
+    pid = os.fork()
+    if pid == 0:  # the child: exec the command with its output to files
+        with open(os.devnull, "rb") as null_in:
+            os.dup2(null_in.fileno(), 0)
+        os.execv(command[0], command)
+    _, status, usage = os.wait4(pid, 0)
     wall = time.perf_counter() - start
-    peak_kib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    if result.returncode != 0:
-        raise SystemExit(f"effprof estimate failed:\n{result.stderr}")
-    del before  # the children peak is a maximum over every child so far
-    return {"wall_s": wall, "peak_rss_mb": peak_kib / 1024}
+    code = os.waitstatus_to_exitcode(status)
+    done = subprocess.CompletedProcess(command, code)
+    return wall, usage.ru_maxrss / 1024, done
+
+
+def run_estimate(toml: Path, out: Path, *extra: str) -> dict:
+    load = os.getloadavg()[0]
+    command = [sys.executable, "-m", "effprof", "estimate", str(toml), "-o", str(out)]
+    wall, peak, done = _child_peak_mb([*command, "--no-figures", "--quiet", *extra])
+    if done.returncode != 0:
+        raise SystemExit(f"effprof estimate failed (exit {done.returncode})")
+    report = json.loads((out / "report.json").read_text())
+    return {
+        "wall_s": wall,
+        "peak_rss_mb": peak,
+        "load_average_1min": round(load, 2),
+        "decimation": report["preprocessing"].get("decimation"),
+    }
+
+
+def libraries_peak_mb() -> float:
+    """Peak memory of a process that only imports what `effprof estimate` imports."""
+    code = "import effprof.cli, effprof.pipeline, scipy.signal, scipy.optimize, pyarrow.csv"
+    _, peak, _ = _child_peak_mb([sys.executable, "-c", code])
+    return peak
 
 
 def baseline_loadtxt(csv_path: Path) -> float:
@@ -108,25 +121,43 @@ def main() -> None:
     parser.add_argument("--seconds", default=3600.0, type=float)
     parser.add_argument("--repeat", default=1, type=int)
     parser.add_argument("--no-baseline", action="store_true")
+    parser.add_argument(
+        "--full-rate", action="store_true", help="also run with --no-decimate (every sample)"
+    )
     args = parser.parse_args()
     toml = write_recording(args.dir, args.seconds)
     csv_path = args.dir / "field.csv"
     n = int(args.seconds * FS)
     raw_mb = 4 * n * 8 / 2**20  # time + three channels, float64
+    libraries = libraries_peak_mb()
     runs = [run_estimate(toml, args.dir / f"out-{k}") for k in range(args.repeat)]
     best = min(r["wall_s"] for r in runs)
+    peak = max(r["peak_rss_mb"] for r in runs)
     report = {
         "samples": n,
-        "csv_mb": csv_path.stat().st_size / 2**20,
-        "raw_float64_mb_of_used_columns": raw_mb,
-        "estimate_wall_s": [round(r["wall_s"], 2) for r in runs],
-        "estimate_peak_rss_mb": round(max(r["peak_rss_mb"] for r in runs), 1),
-        "peak_over_raw": round(max(r["peak_rss_mb"] for r in runs) / raw_mb, 2),
+        "csv_mb": round(csv_path.stat().st_size / 2**20, 1),
+        "raw_float64_mb_of_used_columns": round(raw_mb, 1),
+        "runs": [
+            {k: (round(v, 2) if isinstance(v, float) else v) for k, v in r.items()} for r in runs
+        ],
+        "estimate_wall_s_best": round(best, 2),
+        "estimate_peak_rss_mb": round(peak, 1),
+        "peak_over_raw": round(peak / raw_mb, 2),
+        "imports_only_peak_rss_mb": round(libraries, 1),
+        "peak_above_imports_over_raw": round((peak - libraries) / raw_mb, 2),
         "targets": {"wall_s": 8.0, "peak_over_raw": 3.0},
     }
+    if args.full_rate:
+        full = run_estimate(toml, args.dir / "out-full", "--no-decimate")
+        report["full_rate_run"] = {
+            k: round(v, 2) if isinstance(v, float) else v for k, v in full.items()
+        }
+        report["full_rate_over_decimated_wall"] = round(full["wall_s"] / best, 2)
     if not args.no_baseline:
+        load = os.getloadavg()[0]
         loadtxt = baseline_loadtxt(csv_path)
         report["baseline_numpy_loadtxt_read_s"] = round(loadtxt, 2)
+        report["baseline_load_average_1min"] = round(load, 2)
         report["estimate_over_loadtxt_read"] = round(best / loadtxt, 2)
     print(json.dumps(report, indent=2))
 

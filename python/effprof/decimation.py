@@ -107,7 +107,7 @@ def _antialias_fir(q: int) -> np.ndarray:
     numtaps, beta = signal.kaiserord(_ATTENUATION_DB, width)
     numtaps |= 1  # odd: a whole-sample delay, compensated exactly by resample_poly
     cutoff = (_PASS_EDGE + _STOP_EDGE) / q
-    taps = signal.firwin(numtaps, cutoff, window=("kaiser", beta))
+    taps = np.asarray(signal.firwin(numtaps, cutoff, window=("kaiser", beta)), dtype=np.float64)
     taps.setflags(write=False)
     return taps
 
