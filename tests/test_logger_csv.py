@@ -385,3 +385,49 @@ def test_gnss_jitter_at_a_standstill_counts_as_a_stop(tmp_path):
     assert est.distance_m[-1] == pytest.approx(moving, abs=0.05)
     with pytest.raises(ValueError, match="stop_speed_mps must lie between 0 and 0.5"):
         pipeline.EstimateConfig(stop_speed_mps=1.0)
+
+
+def _read_both(path, options, columns, monkeypatch):
+    """The table by pyarrow's reader and by numpy's (or the error each gives)."""
+    from effprof.io.readers import csv as csv_reader
+
+    def one():
+        try:
+            return csv_reader.read_csv(path, False, options, columns, "time").columns
+        except RunError as exc:
+            return str(exc)
+
+    by_arrow = one()
+    with monkeypatch.context() as patch:
+        patch.setitem(__import__("sys").modules, "pyarrow", None)
+        by_numpy = one()
+    return by_arrow, by_numpy
+
+
+@pytest.mark.parametrize("kind", ["decimal-comma-cp1252-preamble-units", "tab-plain"])
+def test_fuzzed_logger_files_read_the_same_by_both_readers(tmp_path_factory, kind):
+    # the fuzz test's byte mutations (tests/test_fuzz_cli.py) on a logger file: both fast
+    # readers give the same arrays bit for bit, or the same error
+    pytest.importorskip("pyarrow")
+    from hypothesis import given
+    from test_fuzz_cli import MUTATIONS, _mutate, budget
+
+    pristine_dir = tmp_path_factory.mktemp("pristine")
+    path, options = _variant(pristine_dir, kind)
+    pristine = path.read_bytes()
+    columns = ["time", "acc_l", "acc_r", "acc_mid"]
+
+    @budget(25)
+    @given(mutations=MUTATIONS)
+    def check(mutations):
+        with pytest.MonkeyPatch.context() as monkeypatch:
+            path.write_bytes(_mutate(pristine, mutations))
+            by_arrow, by_numpy = _read_both(path, options, columns, monkeypatch)
+        if isinstance(by_arrow, str) or isinstance(by_numpy, str):
+            assert by_arrow == by_numpy
+            return
+        assert sorted(by_arrow) == sorted(by_numpy)
+        for name in by_arrow:
+            np.testing.assert_array_equal(by_arrow[name], by_numpy[name], err_msg=name)
+
+    check()

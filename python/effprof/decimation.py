@@ -51,8 +51,9 @@ NOISE_MARGIN = 10.0
 GRID_MARGIN = 2.5
 #: decimate only by at least this factor: a recording near the analysis rate stays untouched
 MIN_FACTOR = 4
-#: anti-alias filter: flat to 0.45, stop band from 0.55 of the analysis rate, this attenuation
-_PASS_EDGE, _STOP_EDGE, _ATTENUATION_DB = 0.45, 0.55, 80.0
+#: anti-alias filter: flat to 0.45, stop band from 0.6 of the analysis rate (what folds back
+#: lands above 0.4 of it, beyond the band and the vehicle modes), this attenuation
+_PASS_EDGE, _STOP_EDGE, _ATTENUATION_DB = 0.45, 0.6, 70.0
 
 
 @dataclass(frozen=True)

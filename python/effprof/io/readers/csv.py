@@ -241,6 +241,16 @@ def _read_pyarrow(
             strings_can_be_null=True,
         ),
     }
+    # pyarrow decodes a bad row's text for the handler; bytes that are not text make that
+    # decoding fail before the handler runs, which Python would print as an ignored exception:
+    # such a row simply counts as an error (the careful parser then names the encoding problem)
+    previous_hook = sys.unraisablehook
+
+    def quiet_undecodable(unraisable: Any) -> None:
+        if not isinstance(unraisable.exc_value, UnicodeDecodeError):
+            previous_hook(unraisable)
+
+    sys.unraisablehook = quiet_undecodable
     try:
         if show_progress:  # block by block, so the bar moves (single-threaded)
             from tqdm import tqdm
@@ -261,6 +271,8 @@ def _read_pyarrow(
             table = pacsv.read_csv(path, **arguments)
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError, pa.ArrowTypeError) as exc:
         raise _Irregular(str(exc)) from exc
+    finally:
+        sys.unraisablehook = previous_hook
     if table.num_rows == 0:
         return None
     out: dict[str, np.ndarray] = {}
@@ -322,32 +334,30 @@ def _read_numpy(
     if options.decimal != ".":
         # the delimiter is never the decimal sign (sniffed or checked), so this is safe
         body = body.replace(options.decimal, ".")
+    # only whole lines are comments: a comment sign inside a row is damage the careful parser
+    # names (numpy's own `comments` would cut the row there and read what precedes it)
+    comment = options.comment
+    lines = [
+        line
+        for line in body.splitlines()
+        if line.strip() and not (comment and line.lstrip().startswith(comment))
+    ]
     # loadtxt with usecols accepts rows with missing or extra cells, which would shift values
     # into the wrong columns: every data row must have the header's cell count (a trailing
     # delimiter allowed)
-    comment, expected = options.comment, len(names) - 1
-    for line in body.splitlines():
+    expected = len(names) - 1
+    for line in lines:
         count = line.count(delimiter)
         if count != expected and not (count == expected + 1 and line.rstrip().endswith(delimiter)):
-            if line.strip() and not (comment and line.lstrip().startswith(comment)):
-                raise _Irregular("a row with another cell count than the header")
+            raise _Irregular("a row with another cell count than the header")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
         data = np.loadtxt(
-            body.splitlines(),
-            delimiter=delimiter,
-            ndmin=2,
-            dtype=np.float64,
-            comments=options.comment or None,
+            lines, delimiter=delimiter, ndmin=2, dtype=np.float64, comments=None,
             usecols=numeric or None,
-        )
+        )  # fmt: skip
     out = {names[i]: np.ascontiguousarray(data[:, k]) for k, i in enumerate(numeric)}
     if time_column in wanted:
-        lines = [
-            line
-            for line in body.splitlines()
-            if line.strip() and not (options.comment and line.lstrip().startswith(options.comment))
-        ]
         j = names.index(time_column)
         cells = [row[j] for row in csv.reader(lines, delimiter=delimiter)]
         out[time_column] = _seconds_from_times(np.asarray(cells), time_column)
