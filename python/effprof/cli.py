@@ -940,6 +940,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``effprof`` command; returns the exit code (0 ok, 1 data error, 2 usage)."""
     from effprof.io import RunError, RunWarning
+    from effprof.io.allocator import return_large_blocks_to_the_os
+
+    return_large_blocks_to_the_os()  # a long record's stages do not stack in memory
 
     parser = build_parser()
     try:

@@ -268,7 +268,9 @@ def _read_pyarrow(
             if table is None:
                 return None
         else:
-            table = pacsv.read_csv(path, **arguments)
+            # the system allocator: what the read frees is reused by the NumPy arrays after
+            # it (Arrow's own pool would keep it for Arrow)
+            table = pacsv.read_csv(path, memory_pool=pa.system_memory_pool(), **arguments)
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError, pa.ArrowTypeError) as exc:
         raise _Irregular(str(exc)) from exc
     finally:
@@ -288,7 +290,6 @@ def _read_pyarrow(
                 column.to_numpy(zero_copy_only=False), dtype=np.float64
             )
         del column
-    pa.default_memory_pool().release_unused()
     return out or None
 
 
