@@ -4,8 +4,15 @@ Run as a script (not a test)::
 
     python benches/accuracy.py            # 6 families x 5 speeds x 2 seeds, 200 m (~25 min)
     python benches/accuracy.py --quick    # 6 families x 3 speeds x 1 seed, 100 m (~3.5 min)
+    python benches/accuracy.py --random-vehicles 20   # held-out random vehicles (~10 min)
 
-Both write benches/accuracy.json and benches/accuracy.txt (``--out``, ``--text``).
+The first two write benches/accuracy.json and benches/accuracy.txt (``--out``, ``--text``);
+``--variants`` runs only some methods (the default and plain integration always run).
+``--random-vehicles N`` draws N vehicles (bounce 1.8-4 Hz, axle roll 4-11 Hz, damping, masses,
+tyres) that no threshold was chosen on, drives each over random terrain (W 1.5-3.5) on both soil
+models at a random speed, and reports how often the inverse filter's spectral check
+(``effprof.mode_check``) makes the wrong call with and without the vehicle's [vehicle] table,
+and what that costs against the ceiling (benches/accuracy_random.json/.txt).
 
 A method is judged on every *model family* (vehicle x soil/tyre model x terrain), never on the
 one it was tuned on alone: the ranking uses the worst case and the mean over all families and
@@ -558,6 +565,237 @@ def print_tables(agg: dict, default: str, out: Any = sys.stdout) -> dict:
     return {"rankings": rankings, "targets": targets, "best": best}
 
 
+# --------------------------------------------------------------------------- held-out vehicles
+#: variants each random vehicle is estimated with: the default (spectral check on), the
+#: vehicle table's modes taken as they are (no check), no inverse filter, plain integration
+RANDOM_VARIANTS: dict[str, dict[str, Any]] = {
+    "auto": {"method": "kinematic", "inverse_filter": "auto"},
+    "table": {"method": "kinematic", "inverse_filter": "vehicle"},
+    "none": {"method": "kinematic", "inverse_filter": "none"},
+    "integrate": {"method": "integrate", "inverse_filter": "none"},
+}
+#: a mode decision is *wrong* when the default's RMSE exceeds the better of "no inverse" and
+#: "the true vehicle's modes" by more than this factor
+WRONG_CALL_FACTOR = 1.1
+
+
+@dataclass(frozen=True)
+class RandomVehicle:
+    """One held-out vehicle, soil and terrain drawn at random (none of them tuned on)."""
+
+    index: int
+    params: simulate.TractorParameters
+    target_bounce_hz: float
+    target_roll_hz: float
+    W: float
+    Gd_n0_m3: float
+    speed_kmh: float
+
+    def modes(self) -> list[dict[str, Any]]:
+        return simulate.TractorModel(self.params).modes()
+
+
+def random_vehicle(index: int, seed: int = 20261217) -> RandomVehicle:
+    """Vehicle with bounce 1.8-4 Hz, axle roll 4-11 Hz, damping 3-12 %, masses, tyres, track
+    and wheelbase spread like field tractors; terrain W 1.5-3.5 (Gd(n0) in ISO classes B-D);
+    speed 2-10 km/h. The stiffnesses are set from the drawn frequencies with the 1-DOF
+    formulas of ``dynamics.vehicle_modes``; the 4-DOF model's modes then differ from them
+    as a real tractor's differ from a handbook estimate."""
+    rng = np.random.default_rng([seed, index])
+    body = float(rng.uniform(2500.0, 9500.0))
+    frac = float(rng.uniform(0.3, 0.5))
+    fb = float(rng.uniform(1.8, 4.0))
+    fr = float(rng.uniform(max(4.0, 1.3 * fb), 11.0))
+    track = float(rng.uniform(1.5, 2.1))
+    wheelbase = float(rng.uniform(2.0, 3.1))
+    m_tyre = body * frac / 2.0
+    k_front = m_tyre * (2 * math.pi * fb) ** 2
+    zeta = float(rng.uniform(0.03, 0.12))
+    roll_inertia = k_front * 2 * (track / 2) ** 2 / (2 * math.pi * fr) ** 2
+    radius = float(rng.uniform(0.45, 0.8))
+    params = simulate.TractorParameters(
+        body_mass_kg=body,
+        front_axle_mass_kg=float(rng.uniform(0.06, 0.12)) * body,
+        front_mass_fraction=frac,
+        wheelbase_m=wheelbase,
+        track_width_m=track,
+        body_pitch_inertia_kgm2=body * (float(rng.uniform(0.32, 0.45)) * wheelbase) ** 2,
+        body_roll_inertia_kgm2=body * (float(rng.uniform(0.25, 0.35)) * track) ** 2,
+        front_axle_roll_inertia_kgm2=roll_inertia,
+        front_tyre_stiffness_n_per_m=k_front,
+        front_tyre_damping_ns_per_m=2 * zeta * math.sqrt(k_front * m_tyre),
+        rear_tyre_stiffness_n_per_m=k_front * float(rng.uniform(1.3, 2.2)),
+        rear_tyre_damping_ns_per_m=2 * zeta * math.sqrt(k_front * m_tyre) * 1.5,
+        front_tyre_radius_m=radius,
+        rear_tyre_radius_m=radius * float(rng.uniform(1.15, 1.45)),
+        front_tyre_width_m=float(rng.uniform(0.25, 0.55)),
+        rear_tyre_width_m=float(rng.uniform(0.35, 0.7)),
+    )
+    return RandomVehicle(
+        index,
+        params,
+        fb,
+        fr,
+        W=float(rng.uniform(1.5, 3.5)),
+        Gd_n0_m3=float(math.exp(rng.uniform(math.log(32e-6), math.log(512e-6)))),
+        speed_kmh=float(rng.uniform(2.0, 10.0)),
+    )
+
+
+RANDOM_SOILS = {
+    "elastic": GRASS.soil,
+    "patch": simulate.PatchAverageSoil(crest_flattening=0.2),
+}
+
+
+def run_random_vehicle(rv: RandomVehicle, soil: str, length: float, fs: float, tmp: Path) -> list:
+    """Simulate one held-out vehicle and estimate it with and without its [vehicle] table."""
+    spec = _spec(C_m3=rv.Gd_n0_m3 * psd.ISO_N0_CPM**rv.W, W=rv.W)(length)
+    sim = simulate.simulate_run(
+        "hard_field_road",
+        speed_kmh=rv.speed_kmh,
+        length_m=length,
+        seed=rv.index,
+        fs_hz=fs,
+        vehicle=rv.params,
+        terrain=spec,
+        soil=RANDOM_SOILS[soil],
+    )
+    run = io.read_run(simulate.write_run(sim, tmp, name=f"rv-{rv.index}-{soil}"))
+    table = rv.params.to_dict()
+    model_modes = rv.modes()
+    # "table", "none" and "integrate" do not depend on whether the run carries its table
+    shared: dict[str, float] = {}
+    ceiling_rmse = math.nan
+    for label in ("table", "none", "integrate"):
+        run.vehicle = dict(table)
+        est = pipeline.estimate(run, pipeline.EstimateConfig(**RANDOM_VARIANTS[label]))
+        truth = est.validation["truth"]
+        shared[label] = float(np.mean([truth[t]["rmse_m"] for t in ("left", "right")]))
+        if label == "integrate":
+            ceiling_rmse = float(np.mean(list(ceiling(est).values())))
+    out = []
+    for with_table in (True, False):
+        run.vehicle = dict(table) if with_table else {}
+        est = pipeline.estimate(run, pipeline.EstimateConfig(**RANDOM_VARIANTS["auto"]))
+        truth = est.validation["truth"]
+        inv = est.report["preprocessing"]["inverse_filter"]
+        rmse = {"auto": float(np.mean([truth[t]["rmse_m"] for t in ("left", "right")]))}
+        rmse.update(shared)
+        rec: dict[str, Any] = {
+            "vehicle": rv.index,
+            "soil": soil,
+            "with_table": with_table,
+            "speed_kmh": rv.speed_kmh,
+            "W": rv.W,
+            "bounce_hz": rv.target_bounce_hz,
+            "roll_hz": rv.target_roll_hz,
+            "model_modes_hz": {m["dominant_dof"]: m["frequency_hz"] for m in model_modes},
+            "rmse_m": rmse,
+            "ceiling_rmse_m": ceiling_rmse,
+            "auto_applied": bool(inv["applied"]),
+            "auto_modes": {m["name"]: m["fn_hz"] for m in inv.get("modes", [])},
+            "auto_check": {
+                k: v.get("decision")
+                for k, v in inv.get("spectral_check", {}).items()
+                if isinstance(v, dict)
+            },
+            "roughness": roughness_check(est),
+        }
+        rec["wrong_call"] = rmse["auto"] > WRONG_CALL_FACTOR * min(rmse["none"], rmse["table"])
+        out.append(rec)
+    return out
+
+
+def summarise_random(records: list[dict], out: Any = sys.stdout) -> dict[str, Any]:
+    """How often the spectral check makes the wrong call on held-out vehicles, and its cost."""
+    print(
+        "\n== held-out random vehicles: default (auto) vs the true modes unchecked (table), "
+        "no inverse (none), integration; RMSE mm ==",
+        file=out,
+    )
+    head = [
+        "veh",
+        "soil",
+        "table",
+        "km/h",
+        "W",
+        "fb/fr Hz",
+        "auto modes Hz",
+        "auto",
+        "table",
+        "none",
+        "int",
+        "ceil",
+        "auto/ceil",
+        "wrong",
+    ]
+    widths = [3, 7, 5, 5, 4, 9, 13, 5, 5, 5, 5, 5, 9, 5]
+    print(_fmt_row(head, widths), file=out)
+    for r in records:
+        m = r["rmse_m"]
+        modes = "/".join(
+            f"{r['auto_modes'][k]:.1f}" if k in r["auto_modes"] else "-" for k in ("bounce", "roll")
+        ) + ("" if r["auto_applied"] else " (off)")
+        print(
+            _fmt_row(
+                [
+                    r["vehicle"],
+                    r["soil"],
+                    "yes" if r["with_table"] else "no",
+                    f"{r['speed_kmh']:.1f}",
+                    f"{r['W']:.1f}",
+                    f"{r['bounce_hz']:.1f}/{r['roll_hz']:.1f}",
+                    modes,
+                    *(f"{m[k] * 1e3:.2f}" for k in ("auto", "table", "none", "integrate")),
+                    f"{r['ceiling_rmse_m'] * 1e3:.2f}",
+                    f"{m['auto'] / r['ceiling_rmse_m']:.2f}",
+                    "WRONG" if r["wrong_call"] else "",
+                ],
+                widths,
+            ),
+            file=out,
+        )
+    summary: dict[str, Any] = {}
+    for with_table in (True, False):
+        rs = [r for r in records if r["with_table"] == with_table]
+        if not rs:
+            continue
+        key = "with [vehicle] table" if with_table else "without [vehicle] table"
+        auto = np.array([r["rmse_m"]["auto"] for r in rs])
+        ceil = np.array([r["ceiling_rmse_m"] for r in rs])
+        best = np.array([min(r["rmse_m"]["none"], r["rmse_m"]["table"]) for r in rs])
+        integ = np.array([r["rmse_m"]["integrate"] for r in rs])
+        wrong = [r for r in rs if r["wrong_call"]]
+        dws = [abs(r["roughness"][t]["W_error"]) for r in rs for t in ("left", "right")]
+        cfs = [r["roughness"][t]["C_factor"] for r in rs for t in ("left", "right")]
+        summary[key] = {
+            "runs": len(rs),
+            "wrong_calls": len(wrong),
+            "wrong_call_rate": len(wrong) / len(rs),
+            "mean_rmse_vs_mean_ceiling": float(auto.mean() / ceil.mean()),
+            "best_simple_vs_mean_ceiling": float(best.mean() / ceil.mean()),
+            "worst_vs_integrate": float(np.max(auto / integ)),
+            "cost_of_wrong_calls_vs_best": [
+                float(r["rmse_m"]["auto"] / min(r["rmse_m"]["none"], r["rmse_m"]["table"]))
+                for r in wrong
+            ],
+            "W_error_max_abs": float(max(dws)),
+            "C_factor_max": float(max(cfs)),
+        }
+        s = summary[key]
+        print(
+            f"{key}: {s['wrong_calls']}/{s['runs']} wrong calls; mean RMSE / mean ceiling "
+            f"{s['mean_rmse_vs_mean_ceiling']:.2f} (better of table/none: "
+            f"{s['best_simple_vs_mean_ceiling']:.2f}); worst vs integrate "
+            f"{s['worst_vs_integrate']:.2f}; wrong calls cost "
+            + (", ".join(f"x{c:.2f}" for c in s["cost_of_wrong_calls_vs_best"]) or "-")
+            + f"; max |dW| {s['W_error_max_abs']:.3f}, max C x{s['C_factor_max']:.2f}",
+            file=out,
+        )
+    return summary
+
+
 @dataclass
 class Settings:
     """What one benchmark invocation runs."""
@@ -576,6 +814,12 @@ def settings_for(args: argparse.Namespace) -> Settings:
     speeds = (2.56, 5.41, 10.0) if quick else (2.0, 3.58, 5.41, 7.5, 10.0)
     default = default_variant()
     variants = tuple(v for v in VARIANTS if not (quick and v in QUICK_SKIP))
+    if args.variants:
+        wanted = {v.strip() for v in args.variants.split(",")}
+        unknown = wanted - set(VARIANTS)
+        if unknown:
+            raise SystemExit(f"unknown variants {sorted(unknown)}; choose from {list(VARIANTS)}")
+        variants = tuple(v for v in VARIANTS if v in wanted or v == BASELINE)
     if default not in variants:
         variants = (default, *variants)
     return Settings(
@@ -602,8 +846,24 @@ def main(argv: list[str] | None = None) -> int:
         help="also write the tables here (default benches/accuracy.txt)",
     )
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument(
+        "--variants",
+        default=None,
+        help="comma-separated variant labels to run (default: all; the default method and "
+        "plain integration, which the targets need, are always run)",
+    )
     parser.add_argument("--records", action="store_true", help="keep every run's record in JSON")
+    parser.add_argument(
+        "--random-vehicles",
+        type=int,
+        default=0,
+        metavar="N",
+        help="instead: N held-out random vehicles x both soil models, with and without their "
+        "[vehicle] table (writes accuracy_random.json/.txt unless --out/--text are given)",
+    )
     args = parser.parse_args(argv)
+    if args.random_vehicles:
+        return main_random(args)
     if (args.seeds is not None and args.seeds < 1) or (
         args.length is not None and not (math.isfinite(args.length) and args.length >= 40)
     ):
@@ -679,6 +939,67 @@ def main(argv: list[str] | None = None) -> int:
     }
     args.out.write_text(json.dumps(result, indent=1, default=str))
     print(f"results in {args.out}")
+    return 0
+
+
+def main_random(args: argparse.Namespace) -> int:
+    """``--random-vehicles N``: the mode check's calls on vehicles it was not tuned on."""
+    here = Path(__file__)
+    out_json = (
+        args.out
+        if args.out != here.with_name("accuracy.json")
+        else (here.with_name("accuracy_random.json"))
+    )
+    out_text = (
+        args.text
+        if args.text != here.with_name("accuracy.txt")
+        else (here.with_name("accuracy_random.txt"))
+    )
+    length = args.length if args.length is not None else 200.0
+    jobs = [(random_vehicle(i), soil) for i in range(args.random_vehicles) for soil in RANDOM_SOILS]
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), unit="run", file=sys.stderr)
+    records: list[dict] = []
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="effprof-accuracy-") as tmp:
+        for rv, soil in jobs:
+            records.extend(run_random_vehicle(rv, soil, length, args.fs, Path(tmp)))
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+    import io as io_mod
+
+    buffer = io_mod.StringIO()
+    print(
+        f"effprof {effprof.__version__}: {args.random_vehicles} random vehicles x "
+        f"{len(RANDOM_SOILS)} soil models ({', '.join(RANDOM_SOILS)}), {length:g} m, "
+        f"{args.fs:g} Hz; a wrong call = auto's RMSE > {WRONG_CALL_FACTOR:g} x the better of "
+        "table/none",
+        file=buffer,
+    )
+    summary = summarise_random(records, out=buffer)
+    seconds = time.perf_counter() - t0
+    print(f"\n{len(jobs)} simulated runs in {seconds:.0f} s", file=buffer)
+    if out_text is not None:
+        out_text.write_text(buffer.getvalue())
+    sys.stdout.write(buffer.getvalue())
+    out_json.write_text(
+        json.dumps(
+            {
+                "effprof_version": effprof.__version__,
+                "seconds": seconds,
+                "summary": summary,
+                "records": records,
+            },
+            indent=1,
+            default=str,
+        )
+    )
+    print(f"results in {out_json}")
     return 0
 
 

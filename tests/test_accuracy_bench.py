@@ -58,3 +58,15 @@ def test_families_cover_the_model_space(bench):
     assert min(waviness) <= 1.5 and max(waviness) >= 3.3
     assert any(f.terrain(200.0).stretches for f in fams)
     assert any(f.profile_file for f in fams) and any(not f.tuned for f in fams)
+
+
+@pytest.mark.parametrize(("index", "soil"), [(101, "patch"), (102, "elastic"), (103, "patch")])
+def test_mode_check_on_held_out_vehicles(bench, tmp_path, index, soil):
+    """Vehicles drawn at random (not among those the thresholds were chosen on): the default's
+    inverse-filter decision is never clearly worse than the better of the true vehicle's modes
+    and no inverse filter, with or without the [vehicle] table, nor worse than integration."""
+    rv = bench.random_vehicle(index)
+    for rec in bench.run_random_vehicle(rv, soil, 120.0, 300.0, tmp_path):
+        rmse = rec["rmse_m"]
+        assert not rec["wrong_call"], rec
+        assert rmse["auto"] <= rmse["integrate"], rec

@@ -58,3 +58,15 @@ def test_auto_filter_recovers_from_wrong_vehicle_parameters(tmp_path):
     assert rmse["auto"] < 0.6 * rmse["wrong"]
     check = auto.report["preprocessing"]["inverse_filter"]["spectral_check"]
     assert check["bounce"]["decision"] != "kept"
+
+
+def test_spectrum_on_the_noise_floor_is_not_used_to_judge_modes():
+    """Sensor noise only: no frequency stands clear of the floor, so nothing is judged from it;
+    the vehicle's own mode stays, an unverifiable data peak is not inverted."""
+    rng = np.random.default_rng(2)
+    aL, aR = (0.02 * rng.standard_normal(int(FS * 300)) for _ in range(2))
+    given = [Mode("bounce", 2.8, 0.06, "vehicle"), Mode("roll", 7.0, 0.1, "data")]
+    modes, info = mode_check.refine_modes(aL, aR, FS, 0.6, given, 10.0)
+    assert [m.name for m in modes] == ["bounce"] and modes[0].source == "vehicle"
+    assert info["bounce"]["decision"].startswith("kept unchecked")
+    assert info["roll"]["decision"].startswith("dropped") and info["roll"]["given"]["fn_hz"] == 7.0

@@ -76,3 +76,37 @@ def test_effective_vs_original(patchy_estimate):
         assert "effective_vs_original" not in pipeline.estimate(run).report
     finally:
         run.reference = saved
+
+
+def test_fit_stays_clear_of_resonances_that_were_not_undone():
+    """A resonance known but not inverted still shapes the track: the fit stops where it would
+    raise the PSD by 10 %; with no bounce known at all, below the lowest plausible one."""
+    from effprof import noise_model, preprocess
+    from effprof import roughness_stats as RS
+
+    info = {
+        "kind": "auto",
+        "applied": False,
+        "modes": [{"name": "roll", "fn_hz": 6.0, "zeta": 0.1, "source": "data"}],
+        "spectral_check": {
+            "bounce": {
+                "decision": "dropped: undoing it roughens the spectrum",
+                "given": {"name": "bounce", "fn_hz": 2.8, "zeta": 0.06, "source": "vehicle"},
+            }
+        },
+    }
+    undone, residual = RS.track_modes(info)
+    assert not undone and sorted(m.fn_hz for m in residual) == [2.8, 6.0]
+    _, prior = RS.track_modes({"kind": "auto", "applied": False, "modes": []})
+    assert [m.fn_hz for m in prior] == [RS.LOWEST_BOUNCE_HZ]
+    assert RS.track_modes({"kind": "none", "applied": False}) == ([], [])
+    cfg = pipeline.EstimateConfig()
+    rng = np.random.default_rng(0)
+    y = np.cumsum(rng.standard_normal(20_000)) * 1e-4
+    y = preprocess.bandpass(y, 1 / cfg.dx_m, cfg.band_cpm, cfg.filter_order)
+    speed = 1.5
+    noise = noise_model.TrackNoise(1e-6, speed, "test", [], residual_modes=residual)
+    r = RS.track_roughness(y, cfg, noise)
+    top = RS.RESIDUAL_FIT_FRACTION * 2.8 / speed
+    assert r.fit_band_cpm[1] <= top * 10 ** (0.5 / cfg.psd_bins_per_decade) + 1e-9
+    assert "not undone" in r.corrections["max_fit_reason"]

@@ -7,12 +7,16 @@ output-only spectrum confuses the axle's roll with the body's. The terrain, howe
 wheels with a spectrum that is smooth in frequency, so the right inverse is the one that leaves
 the in-phase and anti-phase acceleration spectra smoothest: :func:`refine_modes` drops a mode
 whose inverse roughens its spectrum and puts in a scanned mode when that one is clearly
-smoother.
+smoother. Only the frequencies where the spectrum stands clear of the accelerometers' white
+noise floor count: on the floor the spectrum is the sensors', not the terrain's, and undoing a
+mode there only reshapes the noise (on a smooth road at walking pace most of 0.5-20 Hz is
+floor, and judging the modes by it dropped or replaced the vehicle's correct bounce mode).
+With too few such frequencies the modes stay as given.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from scipy import signal
@@ -51,6 +55,23 @@ def spectral_roughness(
     return float(np.mean((z - np.polyval(coef, x)) ** 2))
 
 
+#: the check uses only frequencies where the spectrum exceeds the sensors' noise floor this many
+#: times: on the floor the spectrum is the noise's, and undoing a mode there only reshapes it
+NOISE_FLOOR_FACTOR = 4.0
+#: the floor is the median PSD over this share of the Nyquist band's top (the sensors' white
+#: noise; engine lines are narrow and the median ignores them)
+NOISE_FLOOR_BAND = (0.5, 0.9)
+
+
+def _above_noise_floor(f: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Bins where the spectrum stands clear of the sensors' noise floor."""
+    nyquist = float(f[-1])
+    floor_sel = (f >= NOISE_FLOOR_BAND[0] * nyquist) & (f <= NOISE_FLOOR_BAND[1] * nyquist)
+    if np.count_nonzero(floor_sel) < 8:
+        return np.ones(f.shape, dtype=bool)
+    return cast("np.ndarray", p >= NOISE_FLOOR_FACTOR * float(np.median(p[floor_sel])))
+
+
 def refine_modes(
     accel_left: np.ndarray,
     accel_right: np.ndarray,
@@ -73,16 +94,31 @@ def refine_modes(
     lo, hi = max(0.5, 0.05 * speed_mps), min(20.0, 0.4 * fs_hz)
     nperseg = int(min(aL.size // 8, fs_hz * 8))
     by_name = {m.name: m for m in modes}
-    out, info = [], {}
+    out: list[Mode] = []
+    info: dict[str, Any] = {}
     if nperseg < 64 or hi <= 2 * lo:
         return modes, {"skipped": "record too short for the spectral check"}
     for name, sig in (("bounce", 0.5 * (aL + aR)), ("roll", 0.5 * (aL - aR))):
         f, p = signal.welch(sig, fs=fs_hz, nperseg=nperseg)
-        sel = (f >= lo) & (f <= hi) & (p > 0)
+        sel = (f >= lo) & (f <= hi) & (p > 0) & _above_noise_floor(f, p)
         f, p = f[sel], p[sel]
         if f.size < 16:
-            if name in by_name:
-                out.append(by_name[name])
+            # nothing to check against: the vehicle's own parameters stand, an output-only
+            # peak (which the terrain's spectrum can fake) is not inverted unverified
+            given = by_name.get(name)
+            if given is not None and given.source == "vehicle":
+                out.append(given)
+                decision = "kept unchecked (vehicle parameters)"
+            elif given is not None:
+                decision = "dropped: a data peak that cannot be checked"
+            else:
+                decision = "none"
+            info[name] = {
+                "decision": decision,
+                "reason": "fewer than 16 spectral bins clear of the sensors' noise floor",
+            }
+            if given is not None:
+                info[name]["given"] = given.to_dict()
             continue
         s_none = spectral_roughness(f, p, None, max_gain)
         chosen = by_name.get(name)
@@ -100,6 +136,7 @@ def refine_modes(
         if best is not None and s_best < SMOOTHNESS_SWITCH * min(s_chosen, s_none):
             chosen, decision = best, "replaced by the smoothest scanned mode"
         info[name] = {
+            "given": by_name[name].to_dict() if name in by_name else None,
             "decision": decision if by_name.get(name) or chosen else "none",
             "roughness_vs_none": {
                 "given": s_chosen / s_none if s_none > 0 else 1.0,

@@ -42,6 +42,8 @@ class TrackNoise:
     modes: list[Any] = field(default_factory=list)  # inverse-filter modes, [] if not applied
     max_gain: float = DEFAULT_MAX_INVERSE_GAIN
     rel_se: float = NOISE_LEVEL_REL_SE
+    #: resonances known (vehicle table, data) but not undone: the track still carries them
+    residual_modes: list[Any] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.accel_psd) and self.accel_psd >= 0):
@@ -85,4 +87,7 @@ class TrackNoise:
             "source": self.source,
             "inverse_filter_modes": [m.name for m in self.modes],
             "rel_se": self.rel_se,
+            "resonances_not_undone": [
+                {"name": m.name, "fn_hz": m.fn_hz} for m in self.residual_modes
+            ],
         }

@@ -28,6 +28,7 @@ from effprof.methods.kinematic import sensor_noise_levels
 __all__ = [
     "track_roughness",
     "spectrum_roughness",
+    "track_modes",
     "noise_models",
     "segments",
     "effective_vs_original",
@@ -38,6 +39,12 @@ SEGMENT_MIN_WELCH = 4
 #: with an inverse filter applied, the fit stays below this fraction of the lowest inverted
 #: resonance: near and above it the single-mode inverse leaves the body's other modes in
 DYNAMICS_FIT_FRACTION = 0.8
+
+
+#: a resonance that was not undone may raise the PSD by this factor inside the fit band ...
+RESIDUAL_DYNAMICS_POWER = 1.1
+#: ... which an undamped mode reaches at this frequency ratio: 1 / (1 - r²)² = 1.1
+RESIDUAL_FIT_FRACTION = math.sqrt(1.0 - 1.0 / math.sqrt(RESIDUAL_DYNAMICS_POWER))
 
 
 def _noise_psd(cfg: Any, noise: noise_model.TrackNoise | None) -> Any:
@@ -54,14 +61,38 @@ def _noise_psd(cfg: Any, noise: noise_model.TrackNoise | None) -> Any:
 
 
 def _fit_cap(noise: noise_model.TrackNoise | None) -> tuple[float | None, str]:
-    """Upper end of the fit band set by the inverse filter's resonances (None: no cap)."""
-    if noise is None or not noise.modes:
+    """Upper end of the fit band set by the vehicle's resonances (None: no cap).
+
+    Below an undone resonance the fit stays under ``DYNAMICS_FIT_FRACTION`` of it; a
+    resonance known but not undone (the inverse filter was not applied) still shapes the
+    track, so the fit stays where its transmissibility changes the PSD by at most
+    ``RESIDUAL_DYNAMICS_POWER`` (|T|² of a lightly damped mode: r ≤ ``RESIDUAL_FIT_FRACTION``).
+    """
+    if noise is None:
         return None, ""
-    lowest = min(noise.modes, key=lambda m: m.fn_hz)
-    return DYNAMICS_FIT_FRACTION * lowest.fn_hz / noise.speed_mps, (
-        f"below {DYNAMICS_FIT_FRACTION:g} x the {lowest.name} resonance "
-        f"({lowest.fn_hz:.3g} Hz) that the inverse filter undid with a single-mode model"
-    )
+    caps = []
+    if noise.modes:
+        lowest = min(noise.modes, key=lambda m: m.fn_hz)
+        caps.append(
+            (
+                DYNAMICS_FIT_FRACTION * lowest.fn_hz / noise.speed_mps,
+                f"below {DYNAMICS_FIT_FRACTION:g} x the {lowest.name} resonance "
+                f"({lowest.fn_hz:.3g} Hz) that the inverse filter undid with a single-mode model",
+            )
+        )
+    if noise.residual_modes:
+        lowest = min(noise.residual_modes, key=lambda m: m.fn_hz)
+        caps.append(
+            (
+                RESIDUAL_FIT_FRACTION * lowest.fn_hz / noise.speed_mps,
+                f"below {RESIDUAL_FIT_FRACTION:.2g} x the {lowest.name} resonance "
+                f"({lowest.fn_hz:.3g} Hz) that was not undone: there it changes the PSD by "
+                f"less than {100 * (RESIDUAL_DYNAMICS_POWER - 1):.0f} %",
+            )
+        )
+    if not caps:
+        return None, ""
+    return min(caps, key=lambda c: c[0])
 
 
 def _fit_options(cfg: Any, noise: noise_model.TrackNoise | None) -> dict[str, Any]:
@@ -123,6 +154,28 @@ def spectrum_roughness(
     )
 
 
+#: lowest bounce resonance of a tractor on its tyres (field tractors: 1.8-4 Hz, the range
+#: benches/accuracy.py draws its held-out vehicles from): with no bounce mode known and none
+#: undone, the fit stays clear of this one
+LOWEST_BOUNCE_HZ = 1.8
+
+
+def track_modes(inverse_info: dict[str, Any]) -> tuple[list[Any], list[Any]]:
+    """(modes the inverse filter undid, resonances known or possible but not undone)."""
+    known = [Mode(**m) for m in inverse_info.get("modes", [])]
+    if inverse_info.get("applied"):
+        return known, []
+    residual = list(known)
+    # vehicle-parameter modes the spectral check dropped may still be there
+    for entry in (inverse_info.get("spectral_check") or {}).values():
+        given = entry.get("given") if isinstance(entry, dict) else None
+        if given and given.get("source") == "vehicle" and entry["decision"].startswith("dropped"):
+            residual.append(Mode(**given))
+    if inverse_info.get("kind", "none") != "none" and not any(m.name == "bounce" for m in residual):
+        residual.append(Mode("bounce", LOWEST_BOUNCE_HZ, 0.05, "lowest plausible"))
+    return [], residual
+
+
 def noise_models(
     method: str,
     info: dict[str, Any],
@@ -135,9 +188,7 @@ def noise_models(
 ) -> tuple[dict[str, noise_model.TrackNoise] | None, str]:
     """Noise model of each estimated track, or None with the reason."""
     v_mean = float(np.mean(speed))
-    modes = []
-    if inverse_info.get("applied"):
-        modes = [Mode(**m) for m in inverse_info.get("modes", [])]
+    modes, residual = track_modes(inverse_info)
     if method == "kinematic" and "weights" in info and "accel_noise_psd" in info:
         levels: np.ndarray | None = np.asarray(info["accel_noise_psd"], dtype=float)
         out = {}
@@ -149,6 +200,7 @@ def noise_models(
                 "kinematic projection: sensor noise from the kinematic residual, GLS weights",
                 modes,
                 cfg.inverse_max_gain,
+                residual_modes=residual,
             )
         return out, "measured"
     if "noise" not in names:
@@ -164,6 +216,7 @@ def noise_models(
             f"{method}: the {track} wheel sensor's own noise (from the kinematic residual)",
             modes,
             cfg.inverse_max_gain,
+            residual_modes=residual,
         )
         for track in ("left", "right")
     }, "measured"

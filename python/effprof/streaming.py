@@ -276,7 +276,7 @@ class StreamEstimator:
         psd_points = int(2 ** math.ceil(math.log2(2.0 * longest / dx)))
         self._rough = {t: RunningRoughness(dx, psd_points, cfg) for t in ("left", "right")}
         self._noise_weights: tuple[dict[str, Any], np.ndarray] | None = None
-        self._inverse_modes: list[dict[str, Any]] = []
+        self._inverse_info: dict[str, Any] = {"applied": False}
         self._names: list[str] | None = None
         self._ring = np.empty(self.lookahead + 1)  # distance of the last samples (the lag)
         self._total = 0
@@ -734,7 +734,7 @@ class StreamEstimator:
                 None, cfg, left, right, speed, self.fs_hz, warnings, self._current_modes()
             )
             self._count.inverse_applied_blocks += bool(inverse.get("applied"))
-        self._inverse_modes = inverse.get("modes", []) if inverse.get("applied") else []
+        self._inverse_info = inverse
         # the roughness statistics describe the unshrunk estimate, as the batch's
         for_stats = stages.statistics_profiles(left, right, unshrunk, inverse, cfg)
         self._count.blocks += 1
@@ -762,7 +762,7 @@ class StreamEstimator:
         if self._noise_weights is None or not self._total:
             return None
         weights, levels = self._noise_weights
-        modes = [profile_mod.Mode(**m) for m in self._inverse_modes]
+        modes, residual = roughness_stats.track_modes(self._inverse_info)
         return {
             track: noise_model.TrackNoise(
                 float(np.sum(np.asarray(weights[track], dtype=float) ** 2 * levels)),
@@ -770,6 +770,7 @@ class StreamEstimator:
                 "kinematic projection (stream): running sensor noise levels, GLS weights",
                 modes,
                 self.config.inverse_max_gain,
+                residual_modes=residual,
             )
             for track in ("left", "right")
         }
