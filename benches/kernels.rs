@@ -1,7 +1,8 @@
 //! Micro-benchmarks of the core kernels: `cargo bench --bench kernels`.
-use _core::moments::{pilot, raw_sums, tensor_moments, LineEngine, Monomials};
-use _core::passes::{map_chunks, Pass1Kernel, Pass2Kernel, Samples};
-use _core::quartic::poly_roots;
+use _core::bench::{
+    map_chunks, pilot, poly_roots, raw_sums, tensor_moments, Monomials, Pass1Kernel, Pass2Kernel,
+    Samples,
+};
 use _core::{moments, robustica, whiten, Mode, Options, C64};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use faer::MatRef;

@@ -1,4 +1,7 @@
-//! The one error type of the core. `python.rs` maps it to Python exceptions in one place.
+//! The one error type of the core, and the one source of its texts: the Python binding maps it
+//! to exceptions in one place (`python::errors`), and the Python validation of the wrappers and
+//! of the NumPy reference (`effprof._validation`) formats its messages through the binding's
+//! `error_message`, so every implementation raises the same words for the same problem.
 use std::fmt;
 
 /// Which Python exception an error becomes.
@@ -9,6 +12,9 @@ pub enum ErrorKind {
     /// Bad type (`TypeError`).
     Type,
 }
+
+/// Largest `max_iter` (the iteration counts are reported as signed 64-bit integers).
+pub const MAX_ITER_LIMIT: u64 = i64::MAX as u64;
 
 /// Everything that can go wrong in the core, each with a message naming the problem and the fix.
 #[derive(Clone, Debug, PartialEq)]
@@ -44,7 +50,49 @@ pub enum CoreError {
     },
     /// The eigendecomposition did not converge.
     Eigen(String),
-    /// An option or auxiliary argument is out of range.
+    /// `n_sources` / `n_components` outside `1..=channels`.
+    CountOutOfRange {
+        name: &'static str,
+        value: i128,
+        channels: usize,
+    },
+    /// `rcond` outside `[0, 1)`.
+    Rcond(f64),
+    /// A non-finite `tol`.
+    Tol(f64),
+    /// `max_iter` outside `1..=MAX_ITER_LIMIT` (its decimal text: it may not fit any integer).
+    MaxIter(String),
+    /// A `deflation` other than the two known ones.
+    UnknownDeflation(String),
+    /// A `mode` other than the three known ones.
+    UnknownMode(String),
+    /// `dimred` without regression deflation.
+    DimredNeedsRegression,
+    /// `kurtsign` with the wrong number of entries (`shape`: its shape as text, e.g. `(2,)`).
+    KurtsignLength { sources: usize, shape: String },
+    /// `kurtsign` values outside {−1, 0, +1}.
+    KurtsignValues(Vec<f64>),
+    /// `w_init` of the wrong shape (`shape` as text).
+    WInitShape {
+        dim: usize,
+        sources: usize,
+        shape: String,
+    },
+    /// `w_init` with NaN or inf.
+    WInitNonFinite,
+    /// A `w_init` column (or the part of it that is used) that is zero.
+    WInitZeroColumn { column: usize, reduced: bool },
+    /// `mode="moments"` with complex data.
+    MomentsNeedReal,
+    /// The caller's sources buffer has the wrong length.
+    SourcesBuffer {
+        len: usize,
+        sources: usize,
+        samples: usize,
+    },
+    /// The extracting vector became zero or non-finite during the iterations.
+    VanishedVector,
+    /// Any other bad argument (the binding's conversions).
     InvalidArgument(String),
     /// An argument of the wrong type (dtype, ...).
     InvalidType(String),
@@ -61,6 +109,52 @@ impl CoreError {
 
     pub(crate) fn invalid(msg: impl Into<String>) -> Self {
         CoreError::InvalidArgument(msg.into())
+    }
+}
+
+/// A float as Python's `repr` writes it (`nan`, `inf`, `1e-10`, `2.0`).
+pub fn py_float(v: f64) -> String {
+    if v.is_nan() {
+        "nan".into()
+    } else if v.is_infinite() {
+        if v > 0.0 { "inf" } else { "-inf" }.into()
+    } else {
+        let s = format!("{v:?}");
+        // Rust writes 1e300 and 1e-7 where Python writes 1e+300 and 1e-07.
+        match s.split_once('e') {
+            Some((mantissa, exp)) => {
+                let (sign, digits) = match exp.strip_prefix('-') {
+                    Some(d) => ('-', d),
+                    None => ('+', exp),
+                };
+                format!("{mantissa}e{sign}{digits:0>2}")
+            }
+            None => s,
+        }
+    }
+}
+
+/// A string as Python's `repr` writes it.
+pub fn py_str(s: &str) -> String {
+    if s.contains('\'') && !s.contains('"') {
+        format!("\"{s}\"")
+    } else {
+        format!("'{}'", s.replace('\\', "\\\\").replace('\'', "\\'"))
+    }
+}
+
+/// `{:.Ne}` as Python writes it (`1.234e-05`, `0.000e+00`).
+pub fn py_exp(v: f64, digits: usize) -> String {
+    let s = format!("{v:.digits$e}");
+    match s.split_once('e') {
+        Some((mantissa, exp)) => {
+            let (sign, d) = match exp.strip_prefix('-') {
+                Some(d) => ('-', d),
+                None => ('+', exp),
+            };
+            format!("{mantissa}e{sign}{d:0>2}")
+        }
+        None => s, // NaN, inf
     }
 }
 
@@ -99,9 +193,9 @@ impl fmt::Display for CoreError {
                 eigenvalue_ratio,
             } => write!(
                 f,
-                "covariance is singular (eigenvalue ratio {eigenvalue_ratio:.3e}): channel \
-                 {channel} is constant (zero variance); remove it or pass n_components to \
-                 reduce the dimension"
+                "covariance is singular (eigenvalue ratio {}): channel {channel} is constant \
+                 (zero variance); remove it or pass n_components to reduce the dimension",
+                py_exp(*eigenvalue_ratio, 3)
             ),
             CoreError::DuplicateChannels {
                 first,
@@ -110,9 +204,10 @@ impl fmt::Display for CoreError {
                 rank,
             } => write!(
                 f,
-                "covariance is singular (eigenvalue ratio {eigenvalue_ratio:.3e}): channels \
-                 {first} and {second} are duplicates / linearly dependent (|corr| = 1); remove \
-                 one of them or pass n_components={rank} to reduce instead"
+                "covariance is singular (eigenvalue ratio {}): channels {first} and {second} \
+                 are duplicates / linearly dependent (|corr| = 1); remove one of them or pass \
+                 n_components={rank} to reduce instead",
+                py_exp(*eigenvalue_ratio, 3)
             ),
             CoreError::IllConditioned {
                 component,
@@ -122,10 +217,102 @@ impl fmt::Display for CoreError {
             } => write!(
                 f,
                 "covariance is singular or ill-conditioned: eigenvalue {component} / largest = \
-                 {eigenvalue_ratio:.3e} < rcond = {rcond:.1e}; the channels are linearly \
-                 dependent (numerical rank {rank}); pass n_components={rank} to reduce instead"
+                 {} < rcond = {}; the channels are linearly dependent (numerical rank {rank}); \
+                 pass n_components={rank} to reduce instead",
+                py_exp(*eigenvalue_ratio, 3),
+                py_exp(*rcond, 1)
             ),
             CoreError::Eigen(msg) => write!(f, "eigendecomposition failed: {msg}"),
+            CoreError::CountOutOfRange {
+                name,
+                value,
+                channels,
+            } => write!(
+                f,
+                "{name}={value} is out of range: it must be between 1 and the number of \
+                 channels ({channels})"
+            ),
+            CoreError::Rcond(v) => write!(
+                f,
+                "rcond={} must be a finite number in [0, 1), e.g. 1e-10",
+                py_float(*v)
+            ),
+            CoreError::Tol(v) => write!(
+                f,
+                "tol={} must be finite (e.g. 1e-3; a negative value runs exactly max_iter \
+                 iterations per source)",
+                py_float(*v)
+            ),
+            CoreError::MaxIter(v) => write!(
+                f,
+                "max_iter={v} must be at least 1 and at most 2**63 - 1 ({MAX_ITER_LIMIT}): \
+                 an integer number of iterations per source"
+            ),
+            CoreError::UnknownDeflation(v) => write!(
+                f,
+                "unknown deflation {}; expected 'orthogonalization' or 'regression'",
+                py_str(v)
+            ),
+            CoreError::UnknownMode(v) => write!(
+                f,
+                "mode must be one of 'auto', 'datapass', 'moments', got {}",
+                py_str(v)
+            ),
+            CoreError::DimredNeedsRegression => write!(
+                f,
+                "dimred=True (dimension reduction) only applies to deflation='regression'; pass \
+                 deflation='regression' or dimred=False"
+            ),
+            CoreError::KurtsignLength { sources, shape } => write!(
+                f,
+                "kurtsign must have one entry per source, length {sources}; got shape {shape} \
+                 (use e.g. [0] * {sources})"
+            ),
+            CoreError::KurtsignValues(values) => {
+                let list: Vec<String> = values.iter().map(|&v| py_float(v)).collect();
+                write!(
+                    f,
+                    "kurtsign values must be -1 (sub-Gaussian), +1 (super-Gaussian) or 0 \
+                     (either); got [{}]",
+                    list.join(", ")
+                )
+            }
+            CoreError::WInitShape {
+                dim,
+                sources,
+                shape,
+            } => write!(
+                f,
+                "w_init must have shape (dim, n_sources) = ({dim}, {sources}) (dim = n_sources \
+                 with prewhitening, the number of channels without); got shape {shape}"
+            ),
+            CoreError::WInitNonFinite => write!(f, "w_init contains NaN or inf"),
+            CoreError::WInitZeroColumn { column, reduced } => {
+                if *reduced {
+                    write!(f, "w_init entries {column}.. of column {column} is zero")?;
+                } else {
+                    write!(f, "w_init column {column} is zero")?;
+                }
+                write!(f, "; every initial extracting vector must be non-zero")
+            }
+            CoreError::MomentsNeedReal => write!(
+                f,
+                "mode='moments' supports real data only; use mode='auto' or 'datapass' for \
+                 complex data"
+            ),
+            CoreError::SourcesBuffer {
+                len,
+                sources,
+                samples,
+            } => write!(
+                f,
+                "the sources buffer has {len} entries, expected {sources} x {samples}"
+            ),
+            CoreError::VanishedVector => write!(
+                f,
+                "the extracting vector vanished (it lies in the span of the sources already \
+                 extracted); use another w_init"
+            ),
             CoreError::InvalidArgument(msg) | CoreError::InvalidType(msg) => f.write_str(msg),
         }
     }
@@ -134,3 +321,25 @@ impl fmt::Display for CoreError {
 impl std::error::Error for CoreError {}
 
 pub type Result<T> = std::result::Result<T, CoreError>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_and_strings_are_written_as_python_writes_them() {
+        assert_eq!(py_float(1e-10), "1e-10");
+        assert_eq!(py_float(1e300), "1e+300");
+        assert_eq!(py_float(1e-7), "1e-07");
+        assert_eq!(py_float(2.0), "2.0");
+        assert_eq!(py_float(-0.5), "-0.5");
+        assert_eq!(py_float(f64::NAN), "nan");
+        assert_eq!(py_float(f64::NEG_INFINITY), "-inf");
+        assert_eq!(py_exp(1.234e-5, 3), "1.234e-05");
+        assert_eq!(py_exp(0.0, 3), "0.000e+00");
+        assert_eq!(py_exp(1e-10, 1), "1.0e-10");
+        assert_eq!(py_exp(2.5e123, 3), "2.500e+123");
+        assert_eq!(py_str("ortho"), "'ortho'");
+        assert_eq!(py_str("it's"), "\"it's\"");
+    }
+}

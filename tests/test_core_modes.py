@@ -32,6 +32,7 @@ from test_core_vs_reference import (
 )
 
 from effprof import _core, ica, reference
+from effprof._validation import MODES
 
 FIXED_TOLERANCE = 1e-9
 
@@ -46,7 +47,7 @@ def compare_modes(x: np.ndarray, options: dict, tolerance: float, iteration_slac
             with pytest.raises(ValueError):
                 run_quietly(ica.robustica, x, mode=mode, **options)
         return 0
-    runs = {mode: run_quietly(ica.robustica, x, mode=mode, **options) for mode in ica._MODES}
+    runs = {mode: run_quietly(ica.robustica, x, mode=mode, **options) for mode in MODES}
     compared = well_conditioned_prefix(x, expected, options)
     counted = ~fixed_by_deflation(expected, options)[:compared]
     if iteration_slack == 0:
@@ -172,7 +173,7 @@ def test_unknown_modes_are_rejected(mode):
     x = make_mixture(1, 3, 500).x
     with pytest.raises(ValueError, match="mode must be one of"):
         ica.robustica(x, mode=mode)
-    with pytest.raises(ValueError, match="mode must be 'auto', 'datapass' or 'moments'"):
+    with pytest.raises(ValueError, match="mode must be one of 'auto', 'datapass', 'moments'"):
         _core.robustica(x, mode=mode)
 
 

@@ -1,4 +1,4 @@
-"""effprof.StreamSeparator: online RobustICA over chunks (rust/stream.rs)."""
+"""effprof.StreamSeparator: online RobustICA over chunks (rust/ica/stream.rs)."""
 
 from __future__ import annotations
 

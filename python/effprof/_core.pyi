@@ -1,4 +1,4 @@
-"""Type stubs of the Rust extension ``effprof._core`` (see rust/python.rs).
+"""Type stubs of the Rust extension ``effprof._core`` (see rust/python/).
 
 Arrays are ``channels x samples``, float64 or complex128, any strides (read in place, no copy).
 Errors: ``ValueError`` for bad values (non-finite data, singular covariance, bad options),
@@ -17,6 +17,7 @@ __all__ = [
     "robustica",
     "clear_buffer_cache",
     "simd_path",
+    "error_message",
     "StreamSeparator",
 ]
 
@@ -88,7 +89,7 @@ def simd_path() -> Literal["avx512", "avx2+fma", "portable"]:
 
 @disjoint_base
 class StreamSeparator:
-    """Online RobustICA over ``channels x samples`` chunks (rust/stream.rs); the Python face,
+    """Online RobustICA over ``channels x samples`` chunks (rust/ica/stream.rs); the Python face,
     with ``dtype=np.float64`` in its signature, is ``effprof.StreamSeparator``."""
 
     def __new__(
@@ -147,3 +148,10 @@ class StreamSeparator:
         """The whole state: numbers, strings and 1-D float64 arrays."""
     @classmethod
     def _from_state(cls, state: dict[str, object]) -> Self: ...
+
+def error_message(kind: str, **fields: object) -> str:
+    """The core's message for the error ``kind`` (e.g. ``"non_finite"``) with these fields.
+
+    The one source of the error texts shared by the core, ``effprof.ica`` and
+    ``effprof.reference`` (see rust/error.rs and rust/python/messages.rs).
+    """

@@ -1,8 +1,10 @@
 """Input and option validation shared by :mod:`effprof.ica` and :mod:`effprof.reference`.
 
 Both implementations call these helpers so that the same bad input raises the same exception
-with the same message, whichever implementation is used. Channels and samples are numbered from
-0 (NumPy row and column indices) in every message.
+with the same message, whichever implementation is used. The texts of the errors the Rust core
+also raises come from the core itself (``effprof._core.error_message``, rust/error.rs), so the
+core, the wrappers and the NumPy reference word each problem the same way. Channels and samples
+are numbered from 0 (NumPy row and column indices) in every message.
 """
 
 from __future__ import annotations
@@ -13,10 +15,15 @@ from typing import Any, Literal, cast, get_args
 
 import numpy as np
 
+from effprof._core import error_message
+
 __all__ = [
     "ConvergenceWarning",
     "DEFLATIONS",
     "Deflation",
+    "ICAMode",
+    "MAX_ITER_LIMIT",
+    "MODES",
     "as_data_matrix",
     "check_channels",
     "check_options",
@@ -28,6 +35,11 @@ __all__ = [
 
 Deflation = Literal["orthogonalization", "regression"]
 DEFLATIONS: tuple[Deflation, ...] = get_args(Deflation)
+#: how each iteration reaches the fourth-order statistics (see effprof.ica.robustica)
+ICAMode = Literal["auto", "datapass", "moments"]
+MODES: tuple[ICAMode, ...] = get_args(ICAMode)
+# Largest max_iter (iteration counts are int64), as in the core (rust/error.rs).
+MAX_ITER_LIMIT = 2**63 - 1
 
 
 class ConvergenceWarning(UserWarning):
@@ -122,18 +134,11 @@ def check_channels(x: np.ndarray, name: str = "X") -> None:
             channel = int(np.flatnonzero(bad)[0])
             row = x[channel]
             sample = int(np.flatnonzero(~np.isfinite(row))[0])
-            raise ValueError(
-                f"{name} contains a non-finite value ({row[sample]}) at channel {channel}, sample "
-                f"{sample}; remove or interpolate NaN/inf samples before separating"
-            )
+            raise ValueError(error_message("non_finite", channel=channel, sample=sample))
         constant &= lowest == highest
     if constant.any():
         channels = [int(c) for c in np.flatnonzero(constant)]
-        which = f"channel {channels[0]} is" if len(channels) == 1 else f"channels {channels} are"
-        raise ValueError(
-            f"{which} constant in {name} (zero variance): a constant channel carries no signal "
-            "and makes the covariance singular; remove it (e.g. a disconnected sensor)"
-        )
+        raise ValueError(error_message("constant_channels", channels=channels))
 
 
 def _channel_extremes(part: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -156,8 +161,8 @@ def singular_covariance_message(
     """Explain why whitening failed: eigenvalue ``index`` (descending order) is below ``rcond``.
 
     Names a constant channel or a pair of duplicate / linearly dependent channels when the
-    covariance shows one, and suggests ``n_components`` = the numerical rank. The wording and
-    thresholds are those of the Rust core (``rust/whiten.rs``).
+    covariance shows one, and suggests ``n_components`` = the numerical rank. The thresholds are
+    those of the Rust core (``rust/stats/whitening.rs``), the wording is the core's own.
     """
     largest = float(eigenvalues[0])
     ratio = float(eigenvalues[index]) / largest if largest > 0 else 0.0
@@ -171,25 +176,18 @@ def singular_covariance_message(
     tiny = max(rcond, np.finfo(np.float64).eps) * variances.max()
     constant = np.flatnonzero(variances <= tiny)
     if constant.size:
-        return (
-            f"covariance is singular (eigenvalue ratio {ratio:.3e}): channel {constant[0]} is "
-            "constant (zero variance); remove it or pass n_components to reduce the dimension"
-        )
+        return error_message("constant_channel", channel=int(constant[0]), eigenvalue_ratio=ratio)
     tolerance = max(rcond, 1e-12)
     n = covariance.shape[0]
     for i in range(n):
         for j in range(i + 1, n):
             correlation2 = abs(covariance[i, j]) ** 2 / (variances[i] * variances[j])
             if 1.0 - correlation2 <= tolerance:
-                return (
-                    f"covariance is singular (eigenvalue ratio {ratio:.3e}): channels {i} and "
-                    f"{j} are duplicates / linearly dependent (|corr| = 1); remove one of them "
-                    f"or pass n_components={rank} to reduce instead"
+                return error_message(
+                    "duplicate_channels", first=i, second=j, eigenvalue_ratio=ratio, rank=rank
                 )
-    return (
-        f"covariance is singular or ill-conditioned: eigenvalue {index} / largest = {ratio:.3e} "
-        f"< rcond = {rcond:.1e}; the channels are linearly dependent (numerical rank {rank}); "
-        f"pass n_components={rank} to reduce instead"
+    return error_message(
+        "ill_conditioned", component=index, eigenvalue_ratio=ratio, rcond=rcond, rank=rank
     )
 
 
@@ -210,8 +208,7 @@ def check_n_components(n_components: Any, n_channels: int, name: str = "n_compon
     n_components = int(n_components)
     if not 1 <= n_components <= n_channels:
         raise ValueError(
-            f"{name}={n_components} is out of range: it must be between 1 and the number of "
-            f"channels ({n_channels})"
+            error_message("count_out_of_range", name=name, value=n_components, channels=n_channels)
         )
     return cast("int", n_components)
 
@@ -222,7 +219,7 @@ def check_rcond(rcond: Any) -> float:
         raise TypeError(f"rcond must be a real number; got {rcond!r}")
     rcond = float(rcond)
     if not (0.0 <= rcond < 1.0):
-        raise ValueError(f"rcond={rcond!r} must be a finite number in [0, 1), e.g. 1e-10")
+        raise ValueError(error_message("rcond", value=rcond))
     return cast("float", rcond)
 
 
@@ -230,6 +227,13 @@ def _check_flag(value: Any, name: str) -> bool:
     if not _is_bool(value):
         raise TypeError(f"{name} must be True or False; got {value!r}")
     return bool(value)
+
+
+def check_mode(mode: Any) -> ICAMode:
+    """Return ``mode`` (one of :data:`MODES`)."""
+    if mode not in MODES:
+        raise ValueError(error_message("unknown_mode", value=str(mode)))
+    return cast("ICAMode", mode)
 
 
 def check_options(
@@ -260,28 +264,20 @@ def check_options(
     if not isinstance(deflation, str):
         raise TypeError(f"deflation must be a string, one of {DEFLATIONS}; got {deflation!r}")
     if deflation not in DEFLATIONS:
-        raise ValueError(
-            f"unknown deflation {deflation!r}; expected 'orthogonalization' or 'regression'"
-        )
+        raise ValueError(error_message("unknown_deflation", value=deflation))
     if dimred and deflation != "regression":
-        raise ValueError(
-            "dimred=True (dimension reduction) only applies to deflation='regression'; "
-            "pass deflation='regression' or dimred=False"
-        )
+        raise ValueError(error_message("dimred_needs_regression"))
 
     if not isinstance(tol, numbers.Real) or _is_bool(tol):
         raise TypeError(f"tol must be a real number; got {tol!r}")
     tol = float(tol)
     if not np.isfinite(tol):
-        raise ValueError(
-            f"tol={tol!r} must be finite (e.g. 1e-3; a negative value runs exactly max_iter "
-            "iterations per source)"
-        )
+        raise ValueError(error_message("tol", value=tol))
     if not _is_integer(max_iter):
         raise TypeError(f"max_iter must be an integer; got {max_iter!r}")
     max_iter = int(max_iter)
-    if max_iter < 1:
-        raise ValueError(f"max_iter={max_iter} must be at least 1")
+    if not 1 <= max_iter <= MAX_ITER_LIMIT:
+        raise ValueError(error_message("max_iter", value=max_iter))
 
     kurtsign = _check_kurtsign(kurtsign, n_sources)
     dim = n_sources if prewhiten else n_channels
@@ -307,15 +303,11 @@ def _check_kurtsign(kurtsign: Any, n_sources: int) -> np.ndarray:
         raise TypeError(f"kurtsign must contain the numbers -1, 0 or +1; got dtype {values.dtype}")
     if values.ndim != 1 or values.shape[0] != n_sources:
         raise ValueError(
-            f"kurtsign must have one entry per source, length {n_sources}; got shape "
-            f"{values.shape} (use e.g. [0] * {n_sources})"
+            error_message("kurtsign_length", sources=n_sources, shape=str(values.shape))
         )
     values = values.astype(np.float64)
     if not np.all(np.isin(values, (-1.0, 0.0, 1.0))):
-        raise ValueError(
-            f"kurtsign values must be -1 (sub-Gaussian), +1 (super-Gaussian) or 0 (either); "
-            f"got {values.tolist()}"
-        )
+        raise ValueError(error_message("kurtsign_values", values=values.tolist()))
     return values
 
 
@@ -332,20 +324,16 @@ def _check_w_init(
         raise TypeError("w_init is complex but X is real; pass a real w_init for real data")
     if values.shape != (dim, n_sources):
         raise ValueError(
-            f"w_init must have shape (dim, n_sources) = ({dim}, {n_sources}) (dim = n_sources "
-            f"with prewhitening, the number of channels without); got shape {values.shape}"
+            error_message("w_init_shape", dim=dim, sources=n_sources, shape=str(values.shape))
         )
     values = values.astype(x.dtype, copy=False)
     if not np.all(np.isfinite(values)):
-        raise ValueError("w_init contains NaN or inf")
+        raise ValueError(error_message("w_init_non_finite"))
     for k in range(n_sources):
         # with regression + dimension reduction source k only uses the last dim - k entries
         used = values[k:, k] if reduced else values[:, k]
         if not np.any(used != 0):
-            part = f"entries {k}.. of column {k}" if reduced else f"column {k}"
-            raise ValueError(
-                f"w_init {part} is zero; every initial extracting vector must be non-zero"
-            )
+            raise ValueError(error_message("w_init_zero_column", column=k, reduced=reduced))
     return values
 
 

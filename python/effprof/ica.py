@@ -15,14 +15,16 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass
-from typing import Any, Literal, cast, get_args
+from typing import Any, cast
 
 import numpy as np
 
 from effprof import _core
 from effprof._validation import (
     ConvergenceWarning,
+    ICAMode,
     as_data_matrix,
+    check_mode,
     check_n_components,
     check_options,
     check_rcond,
@@ -143,11 +145,6 @@ def whiten(X: Any, n_components: int | None = None, *, rcond: float = 1e-10) -> 
     )
 
 
-#: how each iteration reaches the fourth-order statistics (see robustica)
-ICAMode = Literal["auto", "datapass", "moments"]
-_MODES: tuple[ICAMode, ...] = get_args(ICAMode)
-
-
 def robustica(
     X: Any,
     *,
@@ -213,8 +210,7 @@ def robustica(
         w_init=w_init,
         stop_on_small_gradient=stop_on_small_gradient,
     )
-    if mode not in _MODES:
-        raise ValueError(f"mode must be one of {', '.join(map(repr, _MODES))}, got {mode!r}")
+    mode = check_mode(mode)
     # NaN/inf and constant channels are diagnosed by the core within its first pass (a separate
     # scan here cost two more passes over the data).
     optional: dict[str, Any] = {} if mode == "auto" else {"mode": mode}

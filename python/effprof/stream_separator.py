@@ -1,6 +1,6 @@
 """Online RobustICA: :class:`StreamSeparator`, a thin Python face of the Rust stream state.
 
-The state lives in the Rust core (``effprof._core.StreamSeparator``, rust/stream.rs): the
+The state lives in the Rust core (``effprof._core.StreamSeparator``, rust/ica/stream.rs): the
 running moment sums of the batch moment mode (every distinct monomial of degree <= 4 of the
 pilot-whitened samples), merged exactly block by block. This module only adds the Python-side
 signature (``dtype=np.float64``), pickling and ``from_state``; ``push`` is the core's own method

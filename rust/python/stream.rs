@@ -1,8 +1,9 @@
-//! The `StreamSeparator` class: the binding of `crate::stream` (arrays read and written in place,
-//! the GIL released while a chunk is processed, errors mapped by `super::to_py`).
-use super::to_py;
-use crate::robustica::Deflation;
-use crate::stream::{Chunk, Elem, Memory, Out, StreamOptions, StreamSeparator as Core, Value};
+//! The `StreamSeparator` class: the binding of `crate::ica::stream` (arrays read and written in
+//! place, the GIL released while a chunk is processed, errors mapped by `python::errors`).
+use crate::ica::stream::{Chunk, Elem, Memory, Out, StreamOptions, StreamSeparator as Core, Value};
+use crate::ica::Deflation;
+use crate::python::convert::{optional_count, BigInt};
+use crate::python::errors::without_gil;
 use numpy::prelude::*;
 use numpy::{
     BorrowError, Element, PyArray1, PyArray2, PyArrayDescr, PyArrayMethods, PyUntypedArray,
@@ -146,7 +147,7 @@ impl StreamSeparator {
             let xview = chunk_of(guard.data() as *const T, n, len, rs, cs);
             let mut oview = out_of(wguard.data(), k, len, ors, ocs);
             let core = &mut self.core;
-            py.detach(|| core.push(&xview, &mut oview)).map_err(to_py)?;
+            without_gil(py, || core.push(&xview, &mut oview))?;
             drop(wguard);
         }
         drop(guard);
@@ -232,8 +233,10 @@ impl StreamSeparator {
     #[new]
     #[pyo3(signature = (
         n_channels, n_sources=None, *, kurtsign=None, deflation="orthogonalization", window=None,
-        forgetting=None, update_every=4096, tol=1e-3, max_iter=200, dtype=None
-    ))]
+        forgetting=None, update_every=4096, tol=1e-3, max_iter=BigInt(Ok(200)), dtype=None
+    ), text_signature = "(n_channels, n_sources=None, *, kurtsign=None, \
+        deflation='orthogonalization', window=None, forgetting=None, update_every=4096, \
+        tol=0.001, max_iter=200, dtype=None)")]
     #[allow(clippy::too_many_arguments)]
     fn new(
         n_channels: i64,
@@ -244,7 +247,7 @@ impl StreamSeparator {
         forgetting: Option<f64>,
         update_every: i64,
         tol: f64,
-        max_iter: i64,
+        max_iter: BigInt,
         dtype: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let memory = match (window, forgetting) {
@@ -258,18 +261,19 @@ impl StreamSeparator {
             (None, Some(l)) => Memory::Forgetting(l),
             (None, None) => Memory::Adaptive,
         };
-        let deflation: Deflation = deflation.parse().map_err(to_py)?;
+        let deflation: Deflation = deflation.parse()?;
+        let n_channels = count(n_channels, "n_channels")?;
         let opts = StreamOptions {
-            n_channels: count(n_channels, "n_channels")?,
-            n_sources: n_sources.map(|k| count(k, "n_sources")).transpose()?,
+            n_channels,
+            n_sources: optional_count(n_sources, "n_sources", n_channels)?,
             kurtsign,
             deflation,
             memory,
             update_every: count(update_every, "update_every")?,
             tol,
-            max_iter: count(max_iter, "max_iter")?,
+            max_iter: max_iter.max_iter()?,
         };
-        let core = Core::new(opts, elem_of(dtype)?).map_err(to_py)?;
+        let core = Core::new(opts, elem_of(dtype)?)?;
         Ok(Self { core })
     }
 
@@ -413,7 +417,7 @@ impl StreamSeparator {
         let get = |key: &str| -> Option<Value> {
             dict.get_item(key).ok().flatten().map(|v| value_from_py(&v))
         };
-        let core = Core::from_state(&get).map_err(to_py)?;
+        let core = Core::from_state(&get)?;
         let n = core.options().n_channels;
         let obj = cls.call1((n,))?;
         {

@@ -1,13 +1,16 @@
 //! Unit tests of the core on synthetic mixtures (no Python needed).
 // Expected values are pasted from numpy at full printed precision.
 #![allow(clippy::excessive_precision)]
+
+mod layers;
 mod naive;
 
 use crate::error::CoreError;
-use crate::householder::complement_basis;
-use crate::robustica::{robustica, Deflation, Mode, Options, Output};
-use crate::scalar::{Dense, Scalar, C64};
-use crate::whiten::whiten;
+use crate::ica::{robustica, Deflation, Mode, Options, Output};
+use crate::linalg::householder::complement_basis;
+use crate::linalg::Dense;
+use crate::scalar::{Scalar, C64};
+use crate::stats::whiten;
 use faer::linalg::solvers::DenseSolveCore;
 use faer::MatRef;
 
@@ -440,7 +443,7 @@ fn kernels_match_the_naive_materialised_algorithm() {
             ..Options::default()
         };
         // Reference behaviour: identical up to rounding until a source's last step is taken
-        // along a numerically-zero (noise) gradient (spec §7), so compare the first source.
+        // along a numerically-zero (noise) gradient (docs/algorithm.md, the reproducible stop), so compare the first source.
         let fast = robustica(view(&x, 3, len), &opts).unwrap();
         let slow = naive::robustica(&x, 3, len, &opts);
         assert_eq!(fast.n_iter, slow.n_iter);

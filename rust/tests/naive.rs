@@ -1,10 +1,11 @@
 //! The algorithm written the obvious way (whitened data materialised, every moment a plain mean
 //! over explicit sample vectors), to check the fused, folded kernels against.
-use crate::contrast::{optimal_step, step_polynomials, LineMoments};
-use crate::householder::complement_basis;
-use crate::robustica::{Deflation, Options};
-use crate::scalar::{dot, norm, Dense, Scalar};
-use crate::whiten::whiten;
+use crate::ica::contrast::{optimal_step, step_polynomials, LineMoments};
+use crate::ica::{Deflation, Options};
+use crate::linalg::householder::complement_basis;
+use crate::linalg::{dot, norm, Dense};
+use crate::scalar::Scalar;
+use crate::stats::whiten;
 use faer::MatRef;
 
 pub(crate) struct Naive<T> {

@@ -7,33 +7,9 @@
 //! intrinsics, rather than auto-vectorisation, keep register tiles in registers (the vectoriser
 //! spilled them).
 //!
-//! The methods are `unsafe`: the x86 ones require their instruction set, which the callers check
-//! at run time ([`isa`]) before entering a `#[target_feature]` function that inlines them.
-
-/// Instruction set of the lane kernels on this CPU.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Isa {
-    Portable,
-    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    Avx2Fma,
-    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    Avx512,
-}
-
-/// The widest instruction set the lane kernels can use here (detected once, then cached).
-pub fn isa() -> Isa {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            return Isa::Avx512;
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            return Isa::Avx2Fma;
-        }
-    }
-    Isa::Portable
-}
+//! The methods are `unsafe`: the x86 ones require their instruction set, which
+//! [`crate::simd::dispatch`] checks at run time before entering a `#[target_feature]` function
+//! that inlines them.
 
 /// Number of lanes.
 pub const LANES: usize = 8;
@@ -81,6 +57,7 @@ pub trait Lanes: Copy {
     unsafe fn fence();
 
     /// The lanes in order.
+    #[cfg(test)]
     ///
     /// # Safety
     /// The instruction set is available.
@@ -331,16 +308,16 @@ mod tests {
 
     #[test]
     fn every_instruction_set_computes_the_same_lanes() {
-        check::<Portable>(false);
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                check::<Avx2>(true);
-            }
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                check::<Avx512>(true);
+        use crate::simd::isa::{available, Isa};
+        for isa in available() {
+            match isa {
+                Isa::Portable => check::<Portable>(false),
+                #[cfg(target_arch = "x86_64")]
+                Isa::Avx2Fma => check::<Avx2>(true),
+                #[cfg(target_arch = "x86_64")]
+                Isa::Avx512 => check::<Avx512>(true),
+                #[cfg(not(target_arch = "x86_64"))]
+                _ => unreachable!(),
             }
         }
     }

@@ -1,5 +1,5 @@
 //! One pass over the samples accumulating the raw moment sums of the pilot coordinates
-//! `z = P (x − m0)` (see `moments`): the chunk kernels.
+//! `z = P (x − m0)` (see `stats::tensor`): the chunk kernels, and the sums they produce.
 //!
 //! Two kernels, both vectorised across samples with explicit eight-lane vectors (`lanes`), lane
 //! sums carried over a whole chunk and reduced once at its end, in a fixed order (thread-count
@@ -12,15 +12,56 @@
 //!   products are stored once per sub-block and the third- and fourth-order sums computed as
 //!   dense rectangles of dot products in 4 × 4 register tiles.
 //!
-//! Constant channels are found apart from these kernels (`moments::constant_channels`).
+//! Constant channels are found apart from these kernels (`stats::pilot::constant_channels`).
 // Kernels index several per-channel arrays with the same index.
 #![allow(clippy::needless_range_loop)]
 
-use crate::lanes::{isa, Isa, Lanes, Portable, LANES};
-#[cfg(target_arch = "x86_64")]
-use crate::lanes::{Avx2, Avx512};
-use crate::moments::{Monomials, RawSums};
-use crate::passes::{chunk_rows, first_non_finite, Buf, ChunkKernel, Loader};
+use crate::data::{chunk_rows, first_non_finite, Buf, ChunkKernel, Loader};
+use crate::kernels::monomials::Monomials;
+use crate::simd::{self, Isa, Lanes, SimdKernel, LANES};
+
+/// Raw sums of the monomials of `z = P (x − m0)` over a set of samples.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RawSums {
+    pub count: usize,
+    pub s1: Vec<f64>,
+    pub s2: Vec<f64>,
+    pub s3: Vec<f64>,
+    pub s4: Vec<f64>,
+    /// First non-finite `(channel, sample)`, or `(usize::MAX, _)` for an overflow of the sums.
+    pub bad: Option<(usize, usize)>,
+}
+
+impl RawSums {
+    pub fn zeros(index: &Monomials) -> Self {
+        Self {
+            count: 0,
+            s1: vec![0.0; index.n],
+            s2: vec![0.0; index.pairs.len()],
+            s3: vec![0.0; index.triples.len()],
+            s4: vec![0.0; index.quads.len()],
+            bad: None,
+        }
+    }
+
+    /// Adds the sums of another (disjoint) set of samples; exact merge, fixed order.
+    pub fn merge(&mut self, other: &RawSums) {
+        if self.bad.is_none() {
+            self.bad = other.bad;
+        }
+        self.count += other.count;
+        for (a, b) in [
+            (&mut self.s1, &other.s1),
+            (&mut self.s2, &other.s2),
+            (&mut self.s3, &other.s3),
+            (&mut self.s4, &other.s4),
+        ] {
+            for (x, y) in a.iter_mut().zip(b) {
+                *x += *y;
+            }
+        }
+    }
+}
 
 /// Samples per sub-block of the accumulation (the block's products stay in L1/L2 cache).
 pub const SUB: usize = 128;
@@ -333,30 +374,19 @@ unsafe fn block_sums<V: Lanes>(blk: Block<'_>, sums: &mut LaneSums) {
     }
 }
 
-/// [`block_sums`] for the best instruction set of this CPU.
-fn block_sums_dispatch(width: Isa, blk: Block<'_>, sums: &mut LaneSums) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx512f")]
-        unsafe fn avx512(blk: Block<'_>, sums: &mut LaneSums) {
-            // SAFETY: AVX-512F is enabled here.
-            unsafe { block_sums::<Avx512>(blk, sums) }
-        }
-        #[target_feature(enable = "avx2,fma")]
-        unsafe fn avx2(blk: Block<'_>, sums: &mut LaneSums) {
-            // SAFETY: AVX2 (and so AVX) is enabled here.
-            unsafe { block_sums::<Avx2>(blk, sums) }
-        }
-        match width {
-            // SAFETY: `width` was detected on this CPU.
-            Isa::Avx512 => return unsafe { avx512(blk, sums) },
-            Isa::Avx2Fma => return unsafe { avx2(blk, sums) },
-            Isa::Portable => {}
-        }
+/// [`block_sums`] as a kernel of [`simd::dispatch`].
+struct BlockSums<'a, 'b> {
+    blk: Block<'a>,
+    sums: &'b mut LaneSums,
+}
+
+impl SimdKernel for BlockSums<'_, '_> {
+    type Output = ();
+    #[inline(always)]
+    unsafe fn run<V: Lanes>(self) {
+        // SAFETY: the instruction set of `V` is available (the caller's promise).
+        unsafe { block_sums::<V>(self.blk, self.sums) }
     }
-    let _ = width;
-    // SAFETY: the portable lanes need no instruction set.
-    unsafe { block_sums::<Portable>(blk, sums) }
 }
 
 /// Samples ahead of the current position that are requested from memory early: the arithmetic
@@ -400,8 +430,8 @@ const SWEEP: usize = 17;
 /// `Z_BLOCK · 4 · 8` values, 16 KiB) stay in L1 between the sweeps.
 const Z_BLOCK: usize = 64;
 
-/// Channel counts with register kernels.
-const MAX_FIXED: usize = 4;
+/// Largest channel count with a register kernel.
+pub const MAX_REGISTER_CHANNELS: usize = 4;
 
 /// Compile-time monomial tables for `N` channels (`NP` pairs, `NM` monomials of degree 1–4), in
 /// the order of [`Monomials`] (`s1`, `s2`, `s3`, `s4` concatenated). Factor `k < N` is `z_k`,
@@ -657,28 +687,19 @@ fn fixed_dispatch<const N: usize, const NP: usize, const NM: usize>(
         pilot: &pilot,
         acc,
     };
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx512f")]
-        unsafe fn avx512<const N: usize, const NP: usize, const NM: usize>(job: FixedJob<'_, N>) {
-            // SAFETY: AVX-512F is enabled here.
-            unsafe { fixed_job::<Avx512, N, NP, NM>(job) }
-        }
-        #[target_feature(enable = "avx2,fma")]
-        unsafe fn avx2<const N: usize, const NP: usize, const NM: usize>(job: FixedJob<'_, N>) {
-            // SAFETY: AVX2 and FMA are enabled here.
-            unsafe { fixed_job::<Avx2, N, NP, NM>(job) }
-        }
-        match width {
-            // SAFETY: `width` was detected on this CPU.
-            Isa::Avx512 => return unsafe { avx512::<N, NP, NM>(job) },
-            Isa::Avx2Fma => return unsafe { avx2::<N, NP, NM>(job) },
-            Isa::Portable => {}
-        }
+    simd::dispatch(width, FixedRun::<N, NP, NM>(job))
+}
+
+/// [`fixed_job`] as a kernel of [`simd::dispatch`].
+struct FixedRun<'a, const N: usize, const NP: usize, const NM: usize>(FixedJob<'a, N>);
+
+impl<const N: usize, const NP: usize, const NM: usize> SimdKernel for FixedRun<'_, N, NP, NM> {
+    type Output = ();
+    #[inline(always)]
+    unsafe fn run<V: Lanes>(self) {
+        // SAFETY: the instruction set of `V` is available (the caller's promise).
+        unsafe { fixed_job::<V, N, NP, NM>(self.0) }
     }
-    let _ = width;
-    // SAFETY: the portable lanes need no instruction set.
-    unsafe { fixed_job::<Portable, N, NP, NM>(job) }
 }
 
 /// One chunk for [`fixed_dispatch`]: whole vectors from `src`, then the padded `tail`.
@@ -711,9 +732,10 @@ unsafe fn fixed_job<V: Lanes, const N: usize, const NP: usize, const NM: usize>(
     // in L1: no allocation per chunk). The sweeps run block by block, their accumulators
     // continuing across blocks, so every lane adds the same values in the same order as one
     // sweep over the whole chunk would.
-    let mut zbuf = [std::mem::MaybeUninit::<f64>::uninit(); Z_BLOCK * MAX_FIXED * LANES];
+    let mut zbuf =
+        [std::mem::MaybeUninit::<f64>::uninit(); Z_BLOCK * MAX_REGISTER_CHANNELS * LANES];
     let z = zbuf.as_mut_ptr().cast::<f64>();
-    assert!(N <= MAX_FIXED);
+    assert!(N <= MAX_REGISTER_CHANNELS);
     // SAFETY: forwarded from the caller; every call covers at most Z_BLOCK vectors, for which
     // `zbuf` has room.
     unsafe {
@@ -773,8 +795,8 @@ impl ChunkKernel<f64> for TensorKernel<'_> {
     ) -> RawSums {
         let index = self.index;
         let mut lanes = LaneSums::zeros(index);
-        let width = isa();
-        if (2..=MAX_FIXED).contains(&n) {
+        let width = simd::isa();
+        if (2..=MAX_REGISTER_CHANNELS).contains(&n) {
             // Whole chunk at once, from the data in place or from a copy of the chunk.
             let len = t1 - t0;
             let mut copy = Vec::new();
@@ -824,7 +846,13 @@ impl ChunkKernel<f64> for TensorKernel<'_> {
                 z: &mut z,
                 p: &mut p,
             };
-            block_sums_dispatch(width, blk, &mut lanes);
+            simd::dispatch(
+                width,
+                BlockSums {
+                    blk,
+                    sums: &mut lanes,
+                },
+            );
         }
         self.finish(lanes, n, data, t0, t1)
     }
@@ -846,7 +874,7 @@ pub(crate) struct LaneAccumulator {
 impl LaneAccumulator {
     pub(crate) fn new(index: &Monomials) -> Self {
         let n = index.n;
-        let tiled = !(2..=MAX_FIXED).contains(&n);
+        let tiled = !(2..=MAX_REGISTER_CHANNELS).contains(&n);
         let rows = |count: usize| vec![[0.0; SUB]; if tiled { count } else { 0 }];
         Self {
             lanes: LaneSums::zeros(index),
@@ -872,9 +900,9 @@ impl LaneAccumulator {
         if samples == 0 {
             return;
         }
-        let width = isa();
+        let width = simd::isa();
         let (m, pl) = (kernel.pilot_mean, kernel.pilot);
-        if (2..=MAX_FIXED).contains(&n) {
+        if (2..=MAX_REGISTER_CHANNELS).contains(&n) {
             let acc = &mut self.lanes.acc;
             match n {
                 2 => fixed_dispatch::<2, 3, 14>(width, src, samples, m, pl, acc),
@@ -903,7 +931,13 @@ impl LaneAccumulator {
                 z: &mut self.z,
                 p: &mut self.p,
             };
-            block_sums_dispatch(width, blk, &mut self.lanes);
+            simd::dispatch(
+                width,
+                BlockSums {
+                    blk,
+                    sums: &mut self.lanes,
+                },
+            );
             t += len;
         }
     }
@@ -955,32 +989,21 @@ pub(crate) const MAX_STREAM_CHANNELS: usize = 64;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::moments::monomial_count;
+    use crate::kernels::monomials::monomial_count;
 
     /// The fixed-channel kernels give bit-identical sums with every instruction set this CPU
     /// has, whatever the number of sweeps and the length of the tail (the portable lanes too
     /// when this build has hardware FMA; without it their `mul_add` rounds twice).
     #[test]
     fn fixed_kernels_agree_bitwise_across_instruction_sets() {
-        let mut isas = Vec::new();
-        if cfg!(any(target_feature = "fma", target_arch = "aarch64")) {
-            isas.push(Isa::Portable);
-        }
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                isas.push(Isa::Avx2Fma);
-            }
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                isas.push(Isa::Avx512);
-            }
+        let mut isas = simd::available();
+        if !cfg!(any(target_feature = "fma", target_arch = "aarch64")) {
+            isas.retain(|&isa| isa != Isa::Portable);
         }
         if isas.len() < 2 {
             return; // nothing to compare on this machine
         }
-        for n in 2..=MAX_FIXED {
+        for n in 2..=MAX_REGISTER_CHANNELS {
             for len in [5, 8, 1000, 4096, 4093] {
                 let x: Vec<f64> = (0..n * len)
                     .map(|k| ((k * 7919) % 1013) as f64 / 101.0 - 4.0 + (k % n) as f64)

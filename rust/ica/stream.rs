@@ -4,7 +4,7 @@
 //! The stream is cut into fixed blocks of `update_every` samples at absolute positions
 //! (`[j B, (j + 1) B)`), whatever the chunks it arrives in:
 //! - every sample is centred on the pilot mean and added to the lane sums of its block by the
-//!   batch accumulation kernels (`accumulate::LaneAccumulator`), in groups of 8 counted from the
+//!   batch accumulation kernels (`kernels::tensor::LaneAccumulator`), in groups of 8 counted from the
 //!   block start, so the block sums do not depend on how the stream was cut;
 //! - when a block is complete its sums join the memory (all blocks since the last detected
 //!   change, an exact ring of the last blocks, or an exponentially weighted sum) and RobustICA
@@ -21,12 +21,17 @@
 // `!(v <= limit)` is meant: it is true for NaN as well.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use crate::accumulate::{LaneAccumulator, TensorKernel, TilePlan, MAX_STREAM_CHANNELS};
+use crate::data::{Samples, CHUNK};
 use crate::error::{CoreError, Result};
-use crate::moments::{from_raw_sums, from_weighted_sums, pilot, Monomials, Pilot, RawSums};
-use crate::passes::{Samples, CHUNK};
-use crate::robustica::{separate, Deflation, Mode, Options};
-use crate::scalar::Dense;
+use crate::ica::options::{Checked, Deflation, Mode, Options};
+use crate::ica::robustica::separate;
+use crate::kernels::monomials::Monomials;
+use crate::kernels::tensor::{
+    LaneAccumulator, RawSums, TensorKernel, TilePlan, MAX_STREAM_CHANNELS,
+};
+use crate::linalg::Dense;
+use crate::stats::pilot::{pilot, Pilot};
+use crate::stats::tensor::{from_raw_sums, from_weighted_sums};
 use faer::MatRef;
 use std::marker::PhantomData;
 
@@ -79,6 +84,24 @@ impl StreamOptions {
             update_every: 4096,
             tol: 1e-3,
             max_iter: 200,
+        }
+    }
+
+    /// The options of the RobustICA run at every update: the moment tensor of the memory,
+    /// prewhitened, with the published stop.
+    fn ica_options(&self) -> Options<f64> {
+        Options {
+            n_sources: self.n_sources,
+            kurtsign: self.kurtsign.clone(),
+            tol: self.tol,
+            max_iter: self.max_iter,
+            prewhiten: true,
+            deflation: self.deflation,
+            dimred: false,
+            w_init: None,
+            stop_on_small_gradient: false,
+            rcond: 1e-10,
+            mode: Mode::Moments,
         }
     }
 }
@@ -169,39 +192,13 @@ impl<'a> Chunk<'a> {
     /// Samples `t0..t0 + len` of channel `i` as float64, minus `shift`, into `dst`.
     #[inline(always)]
     fn load_row(&self, i: usize, t0: usize, shift: f64, dst: &mut [f64]) {
-        let len = dst.len();
-        debug_assert!(i < self.n && t0 + len <= self.len);
+        debug_assert!(i < self.n && t0 + dst.len() <= self.len);
+        let at = i as isize * self.rs + t0 as isize * self.cs;
         // SAFETY: (i, t0 .. t0 + len) lies inside the viewed array.
         unsafe {
             match self.elem {
-                Elem::F64 => {
-                    let base = (self.ptr as *const f64)
-                        .offset(i as isize * self.rs + t0 as isize * self.cs);
-                    if self.cs == 1 {
-                        let src = std::slice::from_raw_parts(base, len);
-                        for (d, &s) in dst.iter_mut().zip(src) {
-                            *d = s - shift;
-                        }
-                    } else {
-                        for (b, d) in dst.iter_mut().enumerate() {
-                            *d = *base.offset(b as isize * self.cs) - shift;
-                        }
-                    }
-                }
-                Elem::F32 => {
-                    let base = (self.ptr as *const f32)
-                        .offset(i as isize * self.rs + t0 as isize * self.cs);
-                    if self.cs == 1 {
-                        let src = std::slice::from_raw_parts(base, len);
-                        for (d, &s) in dst.iter_mut().zip(src) {
-                            *d = s as f64 - shift;
-                        }
-                    } else {
-                        for (b, d) in dst.iter_mut().enumerate() {
-                            *d = *base.offset(b as isize * self.cs) as f64 - shift;
-                        }
-                    }
-                }
+                Elem::F64 => load_shifted((self.ptr as *const f64).offset(at), self.cs, shift, dst),
+                Elem::F32 => load_shifted((self.ptr as *const f32).offset(at), self.cs, shift, dst),
             }
         }
     }
@@ -231,6 +228,76 @@ impl<'a> Chunk<'a> {
             t0 += len;
         }
         None
+    }
+}
+
+/// An element type of chunks and outputs: float64 or float32, converted to and from float64.
+trait StreamElem: Copy {
+    fn to_f64(self) -> f64;
+    fn from_f64(v: f64) -> Self;
+}
+
+impl StreamElem for f64 {
+    #[inline(always)]
+    fn to_f64(self) -> f64 {
+        self
+    }
+    #[inline(always)]
+    fn from_f64(v: f64) -> Self {
+        v
+    }
+}
+
+impl StreamElem for f32 {
+    #[inline(always)]
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+    #[inline(always)]
+    fn from_f64(v: f64) -> Self {
+        v as f32
+    }
+}
+
+/// `dst[b] = base[b * cs] - shift` in float64.
+///
+/// # Safety
+/// `base` addresses `dst.len()` readable values `cs` elements apart.
+#[inline(always)]
+unsafe fn load_shifted<T: StreamElem>(base: *const T, cs: isize, shift: f64, dst: &mut [f64]) {
+    // SAFETY: the caller's promise.
+    unsafe {
+        if cs == 1 {
+            let src = std::slice::from_raw_parts(base, dst.len());
+            for (d, &s) in dst.iter_mut().zip(src) {
+                *d = s.to_f64() - shift;
+            }
+        } else {
+            for (b, d) in dst.iter_mut().enumerate() {
+                *d = (*base.offset(b as isize * cs)).to_f64() - shift;
+            }
+        }
+    }
+}
+
+/// `base[b * cs] = src[b]` in the element type.
+///
+/// # Safety
+/// `base` addresses `src.len()` writable values `cs` elements apart, not aliased.
+#[inline(always)]
+unsafe fn store_converted<T: StreamElem>(base: *mut T, cs: isize, src: &[f64]) {
+    // SAFETY: the caller's promise.
+    unsafe {
+        if cs == 1 {
+            let dst = std::slice::from_raw_parts_mut(base, src.len());
+            for (d, &v) in dst.iter_mut().zip(src) {
+                *d = T::from_f64(v);
+            }
+        } else {
+            for (b, &v) in src.iter().enumerate() {
+                *base.offset(b as isize * cs) = T::from_f64(v);
+            }
+        }
     }
 }
 
@@ -286,34 +353,12 @@ impl<'a> Out<'a> {
     #[inline(always)]
     fn store_row(&mut self, r: usize, t0: usize, src: &[f64]) {
         debug_assert!(r < self.k && t0 + src.len() <= self.len);
+        let at = r as isize * self.rs + t0 as isize * self.cs;
         // SAFETY: (r, t0 .. t0 + len) lies inside the viewed array, which we borrow mutably.
         unsafe {
             match self.elem {
-                Elem::F64 => {
-                    let base =
-                        (self.ptr as *mut f64).offset(r as isize * self.rs + t0 as isize * self.cs);
-                    if self.cs == 1 {
-                        std::slice::from_raw_parts_mut(base, src.len()).copy_from_slice(src);
-                    } else {
-                        for (b, &v) in src.iter().enumerate() {
-                            *base.offset(b as isize * self.cs) = v;
-                        }
-                    }
-                }
-                Elem::F32 => {
-                    let base =
-                        (self.ptr as *mut f32).offset(r as isize * self.rs + t0 as isize * self.cs);
-                    if self.cs == 1 {
-                        let dst = std::slice::from_raw_parts_mut(base, src.len());
-                        for (d, &v) in dst.iter_mut().zip(src) {
-                            *d = v as f32;
-                        }
-                    } else {
-                        for (b, &v) in src.iter().enumerate() {
-                            *base.offset(b as isize * self.cs) = v as f32;
-                        }
-                    }
-                }
+                Elem::F64 => store_converted((self.ptr as *mut f64).offset(at), self.cs, src),
+                Elem::F32 => store_converted((self.ptr as *mut f32).offset(at), self.cs, src),
             }
         }
     }
@@ -361,6 +406,8 @@ struct Fade {
 pub struct StreamSeparator {
     opts: StreamOptions,
     k: usize,
+    /// The RobustICA options of every update, validated when the separator is made.
+    checked: Checked,
     elem: Elem,
     index: Monomials,
     plan: TilePlan,
@@ -470,25 +517,6 @@ impl StreamSeparator {
                 "n_channels must be between 1 and {MAX_STREAM_CHANNELS}, got {n}"
             )));
         }
-        let k = opts.n_sources.unwrap_or(n);
-        if k == 0 || k > n {
-            return Err(CoreError::invalid(format!(
-                "n_sources must be between 1 and n_channels ({n}), got {k}"
-            )));
-        }
-        if let Some(s) = &opts.kurtsign {
-            if s.len() != k {
-                return Err(CoreError::invalid(format!(
-                    "kurtsign must have one entry per source ({k}), got {}",
-                    s.len()
-                )));
-            }
-            if let Some(bad) = s.iter().find(|v| ![-1.0, 0.0, 1.0].contains(*v)) {
-                return Err(CoreError::invalid(format!(
-                    "kurtsign values must be -1, 0 or +1, got {bad}"
-                )));
-            }
-        }
         let least = (4 * n).max(16);
         if opts.update_every < least {
             return Err(CoreError::invalid(format!(
@@ -497,15 +525,10 @@ impl StreamSeparator {
                 opts.update_every
             )));
         }
-        if !opts.tol.is_finite() {
-            return Err(CoreError::invalid(format!(
-                "tol must be finite, got {}",
-                opts.tol
-            )));
-        }
-        if opts.max_iter == 0 {
-            return Err(CoreError::invalid("max_iter must be at least 1"));
-        }
+        // The options the stream shares with the batch RobustICA are checked by its validation,
+        // with its words.
+        let checked = opts.ica_options().validate(n, opts.update_every)?;
+        let k = checked.sources;
         let blocks = match opts.memory {
             Memory::Adaptive => 0,
             Memory::Window(w) => {
@@ -534,6 +557,7 @@ impl StreamSeparator {
         let pilot_len = opts.update_every.min(CHUNK);
         Ok(Self {
             k,
+            checked,
             elem,
             zeros: vec![0.0; n],
             pilot: None,
@@ -995,22 +1019,11 @@ impl StreamSeparator {
                     return;
                 }
             };
-        let opts = Options::<f64> {
-            n_sources: Some(self.k),
-            kurtsign: self.opts.kurtsign.clone(),
-            tol: self.opts.tol,
-            max_iter: self.opts.max_iter,
-            prewhiten: true,
-            deflation: self.opts.deflation,
-            dimred: false,
-            w_init: None,
-            stop_on_small_gradient: false,
-            rcond: 1e-10,
-            mode: Mode::Moments,
-        };
+        let opts = self.opts.ica_options();
         let samples = (self.weight.round() as usize).clamp(2, TOL_SAMPLES_CAP);
         let warm = self.model.as_ref().map(|m| &m.xspace);
-        let (sep, mom) = match separate(mom, Box::new(tensor), samples, &opts, warm) {
+        let (sep, mom) = match separate(mom, Box::new(tensor), samples, &opts, &self.checked, warm)
+        {
             Ok(r) => r,
             Err(e) => {
                 self.last_error = Some(e.to_string());

@@ -1,5 +1,6 @@
-//! Writing the separated sources `s_r(t) = Σ_i vc[r][i] (x_i(t) − mean_i)` of real data with up
-//! to 8 channels: one pass over the samples, eight-lane vectors and stores that bypass the caches.
+//! Writing the separated sources `s_r(t) = Σ_i vc[r][i] (x_i(t) − mean_i)` in one pass over the
+//! samples: for real data with up to [`STREAMED_MAX_CHANNELS`] channels with eight-lane vectors
+//! and stores that bypass the caches, otherwise block-wise ([`write_sources_blocked`]).
 //!
 //! The output is as large as the input and is not read again by the core, so ordinary stores
 //! would first fetch every destination line from memory and evict the input from the cache on
@@ -10,28 +11,60 @@
 // Kernels index several per-channel arrays with the same index.
 #![allow(clippy::needless_range_loop)]
 
-use crate::lanes::{isa, Isa, Lanes, Portable, LANES};
-#[cfg(target_arch = "x86_64")]
-use crate::lanes::{Avx2, Avx512};
-use crate::passes::{chunk_rows, map_chunks, Buf, ChunkKernel, Loader, OutPtr, Samples};
+use crate::data::{chunk_rows, map_chunks, Buf, ChunkKernel, Loader, Samples};
+use crate::kernels::blocks::{load_block, BLOCK};
+use crate::scalar::{Scalar, C64};
+use crate::simd::{self, Isa, Lanes, SimdKernel, LANES};
 
-/// Largest channel count of the kernel (its per-sample values live in registers).
-pub const MAX_CHANNELS: usize = 8;
+/// Largest channel count of the streaming kernel (its per-sample values live in registers).
+pub const STREAMED_MAX_CHANNELS: usize = 8;
 
-/// Writes the `k × len` sources of `x` (`n ≤ MAX_CHANNELS` channels) into `out` (row-major).
+/// The scalar types whose sources can be written, each with its fastest writer.
+pub trait SourceWriter: Scalar {
+    /// Writes the `k × len` sources `s_r = Σ_i vc[r][i] (x_i − mean_i)` into `out` (row-major)
+    /// in one pass.
+    fn write_sources(x: &Samples<'_, Self>, mean: &[Self], vc: &[Self], k: usize, out: &mut [Self]);
+}
+
+impl SourceWriter for f64 {
+    fn write_sources(x: &Samples<'_, f64>, mean: &[f64], vc: &[f64], k: usize, out: &mut [f64]) {
+        if x.channels() <= STREAMED_MAX_CHANNELS {
+            write_sources_streamed(x, mean, vc, k, out);
+        } else {
+            write_sources_blocked(x, mean, vc, k, out);
+        }
+    }
+}
+
+impl SourceWriter for C64 {
+    fn write_sources(x: &Samples<'_, C64>, mean: &[C64], vc: &[C64], k: usize, out: &mut [C64]) {
+        write_sources_blocked(x, mean, vc, k, out);
+    }
+}
+
+/// Writes the `k × len` sources of real `x` (`n ≤ STREAMED_MAX_CHANNELS` channels) into `out`
+/// (row-major) with non-temporal stores.
 ///
 /// # Panics
-/// If `n > MAX_CHANNELS`, `vc` is not `k × n` or `out` is not `k × len`.
-pub fn write_sources(x: &Samples<'_, f64>, mean: &[f64], vc: &[f64], k: usize, out: &mut [f64]) {
+/// If `n > STREAMED_MAX_CHANNELS`, `vc` is not `k × n` or `out` is not `k × len`.
+pub fn write_sources_streamed(
+    x: &Samples<'_, f64>,
+    mean: &[f64],
+    vc: &[f64],
+    k: usize,
+    out: &mut [f64],
+) {
     let (n, len) = (x.channels(), x.len());
-    assert!(n <= MAX_CHANNELS && mean.len() == n && vc.len() == k * n && out.len() == k * len);
+    assert!(
+        n <= STREAMED_MAX_CHANNELS && mean.len() == n && vc.len() == k * n && out.len() == k * len
+    );
     let kernel = OutputKernel {
         mean,
         vc,
         k,
         len,
         out: OutPtr(out.as_mut_ptr()),
-        isa: isa(),
+        isa: simd::isa(),
     };
     map_chunks(x, &kernel);
 }
@@ -62,7 +95,7 @@ impl ChunkKernel<f64> for OutputKernel<'_> {
             out: unsafe { self.out.0.add(t0) },
             stride: self.len,
         };
-        dispatch(self.isa, job);
+        simd::dispatch(self.isa, job);
         drop(copy);
     }
 }
@@ -78,43 +111,29 @@ struct Job<'a> {
     stride: usize,
 }
 
-fn dispatch(isa: Isa, job: Job<'_>) {
-    macro_rules! by_channels {
-        ($v:ty, $job:ident) => {
-            match $job.src.len() {
-                1 => rows::<$v, 1>($job),
-                2 => rows::<$v, 2>($job),
-                3 => rows::<$v, 3>($job),
-                4 => rows::<$v, 4>($job),
-                5 => rows::<$v, 5>($job),
-                6 => rows::<$v, 6>($job),
-                7 => rows::<$v, 7>($job),
-                _ => rows::<$v, 8>($job),
+/// Every output row of one chunk, for each channel count.
+impl SimdKernel for Job<'_> {
+    type Output = ();
+    #[inline(always)]
+    unsafe fn run<V: Lanes>(self) {
+        const _: () = assert!(
+            STREAMED_MAX_CHANNELS == 8,
+            "instantiate rows::<_, N> up to 8"
+        );
+        // SAFETY: forwarded from the caller (the instruction set of `V` is available).
+        unsafe {
+            match self.src.len() {
+                1 => rows::<V, 1>(self),
+                2 => rows::<V, 2>(self),
+                3 => rows::<V, 3>(self),
+                4 => rows::<V, 4>(self),
+                5 => rows::<V, 5>(self),
+                6 => rows::<V, 6>(self),
+                7 => rows::<V, 7>(self),
+                _ => rows::<V, 8>(self),
             }
-        };
-    }
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx512f")]
-        unsafe fn avx512(job: Job<'_>) {
-            // SAFETY: AVX-512F is enabled here.
-            unsafe { by_channels!(Avx512, job) }
-        }
-        #[target_feature(enable = "avx2,fma")]
-        unsafe fn avx2(job: Job<'_>) {
-            // SAFETY: AVX2 and FMA are enabled here.
-            unsafe { by_channels!(Avx2, job) }
-        }
-        match isa {
-            // SAFETY: `isa` was detected on this CPU.
-            Isa::Avx512 => return unsafe { avx512(job) },
-            Isa::Avx2Fma => return unsafe { avx2(job) },
-            Isa::Portable => {}
         }
     }
-    let _ = isa;
-    // SAFETY: the portable lanes need no instruction set.
-    unsafe { by_channels!(Portable, job) }
 }
 
 /// One output value, rounded as the vector path rounds it (a function, not a closure, so that
@@ -192,6 +211,79 @@ unsafe fn rows<V: Lanes, const N: usize>(job: Job<'_>) {
     }
 }
 
+// ---------------------------------------------------------------------------------------------
+// Any scalar type and channel count, block-wise.
+
+/// Writes `s_r(t) = Σ_i vc[r][i] xc_i(t)` into a row-major `k × len` buffer.
+pub struct SourcesKernel<'a, T> {
+    pub mean: &'a [T],
+    /// `k × n` row-major, conjugated extracting vectors in x-space.
+    pub vc: &'a [T],
+    pub k: usize,
+    pub len: usize,
+    pub out: OutPtr<T>,
+}
+
+/// Writes the `k × len` sources with [`SourcesKernel`] (any scalar type and channel count).
+pub fn write_sources_blocked<T: Scalar>(
+    x: &Samples<'_, T>,
+    mean: &[T],
+    vc: &[T],
+    k: usize,
+    out: &mut [T],
+) {
+    let kernel = SourcesKernel {
+        mean,
+        vc,
+        k,
+        len: x.len(),
+        out: OutPtr(out.as_mut_ptr()),
+    };
+    map_chunks(x, &kernel);
+}
+
+/// Output pointer shared by chunks that write disjoint column ranges.
+#[derive(Clone, Copy)]
+pub struct OutPtr<T>(pub *mut T);
+// SAFETY: each chunk writes only its own columns `t0..t1` of the output.
+unsafe impl<T: Send> Send for OutPtr<T> {}
+unsafe impl<T: Send> Sync for OutPtr<T> {}
+
+impl<T: Scalar> ChunkKernel<T> for SourcesKernel<'_, T> {
+    type Out = ();
+
+    /// Block-wise: each output row of a block is a sum of scaled channel rows, written
+    /// contiguously (the sum runs over channels in order, as a per-sample dot product would).
+    #[inline(always)]
+    fn chunk<B: Buf<T>, L: Loader<T>>(&self, n: usize, data: L, t0: usize, t1: usize) {
+        let mut xb = vec![T::zero(); n * BLOCK];
+        let mut t = t0;
+        while t < t1 {
+            let len = (t1 - t).min(BLOCK);
+            load_block(data, self.mean, t, len, &mut xb);
+            for r in 0..self.k {
+                let coef = &self.vc[r * n..(r + 1) * n];
+                // SAFETY: r < k, t + len <= len of the output: inside the k × len buffer;
+                // columns t0..t1 belong to this chunk only.
+                let out = unsafe {
+                    std::slice::from_raw_parts_mut(self.out.0.add(r * self.len + t), len)
+                };
+                let first = &xb[..len];
+                for b in 0..len {
+                    out[b] = coef[0] * first[b];
+                }
+                for (i, row) in xb.chunks_exact(BLOCK).enumerate().skip(1) {
+                    let c = coef[i];
+                    for b in 0..len {
+                        out[b] += c * row[b];
+                    }
+                }
+            }
+            t += len;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -205,8 +297,8 @@ mod tests {
 
     #[test]
     fn sources_match_direct_sums_for_any_alignment_and_layout() {
-        for n in 1..=MAX_CHANNELS {
-            for len in [1, 7, 8, 9, 100, 3 * crate::passes::CHUNK + 13] {
+        for n in 1..=STREAMED_MAX_CHANNELS {
+            for len in [1, 7, 8, 9, 100, 3 * crate::data::CHUNK + 13] {
                 let k = n.div_ceil(2);
                 let x = data(n, len);
                 let mean: Vec<f64> = (0..n).map(|i| 0.1 * i as f64).collect();
@@ -217,7 +309,7 @@ mod tests {
                 for shift in 0..8 {
                     let mut buffer = vec![f64::NAN; k * len + 8];
                     let out = &mut buffer[shift..shift + k * len];
-                    write_sources(&view, &mean, &vc, k, out);
+                    write_sources_streamed(&view, &mean, &vc, k, out);
                     for r in 0..k {
                         for t in 0..len {
                             let direct: f64 = (0..n)
@@ -236,7 +328,7 @@ mod tests {
                 let cm: Vec<f64> = (0..n * len).map(|j| x[(j % n) * len + j / n]).collect();
                 let strided = Samples::new(MatRef::from_column_major_slice(&cm, n, len));
                 let mut out = vec![0.0; k * len];
-                write_sources(&strided, &mean, &vc, k, &mut out);
+                write_sources_streamed(&strided, &mean, &vc, k, &mut out);
                 assert_eq!(reference.as_ref(), Some(&out));
             }
         }

@@ -77,6 +77,7 @@ impl<T: Copy> Recycler<T> {
     }
 
     /// Size in bytes of the idle buffer (0 if none).
+    #[cfg(test)]
     pub fn idle_bytes(&self) -> usize {
         self.idle()
             .as_ref()

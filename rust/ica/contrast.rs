@@ -1,6 +1,7 @@
 //! The kurtosis contrast: gradient, optimal-step polynomial and candidate selection
-//! (robustica.md §3, steps 3–4), from sample moments (no data access here).
-use crate::quartic::poly_roots;
+//! (docs/algorithm.md, "Extracting one source", steps 2–3), from sample moments (no data
+//! access here).
+use crate::linalg::quartic::poly_roots;
 use crate::scalar::Scalar;
 
 /// Moments of `y` and of `γ` (and their cross terms) along the search line `y + μ γ`.
@@ -33,6 +34,7 @@ pub struct LineMoments<T> {
 }
 
 /// Normalised kurtosis `(E|y|⁴ − 2 (E|y|²)² − |E{y²}|²) / (E|y|²)²`.
+#[cfg(test)]
 pub fn kurtosis<T: Scalar>(ya2: f64, y2: T, ya4: f64) -> f64 {
     (ya4 - 2.0 * ya2 * ya2 - y2.abs2()) / (ya2 * ya2)
 }

@@ -1,7 +1,8 @@
 //! Householder QR with LAPACK's conventions (`xGEQR2` + `xORG2R`/`xUNG2R`), so that the basis used
 //! by regression deflation with dimension reduction is the one `numpy.linalg.qr(a,
 //! mode="complete")` returns, signs included.
-use crate::scalar::{Dense, Scalar};
+use crate::linalg::dense::Dense;
+use crate::scalar::Scalar;
 
 /// `xLARFG`: reflector `H = I − τ v v^H` with `v = [1; x']` such that `H^H [α; x] = [β; 0]`,
 /// `β` real. Overwrites `x` with `x'`, returns `(β, τ)`. For real data an already-reduced

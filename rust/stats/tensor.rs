@@ -1,4 +1,5 @@
-//! The moment-tensor formulation of the RobustICA iteration for real data (robustica.md §6).
+//! The moment-tensor formulation of the RobustICA iteration for real data (docs/algorithm.md,
+//! "The moment-tensor form").
 //!
 //! One pass over the samples accumulates the raw moments of orders 1–4 in a well-conditioned
 //! pilot basis `z = P (x − m0)` (pilot mean `m0` and pilot whitening `P` from the first chunk),
@@ -10,254 +11,19 @@
 //! independent of the number of samples. The whitening and deflation maps act on these vectors
 //! only; the tensor itself is never transformed through an ill-conditioned matrix.
 //!
-//! Chunk sums are accumulated by the kernels of `accumulate` (vectorised across samples) and
+//! Chunk sums are accumulated by the kernels of `kernels::tensor` (vectorised across samples) and
 //! merged in chunk order: the result does not depend on the number of threads.
 // Monomial loops index several per-channel arrays with the same index.
 #![allow(clippy::needless_range_loop)]
 
-use crate::accumulate::{TensorKernel, TilePlan};
+use crate::data::{fold_chunks, Samples, CHUNK};
 use crate::error::{CoreError, Result};
-use crate::passes::{fold_chunks, Pass2Sums, Samples, CHUNK};
-use crate::scalar::{Dense, Scalar};
-use crate::whiten::{hermitian_eigen_desc, Moments};
-
-/// Pilot eigenvalues below this fraction of the largest are raised to it, so that `P` and
-/// `Q = P^{-1}` stay finite for a rank-deficient first chunk (they remain exact inverses).
-const PILOT_FLOOR: f64 = 1e-12;
-
-/// What the iteration needs from the fourth-order statistics of the data, whichever way they are
-/// computed (data passes or moment tensor). Vectors are in x-space: `y = v^H (x − mean)`,
-/// `γ = u^H (x − mean)`.
-pub trait LineEngine<T: Scalar>: Sync {
-    /// `E|y|⁴` and `E{|y|² y* (x − mean)}`.
-    fn first(&self, v: &[T]) -> (f64, Vec<T>);
-    /// Means of `|γ|⁴`, `|γ|² r`, `r²` and `|y|² |γ|²` with `r = Re(y γ*)`.
-    fn second(&self, v: &[T], u: &[T]) -> Pass2Sums;
-}
-
-/// Index tables of the distinct monomials of degree 2–4 in `n` variables (sorted indices).
-#[derive(Clone, Debug)]
-pub struct Monomials {
-    pub n: usize,
-    /// `(i, j)`, `i ≤ j`, lexicographic.
-    pub pairs: Vec<[usize; 2]>,
-    /// `n × n` table: position of the sorted pair in `pairs`.
-    pair_index: Vec<usize>,
-    /// `(pair(i, j), k)` for `i ≤ j ≤ k`.
-    pub triples: Vec<(usize, usize)>,
-    /// `n³` table: position of the sorted triple in `triples`.
-    triple_index: Vec<usize>,
-    /// `(i, j, k, l)`, `i ≤ j ≤ k ≤ l`.
-    pub quads: Vec<[usize; 4]>,
-    /// `(pair(i, j), pair(k, l))` of each quad.
-    pub quad_pairs: Vec<(usize, usize)>,
-}
-
-/// Number of distinct monomials of degree `d` in `n` variables, `C(n + d − 1, d)`.
-pub fn monomial_count(n: usize, d: usize) -> usize {
-    (0..d).fold(1usize, |acc, k| acc * (n + k) / (k + 1))
-}
-
-impl Monomials {
-    pub fn new(n: usize) -> Self {
-        let mut pairs = Vec::new();
-        let mut pair_index = vec![usize::MAX; n * n];
-        for i in 0..n {
-            for j in i..n {
-                pair_index[i * n + j] = pairs.len();
-                pair_index[j * n + i] = pairs.len();
-                pairs.push([i, j]);
-            }
-        }
-        let mut triples = Vec::new();
-        let mut triple_index = vec![usize::MAX; n * n * n];
-        for i in 0..n {
-            for j in i..n {
-                for k in j..n {
-                    triple_index[(i * n + j) * n + k] = triples.len();
-                    triples.push((pair_index[i * n + j], k));
-                }
-            }
-        }
-        let mut quads = Vec::new();
-        let mut quad_pairs = Vec::new();
-        for i in 0..n {
-            for j in i..n {
-                for k in j..n {
-                    for l in k..n {
-                        quads.push([i, j, k, l]);
-                        quad_pairs.push((pair_index[i * n + j], pair_index[k * n + l]));
-                    }
-                }
-            }
-        }
-        Self {
-            n,
-            pairs,
-            pair_index,
-            triples,
-            triple_index,
-            quads,
-            quad_pairs,
-        }
-    }
-
-    /// Position of the pair `(i, j)` (any order).
-    pub fn pair(&self, i: usize, j: usize) -> usize {
-        self.pair_index[i * self.n + j]
-    }
-
-    /// Position of the sorted triple `i ≤ j ≤ k`.
-    pub fn triple(&self, i: usize, j: usize, k: usize) -> usize {
-        self.triple_index[(i * self.n + j) * self.n + k]
-    }
-}
-
-/// Number of distinct orderings of the sorted index tuple `q` (`4! / ∏ multiplicity!`).
-fn multiplicity(q: &[usize; 4]) -> f64 {
-    let mut result = 24.0;
-    let mut run = 1.0;
-    for t in 1..4 {
-        if q[t] == q[t - 1] {
-            run += 1.0;
-            result /= run;
-        } else {
-            run = 1.0;
-        }
-    }
-    result
-}
-
-/// Raw sums of the monomials of `z = P (x − m0)` over a set of samples.
-#[derive(Clone, Debug, PartialEq)]
-pub struct RawSums {
-    pub count: usize,
-    pub s1: Vec<f64>,
-    pub s2: Vec<f64>,
-    pub s3: Vec<f64>,
-    pub s4: Vec<f64>,
-    /// First non-finite `(channel, sample)`, or `(usize::MAX, _)` for an overflow of the sums.
-    pub bad: Option<(usize, usize)>,
-}
-
-impl RawSums {
-    pub fn zeros(index: &Monomials) -> Self {
-        Self {
-            count: 0,
-            s1: vec![0.0; index.n],
-            s2: vec![0.0; index.pairs.len()],
-            s3: vec![0.0; index.triples.len()],
-            s4: vec![0.0; index.quads.len()],
-            bad: None,
-        }
-    }
-
-    /// Adds the sums of another (disjoint) set of samples; exact merge, fixed order.
-    pub fn merge(&mut self, other: &RawSums) {
-        if self.bad.is_none() {
-            self.bad = other.bad;
-        }
-        self.count += other.count;
-        for (a, b) in [
-            (&mut self.s1, &other.s1),
-            (&mut self.s2, &other.s2),
-            (&mut self.s3, &other.s3),
-            (&mut self.s4, &other.s4),
-        ] {
-            for (x, y) in a.iter_mut().zip(b) {
-                *x += *y;
-            }
-        }
-    }
-}
-
-/// The pilot basis from the first chunk: mean `m0`, whitening `P` and its inverse `Q`.
-pub struct Pilot {
-    pub mean: Vec<f64>,
-    pub whitening: Dense<f64>,
-    pub inverse: Dense<f64>,
-    /// Channels with a single value over the pilot chunk: the only ones that can be constant.
-    pub steady: Vec<bool>,
-}
-
-/// Pilot estimate from the first `min(CHUNK, T)` samples. Falls back to the identity basis when
-/// that chunk is not usable (non-finite or constant); the basis only has to be well-conditioned
-/// for typical data, the result is exact for any invertible `P`.
-pub fn pilot(x: &Samples<'_, f64>) -> Pilot {
-    let n = x.channels();
-    let len = x.len().min(CHUNK);
-    let steady: Vec<bool> = (0..n)
-        .map(|i| len > 0 && (1..len).all(|t| x.get(i, t) == x.get(i, 0)))
-        .collect();
-    let identity = |mean: Vec<f64>| Pilot {
-        mean,
-        whitening: Dense::identity(n),
-        inverse: Dense::identity(n),
-        steady: steady.clone(),
-    };
-    if len == 0 {
-        return identity(vec![0.0; n]);
-    }
-    let mut mean = vec![0.0; n];
-    for (i, m) in mean.iter_mut().enumerate() {
-        *m = (0..len).map(|t| x.get(i, t)).sum::<f64>() / len as f64;
-    }
-    if !mean.iter().all(|m| m.is_finite()) {
-        return identity(vec![0.0; n]);
-    }
-    let mut cov = Dense::<f64>::zeros(n, n);
-    let mut d = vec![0.0; n];
-    for t in 0..len {
-        for i in 0..n {
-            d[i] = x.get(i, t) - mean[i];
-        }
-        for i in 0..n {
-            for j in i..n {
-                cov[(i, j)] += d[i] * d[j];
-            }
-        }
-    }
-    for i in 0..n {
-        for j in i..n {
-            let c = cov[(i, j)] / len as f64;
-            cov[(i, j)] = c;
-            cov[(j, i)] = c;
-        }
-    }
-    if !cov.data.iter().all(|c| c.is_finite()) {
-        return identity(mean);
-    }
-    let Ok((values, vectors)) = hermitian_eigen_desc(&cov) else {
-        return identity(mean);
-    };
-    let largest = values[0];
-    if !(largest > 0.0 && largest.is_finite()) {
-        return identity(mean);
-    }
-    let scale: Vec<f64> = values
-        .iter()
-        .map(|&l| l.max(PILOT_FLOOR * largest).sqrt())
-        .collect();
-    // P = Λ^{-1/2} U^T, Q = U Λ^{1/2}.
-    let whitening = Dense::from_fn(n, n, |k, i| vectors[(i, k)] / scale[k]);
-    let inverse = Dense::from_fn(n, n, |i, k| vectors[(i, k)] * scale[k]);
-    Pilot {
-        mean,
-        whitening,
-        inverse,
-        steady,
-    }
-}
-
-/// The constant channels of `x`: those steady over the pilot chunk whose remaining samples all
-/// equal the first (a scan of those channels only, so the accumulation kernels need not track
-/// every channel's range).
-pub fn constant_channels(x: &Samples<'_, f64>, pilot: &Pilot) -> Vec<usize> {
-    let start = x.len().min(CHUNK);
-    (0..x.channels())
-        .filter(|&i| pilot.steady[i] && (start..x.len()).all(|t| x.get(i, t) == x.get(i, 0)))
-        .collect()
-}
+use crate::kernels::monomials::{multiplicity, Monomials};
+use crate::kernels::tensor::{RawSums, TensorKernel, TilePlan};
+use crate::kernels::Pass2Sums;
+use crate::linalg::Dense;
+use crate::stats::moments::Moments;
+use crate::stats::pilot::{constant_channels, pilot, Pilot};
 
 /// The central fourth-order moment tensor of the data in the pilot basis, ready to contract.
 #[derive(Clone, Debug)]
@@ -413,10 +179,9 @@ impl TensorMoments {
     fn to_pilot(&self, v: &[f64]) -> Vec<f64> {
         self.inverse.adjoint_mul_vec(v)
     }
-}
 
-impl LineEngine<f64> for TensorMoments {
-    fn first(&self, v: &[f64]) -> (f64, Vec<f64>) {
+    /// `E|y|⁴` and `E{|y|² y* (x − mean)}` for `y = v^T (x − mean)` (x-space `v`).
+    pub fn first(&self, v: &[f64]) -> (f64, Vec<f64>) {
         let v = self.to_pilot(v);
         let mut ya4 = 0.0;
         let mut a = vec![0.0; self.n];
@@ -437,7 +202,8 @@ impl LineEngine<f64> for TensorMoments {
         (ya4, self.inverse.mul_vec(&a))
     }
 
-    fn second(&self, v: &[f64], u: &[f64]) -> Pass2Sums {
+    /// Means of `|γ|⁴`, `|γ|² r`, `r²` and `|y|² |γ|²` with `r = y γ`, `γ = u^T (x − mean)`.
+    pub fn second(&self, v: &[f64], u: &[f64]) -> Pass2Sums {
         let v = self.to_pilot(v);
         let u = self.to_pilot(u);
         // Coefficients c_p of E{(y + s γ)⁴} = Σ_p s^p C(4, p) E{y^(4−p) γ^p}.
@@ -465,6 +231,7 @@ impl LineEngine<f64> for TensorMoments {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kernels::monomials::monomial_count;
     use faer::MatRef;
 
     fn data(n: usize, len: usize) -> Vec<f64> {
@@ -621,7 +388,7 @@ mod tests {
         let x = data(n, len);
         let view = Samples::new(MatRef::from_row_major_slice(&x, n, len));
         let (mom, tensor) = tensor_moments(&view).unwrap();
-        let direct = crate::whiten::moments(&view).unwrap();
+        let direct = crate::stats::moments::moments(&view).unwrap();
         for i in 0..n {
             assert!((mom.mean[i] - direct.mean[i]).abs() < 1e-12 * (1.0 + direct.mean[i].abs()));
         }

@@ -62,6 +62,7 @@ struct Slots<O>(*mut Option<O>);
 unsafe impl<O: Send> Send for Slots<O> {}
 unsafe impl<O: Send> Sync for Slots<O> {}
 
+#[cfg(test)]
 /// `(0..n).map(f)` computed by the calling thread and up to `helpers` rayon workers.
 pub fn map_indexed<O: Send, F: Fn(usize) -> O + Sync>(n: usize, helpers: usize, f: F) -> Vec<O> {
     let mut out = Vec::with_capacity(n);
