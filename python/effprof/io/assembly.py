@@ -530,6 +530,16 @@ class _Assembly:
             "KMH or --speed-column COLUMN (m/s)."
         )
 
+    def _stop_speed_mps(self) -> float:
+        """The speed below which the estimate counts the vehicle as stopped (the run's
+        [estimate] stop_speed_mps, else the default)."""
+        from effprof.config import DEFAULT_STOP_SPEED_MPS
+
+        value = self.desc.get("estimate", {}).get("stop_speed_mps", DEFAULT_STOP_SPEED_MPS)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return DEFAULT_STOP_SPEED_MPS  # EstimateConfig names the bad value
+        return float(value)
+
     def _speed_from_distance(self, n: int, column: str) -> tuple[np.ndarray, str]:
         """A distance (encoder) column: the speed is its smoothed time derivative (over 0.2 s,
         so an encoder's counting steps do not read as stops)."""
@@ -566,10 +576,12 @@ class _Assembly:
         window = max(1, int(round(0.2 * fs_hz)))
         speed_mps = np.gradient(uniform_filter1d(x, window, mode="nearest"), self.time_s)
         np.clip(speed_mps, 0.0, None, out=speed_mps)
-        stopped = float(np.mean(speed_mps <= 0.05))
+        threshold = self._stop_speed_mps()
+        stopped = float(np.mean(speed_mps < threshold))
         if stopped > 0:
             self.warns.append(
-                f"the vehicle stands still (below 0.05 m/s) for {100 * stopped:.1f} % of the "
+                f"the vehicle stands still (below stop_speed_mps = {threshold:g} m/s) for "
+                f"{100 * stopped:.1f} % of the "
                 "samples; those stretches add no distance and are dropped from the distance grid"
             )
         self._check_speed_column(column, speed_mps, "m/s", table)
@@ -640,10 +652,12 @@ class _Assembly:
         speed_mps = np.interp(time_s, t, v)
         if not np.mean(speed_mps) > 0:
             raise RunError(f"{table.path.name}: [speed] column {column!r} is zero throughout.")
-        stopped = float(np.mean(speed_mps <= 0.05))
+        threshold = self._stop_speed_mps()
+        stopped = float(np.mean(speed_mps < threshold))
         if stopped > 0:
             self.warns.append(
-                f"the vehicle stands still (below 0.05 m/s) for {100 * stopped:.1f} % of the "
+                f"the vehicle stands still (below stop_speed_mps = {threshold:g} m/s) for "
+                f"{100 * stopped:.1f} % of the "
                 "samples; those stretches add no distance and are dropped from the distance grid"
             )
         self._check_speed_column(column, speed_mps, unit, table)
