@@ -49,8 +49,9 @@ NOISE_MARGIN = 10.0
 #: analysis rate / the grid's rate in time (speed / dx_m): samples stay closer than the grid
 #: step, so the resampling to distance low-passes them as it does at the full rate
 GRID_MARGIN = 2.5
-#: decimate only by at least this factor: a recording near the analysis rate stays untouched
-MIN_FACTOR = 4
+#: decimate only by at least this factor: a recording within 6x of the analysis rate (every
+#: DAQ rate up to 500 Hz at field speeds) stays untouched, bit for bit
+MIN_FACTOR = 6
 #: anti-alias filter: flat to 0.45, stop band from 0.6 of the analysis rate (what folds back
 #: lands above 0.4 of it, beyond the band and the vehicle modes), this attenuation
 _PASS_EDGE, _STOP_EDGE, _ATTENUATION_DB = 0.45, 0.6, 70.0
