@@ -19,6 +19,7 @@ made from the run's row and input fingerprint, so a retried task gives the same 
 from __future__ import annotations
 
 import multiprocessing
+import signal
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from multiprocessing.connection import Connection, wait
@@ -55,7 +56,15 @@ class _Worker:
         self.process = context.Process(
             target=_serve, args=(child, task), name="effprof-campaign-worker", daemon=True
         )
-        self.process.start()
+        # SIGINT blocked while the process starts: the mask is inherited, so a Ctrl-C at that
+        # moment reaches only this process (once unblocked), never a worker still importing
+        mask = getattr(signal, "pthread_sigmask", None)
+        previous = mask(signal.SIG_BLOCK, {signal.SIGINT}) if mask else None
+        try:
+            self.process.start()
+        finally:
+            if mask and previous is not None:
+                mask(signal.SIG_SETMASK, previous)
         child.close()
         self.job: RunJob | None = None
         self.retry = False  # the job is a retry after a worker died on it

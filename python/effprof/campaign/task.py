@@ -74,6 +74,8 @@ def limit_threads() -> None:
 def worker_initializer() -> None:
     """Start of a local worker process: Ctrl-C is the coordinator's to handle; one thread."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):  # blocked by the coordinator while it started us
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     limit_threads()
 
 
