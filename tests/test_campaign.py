@@ -290,7 +290,7 @@ def test_rerun_skips_finished_runs(campaign, local):
     result = run_campaign(
         campaign["manifest"],
         local["out"],
-        workers=2,
+        workers=1,  # only the failed runs are processed again
         figures=False,
         group_by=["field", "speed_kmh"],
     )
