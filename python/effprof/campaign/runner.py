@@ -19,11 +19,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import signal
 import sys
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Generator, Iterator, Mapping, Sequence
-from contextlib import closing
+from contextlib import closing, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -297,8 +299,9 @@ def _run(
     try:
         with closing(_with_progress(outcomes(), len(manifest.runs), skipped, progress)) as done:
             for outcome in done:
-                entry = _record(folder, outcome, plan)
-                journal[entry["key"]] = results[outcome.row] = entry
+                with _interrupt_deferred():  # the journal line and the table agree
+                    entry = _record(folder, outcome, plan)
+                    journal[entry["key"]] = results[outcome.row] = entry
                 write_table()
                 if on_outcome is not None:
                     on_outcome(outcome)
@@ -317,6 +320,27 @@ def _run(
         )
         _finish(folder, result, plan)
     return result
+
+
+@contextmanager
+def _interrupt_deferred() -> Iterator[None]:
+    """Ctrl-C (SIGINT) during the block takes effect when the block ends, so recording a run
+    (its folder, its journal line, its row) is never cut half-way. Main thread only: signal
+    handlers cannot be set elsewhere, and a KeyboardInterrupt only arrives there."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[tuple[int, Any]] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append((signum, frame)))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_DFL if previous is None else previous)
+        if received:
+            if callable(previous):
+                previous(*received[0])  # Python's default handler raises KeyboardInterrupt
+            elif previous == signal.SIG_DFL:
+                raise KeyboardInterrupt
 
 
 def _record(folder: CampaignFolder, outcome: RunOutcome, plan: _Plan) -> dict[str, Any]:
