@@ -688,3 +688,12 @@ def test_quoted_cells_and_blank_lines(tmp_path: Path):
     path.write_text("acc_left,acc_right\n1,2\n\n3,\n")
     message = expect_error("gap", read_run, path, **BARE)
     assert "data row 2" in message or "sample 2" in message
+
+
+def test_the_command_line_fixes_glibcs_mmap_threshold():
+    import platform
+
+    from effprof.io.allocator import return_large_blocks_to_the_os
+
+    on_glibc = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
+    assert return_large_blocks_to_the_os() is on_glibc
