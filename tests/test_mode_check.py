@@ -70,3 +70,11 @@ def test_spectrum_on_the_noise_floor_is_not_used_to_judge_modes():
     assert [m.name for m in modes] == ["bounce"] and modes[0].source == "vehicle"
     assert info["bounce"]["decision"].startswith("kept unchecked")
     assert info["roll"]["decision"].startswith("dropped") and info["roll"]["given"]["fn_hz"] == 7.0
+
+
+def test_data_peak_outside_the_plausible_range_is_not_inverted():
+    rng = np.random.default_rng(3)
+    a = _resonant(rng, int(FS * 300), Mode("bounce", 2.5, 0.06, "test"))
+    peak = Mode("bounce", 1.05, 0.1, "data")  # a terrain bump, not a tractor's bounce
+    modes, info = mode_check.refine_modes(a, a, FS, 2.0, [peak], 10.0)
+    assert peak not in modes and info["implausible_data_peaks"][0]["fn_hz"] == 1.05

@@ -93,11 +93,23 @@ def refine_modes(
     aR = np.asarray(accel_right, dtype=float)
     lo, hi = max(0.5, 0.05 * speed_mps), min(20.0, 0.4 * fs_hz)
     nperseg = int(min(aL.size // 8, fs_hz * 8))
-    by_name = {m.name: m for m in modes}
     out: list[Mode] = []
     info: dict[str, Any] = {}
+    # a peak the data's peak search found outside the range where this check looks for that
+    # mode is not a tractor's resonance of that kind (e.g. a terrain bump at 1 Hz)
+    implausible = [
+        m
+        for m in modes
+        if m.source == "data"
+        and m.name in SMOOTHNESS_SCAN_HZ
+        and not SMOOTHNESS_SCAN_HZ[m.name][0] <= m.fn_hz <= SMOOTHNESS_SCAN_HZ[m.name][1]
+    ]
+    modes = [m for m in modes if m not in implausible]
+    if implausible:
+        info["implausible_data_peaks"] = [m.to_dict() for m in implausible]
+    by_name = {m.name: m for m in modes}
     if nperseg < 64 or hi <= 2 * lo:
-        return modes, {"skipped": "record too short for the spectral check"}
+        return modes, {"skipped": "record too short for the spectral check", **info}
     for name, sig in (("bounce", 0.5 * (aL + aR)), ("roll", 0.5 * (aL - aR))):
         f, p = signal.welch(sig, fs=fs_hz, nperseg=nperseg)
         sel = (f >= lo) & (f <= hi) & (p > 0) & _above_noise_floor(f, p)
