@@ -192,3 +192,30 @@ def test_results_stay_intact_whatever_is_kept_or_released(calls):
         gc.collect()
         for kept, values in alive:
             np.testing.assert_array_equal(kept, values)
+
+
+def test_out_over_the_same_memory_as_x_through_another_object_is_refused(tmp_path):
+    # Two np.frombuffer views of one buffer are different objects (different bases) over the
+    # same bytes: the check compares address ranges, not owners.
+    x0 = np.ascontiguousarray(make_mixture(2, 3, 3000).x)
+    t = x0.shape[1]
+    buffer = bytearray(x0.tobytes() + bytes(8 * t))
+    x = np.frombuffer(buffer, dtype=np.float64, count=3 * t).reshape(3, t)
+    before = x.copy()
+    for offset_rows in (0, 1):  # the same bytes, and a partial overlap shifted by one row
+        alias = np.frombuffer(buffer, dtype=np.float64, count=3 * t, offset=8 * t * offset_rows)
+        out = alias.reshape(3, t)
+        assert out.base is not x.base
+        with pytest.raises(ValueError, match="out overlaps x"):
+            ica.robustica(x, out=out)
+        with pytest.raises(ValueError, match="out overlaps x"):
+            _core.robustica(x, out=out)
+    # reversed strides: the span runs below the data pointer
+    with pytest.raises(ValueError, match="out overlaps x"):
+        ica.robustica(x[::-1, ::-1], out=np.frombuffer(buffer, np.float64, 3 * t).reshape(3, t))
+    np.testing.assert_array_equal(x, before)
+    # adjacent but disjoint memory is accepted
+    wide = np.zeros((6, t))
+    wide[:3] = x0
+    ica.robustica(wide[:3], out=np.frombuffer(wide, np.float64, 3 * t, offset=24 * t).reshape(3, t))
+    np.testing.assert_array_equal(wide[3:], ica.robustica(x0).sources)

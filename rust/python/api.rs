@@ -4,8 +4,8 @@ use crate::data::recycle;
 use crate::ica::{robustica_into, Deflation, IcaScalar, Mode, Options};
 use crate::python::buffers::{Recycled, RecycledBuffer};
 use crate::python::convert::{
-    data_array, empty_error, mat_view, optional_count, out_array, output_to_py, w_init_dense,
-    whitening_to_py, BigInt, Data,
+    data_array, empty_error, mat_view, optional_count, out_array, output_to_py, refuse_overlap,
+    w_init_dense, whitening_to_py, BigInt, Data,
 };
 use crate::python::errors::without_gil;
 use crate::scalar::C64;
@@ -134,6 +134,7 @@ fn separate<'py, T: Recycled + IcaScalar>(
     if let Some(out) = out.filter(|_| (1..=n).contains(&k)) {
         let dtype = if T::COMPLEX { "complex128" } else { "float64" };
         let target = out_array::<T>(out, k, len, dtype)?;
+        refuse_overlap(a.as_untyped(), target.as_untyped())?;
         let result = {
             let mut guard = target.try_readwrite().map_err(|e| {
                 PyValueError::new_err(match e {

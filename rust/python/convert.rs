@@ -236,3 +236,42 @@ pub fn out_array<'py, T: Element>(
     }
     Ok(a.clone())
 }
+
+/// Address range `[start, end)` of the bytes an array's elements occupy, from its data pointer,
+/// shape, byte strides and item size (the bounds `np.may_share_memory` compares); `None` when
+/// the array has no elements.
+fn byte_span(a: &Bound<'_, PyUntypedArray>) -> Option<(usize, usize)> {
+    let shape = a.shape();
+    if shape.contains(&0) {
+        return None;
+    }
+    // SAFETY: reading the data pointer of a live array object.
+    let start = unsafe { (*a.as_array_ptr()).data } as isize;
+    let (mut low, mut high) = (start, start + a.dtype().itemsize() as isize);
+    for (&n, &stride) in shape.iter().zip(a.strides()) {
+        let reach = (n as isize - 1) * stride;
+        if reach < 0 {
+            low += reach;
+        } else {
+            high += reach;
+        }
+    }
+    Some((low as usize, high as usize))
+}
+
+/// Refuses an `out` whose bytes overlap those of `x`, whatever objects own them (two
+/// `np.frombuffer` of one buffer have different bases but the same memory).
+pub fn refuse_overlap(
+    x: &Bound<'_, PyUntypedArray>,
+    out: &Bound<'_, PyUntypedArray>,
+) -> PyResult<()> {
+    if let (Some((x0, x1)), Some((o0, o1))) = (byte_span(x), byte_span(out)) {
+        if x0 < o1 && o0 < x1 {
+            return Err(PyValueError::new_err(
+                "out overlaps x (their memory ranges intersect); pass a separate array, e.g. \
+                 np.empty_like(out)",
+            ));
+        }
+    }
+    Ok(())
+}
