@@ -21,6 +21,9 @@ pub const MAX_ITER_LIMIT: u64 = i64::MAX as u64;
 pub enum CoreError {
     /// A NaN or infinity in the data (first one found in sample order within a chunk).
     NonFinite { channel: usize, sample: usize },
+    /// Non-finite sources written from data that were finite when first read: the input
+    /// changed during the call (another thread wrote to it while the GIL was released).
+    NonFiniteSources { count: usize, total: usize },
     /// Finite data whose sums overflow.
     Overflow,
     /// Fewer samples than the computation needs.
@@ -165,6 +168,12 @@ impl fmt::Display for CoreError {
                 f,
                 "X contains a non-finite value (NaN or inf) at channel {channel}, sample \
                  {sample}; remove or interpolate NaN/inf samples before separating"
+            ),
+            CoreError::NonFiniteSources { count, total } => write!(
+                f,
+                "{count} of the {total} source values written are NaN or inf although X was \
+                 finite when first read: X changed during the call (mutating the input while \
+                 robustica runs is undefined); pass an array nothing else writes to, e.g. a copy"
             ),
             CoreError::ConstantChannels(channels) => {
                 if let [one] = channels.as_slice() {

@@ -278,3 +278,39 @@ def test_max_iter_must_be_an_integer(impl, good, max_iter):
 def test_options_are_keyword_only(impl, good):
     with pytest.raises(TypeError):
         impl.robustica(good, 2)
+
+
+# ------------------------------------------------------------------ input changed during a call
+
+
+def test_input_changed_by_another_thread_during_the_call_is_an_error():
+    # The core reads x without the GIL. With the moment tensor, x is read once for the
+    # statistics and once more for the sources: a NaN written in between used to give NaN
+    # sources without an error.
+    import threading
+    import time
+
+    x = np.ascontiguousarray(make_mixture(1, 3, 20000).x)
+    options = {"mode": "moments", "tol": -1.0, "max_iter": 20000}
+    start = time.perf_counter()
+    ica.robustica(x.copy(), **options)
+    duration = time.perf_counter() - start
+    detected = 0
+    for _ in range(5):
+        data = x.copy()
+        timer = threading.Timer(0.5 * duration, lambda data=data: data.__setitem__((1, 7), np.nan))
+        timer.start()
+        try:
+            result = ica.robustica(data, **options)
+        except ValueError as error:
+            message = str(error)
+            # too early: the first pass finds it; in between: the sources' check does
+            assert "changed during the call" in message or "non-finite value" in message
+            detected += "changed during the call" in message
+        else:
+            assert np.isfinite(result.sources).all()  # the NaN came after the sources
+        finally:
+            timer.join()
+        if detected:
+            break
+    assert detected, "the mutation never landed between the two passes; raise max_iter"

@@ -197,6 +197,11 @@ def robustica(
         RobustICAResult. Warns :class:`ConvergenceWarning` when a source reaches ``max_iter``
         without converging (never with ``tol <= 0``).
     """
+
+    The core reads ``X`` in place, without a copy and with the GIL released: changing ``X``
+    (from another thread, or through another view of its memory) while the call runs is
+    undefined. When that makes the sources NaN or inf, the call raises ValueError instead of
+    returning them.
     x = as_data_matrix(X)
     options = check_options(
         x,

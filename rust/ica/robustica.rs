@@ -75,7 +75,13 @@ pub fn robustica_into<T: IcaScalar>(
     let (sep, mom) = separate(mom, engine, len, opts, &checked, None)?;
     let vc_rows = sep.xspace.adjoint();
     advise_huge_pages(sources);
-    T::write_sources(&samples, &mom.mean, &vc_rows.data, k, sources);
+    let non_finite = T::write_sources(&samples, &mom.mean, &vc_rows.data, k, sources);
+    if non_finite > 0 {
+        return Err(CoreError::NonFiniteSources {
+            count: non_finite,
+            total: sources.len(),
+        });
+    }
     Ok(Output {
         sources: Vec::new(),
         n_sources: k,

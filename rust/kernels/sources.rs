@@ -22,28 +22,47 @@ pub const STREAMED_MAX_CHANNELS: usize = 8;
 /// The scalar types whose sources can be written, each with its fastest writer.
 pub trait SourceWriter: Scalar {
     /// Writes the `k × len` sources `s_r = Σ_i vc[r][i] (x_i − mean_i)` into `out` (row-major)
-    /// in one pass.
-    fn write_sources(x: &Samples<'_, Self>, mean: &[Self], vc: &[Self], k: usize, out: &mut [Self]);
+    /// in one pass; returns how many of them are not finite (an input that changed after its
+    /// first pass, e.g. written by another thread while the GIL was released).
+    fn write_sources(
+        x: &Samples<'_, Self>,
+        mean: &[Self],
+        vc: &[Self],
+        k: usize,
+        out: &mut [Self],
+    ) -> usize;
 }
 
 impl SourceWriter for f64 {
-    fn write_sources(x: &Samples<'_, f64>, mean: &[f64], vc: &[f64], k: usize, out: &mut [f64]) {
+    fn write_sources(
+        x: &Samples<'_, f64>,
+        mean: &[f64],
+        vc: &[f64],
+        k: usize,
+        out: &mut [f64],
+    ) -> usize {
         if x.channels() <= STREAMED_MAX_CHANNELS {
-            write_sources_streamed(x, mean, vc, k, out);
+            write_sources_streamed(x, mean, vc, k, out)
         } else {
-            write_sources_blocked(x, mean, vc, k, out);
+            write_sources_blocked(x, mean, vc, k, out)
         }
     }
 }
 
 impl SourceWriter for C64 {
-    fn write_sources(x: &Samples<'_, C64>, mean: &[C64], vc: &[C64], k: usize, out: &mut [C64]) {
-        write_sources_blocked(x, mean, vc, k, out);
+    fn write_sources(
+        x: &Samples<'_, C64>,
+        mean: &[C64],
+        vc: &[C64],
+        k: usize,
+        out: &mut [C64],
+    ) -> usize {
+        write_sources_blocked(x, mean, vc, k, out)
     }
 }
 
 /// Writes the `k × len` sources of real `x` (`n ≤ STREAMED_MAX_CHANNELS` channels) into `out`
-/// (row-major) with non-temporal stores.
+/// (row-major) with non-temporal stores; returns the number of non-finite values written.
 ///
 /// # Panics
 /// If `n > STREAMED_MAX_CHANNELS`, `vc` is not `k × n` or `out` is not `k × len`.
@@ -53,7 +72,7 @@ pub fn write_sources_streamed(
     vc: &[f64],
     k: usize,
     out: &mut [f64],
-) {
+) -> usize {
     let (n, len) = (x.channels(), x.len());
     assert!(
         n <= STREAMED_MAX_CHANNELS && mean.len() == n && vc.len() == k * n && out.len() == k * len
@@ -66,7 +85,7 @@ pub fn write_sources_streamed(
         out: OutPtr(out.as_mut_ptr()),
         isa: simd::isa(),
     };
-    map_chunks(x, &kernel);
+    map_chunks(x, &kernel).into_iter().sum()
 }
 
 struct OutputKernel<'a> {
@@ -79,9 +98,9 @@ struct OutputKernel<'a> {
 }
 
 impl ChunkKernel<f64> for OutputKernel<'_> {
-    type Out = ();
+    type Out = usize;
 
-    fn chunk<B: Buf<f64>, L: Loader<f64>>(&self, n: usize, data: L, t0: usize, t1: usize) {
+    fn chunk<B: Buf<f64>, L: Loader<f64>>(&self, n: usize, data: L, t0: usize, t1: usize) -> usize {
         let count = t1 - t0;
         let mut copy = Vec::new();
         let src = chunk_rows(data, n, t0, t1, &mut copy);
@@ -95,8 +114,9 @@ impl ChunkKernel<f64> for OutputKernel<'_> {
             out: unsafe { self.out.0.add(t0) },
             stride: self.len,
         };
-        simd::dispatch(self.isa, job);
+        let non_finite = simd::dispatch(self.isa, job);
         drop(copy);
+        non_finite
     }
 }
 
@@ -113,9 +133,9 @@ struct Job<'a> {
 
 /// Every output row of one chunk, for each channel count.
 impl SimdKernel for Job<'_> {
-    type Output = ();
+    type Output = usize;
     #[inline(always)]
-    unsafe fn run<V: Lanes>(self) {
+    unsafe fn run<V: Lanes>(self) -> usize {
         const _: () = assert!(
             STREAMED_MAX_CHANNELS == 8,
             "instantiate rows::<_, N> up to 8"
@@ -156,13 +176,13 @@ unsafe fn one<V: Lanes, const N: usize>(
     acc
 }
 
-/// Every output row of one chunk.
+/// Every output row of one chunk; returns the number of non-finite values written.
 ///
 /// # Safety
 /// The instruction set of `V` is available; `job` describes valid memory (`N` source rows of
 /// `count` values; `k` output rows of `count` values `stride` apart, owned by this chunk).
 #[inline(always)]
-unsafe fn rows<V: Lanes, const N: usize>(job: Job<'_>) {
+unsafe fn rows<V: Lanes, const N: usize>(job: Job<'_>) -> usize {
     let Job {
         src,
         count,
@@ -176,8 +196,10 @@ unsafe fn rows<V: Lanes, const N: usize>(job: Job<'_>) {
     x.copy_from_slice(&src[..N]);
     let mut m = [0.0; N];
     m.copy_from_slice(&mean[..N]);
+    let mut non_finite = 0;
     // SAFETY (whole body): the caller's promises; offsets stay below `count`.
     unsafe {
+        let zero = V::splat(0.0);
         let mut mv = [V::splat(0.0); N];
         for i in 0..N {
             mv[i] = V::splat(m[i]);
@@ -189,26 +211,43 @@ unsafe fn rows<V: Lanes, const N: usize>(job: Job<'_>) {
                 cv[i] = V::splat(c[i]);
             }
             let row = out.add(r * stride);
+            // `value * 0` is 0 for a finite value and NaN otherwise: one fused multiply-add per
+            // vector tells whether the row holds a non-finite value; counting is left to then.
+            let mut poison = 0.0;
             // Elements before the first 64-byte boundary of the row, then whole vectors.
             let head = ((64 - row as usize % 64) % 64 / 8).min(count);
             for b in 0..head {
-                *row.add(b) = one::<V, N>(&x, &m, c, b);
+                let v = one::<V, N>(&x, &m, c, b);
+                poison += v * 0.0;
+                *row.add(b) = v;
             }
             let mut b = head;
+            let mut poison_v = zero;
             while b + LANES <= count {
                 let mut acc = V::splat(0.0);
                 for i in 0..N {
                     acc = cv[i].mul_add(V::load(x[i].add(b)).sub(mv[i]), acc);
                 }
+                poison_v = acc.mul_add(zero, poison_v);
                 acc.stream(row.add(b));
                 b += LANES;
             }
             for b in b..count {
-                *row.add(b) = one::<V, N>(&x, &m, c, b);
+                let v = one::<V, N>(&x, &m, c, b);
+                poison += v * 0.0;
+                *row.add(b) = v;
+            }
+            if poison.is_nan() || poison_v.to_array().iter().any(|p| p.is_nan()) {
+                V::fence();
+                non_finite += std::slice::from_raw_parts(row, count)
+                    .iter()
+                    .filter(|v| !v.is_finite())
+                    .count();
             }
         }
         V::fence();
     }
+    non_finite
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -224,14 +263,15 @@ pub struct SourcesKernel<'a, T> {
     pub out: OutPtr<T>,
 }
 
-/// Writes the `k × len` sources with [`SourcesKernel`] (any scalar type and channel count).
+/// Writes the `k × len` sources with [`SourcesKernel`] (any scalar type and channel count);
+/// returns the number of non-finite values written.
 pub fn write_sources_blocked<T: Scalar>(
     x: &Samples<'_, T>,
     mean: &[T],
     vc: &[T],
     k: usize,
     out: &mut [T],
-) {
+) -> usize {
     let kernel = SourcesKernel {
         mean,
         vc,
@@ -239,7 +279,7 @@ pub fn write_sources_blocked<T: Scalar>(
         len: x.len(),
         out: OutPtr(out.as_mut_ptr()),
     };
-    map_chunks(x, &kernel);
+    map_chunks(x, &kernel).into_iter().sum()
 }
 
 /// Output pointer shared by chunks that write disjoint column ranges.
@@ -250,13 +290,14 @@ unsafe impl<T: Send> Send for OutPtr<T> {}
 unsafe impl<T: Send> Sync for OutPtr<T> {}
 
 impl<T: Scalar> ChunkKernel<T> for SourcesKernel<'_, T> {
-    type Out = ();
+    type Out = usize;
 
     /// Block-wise: each output row of a block is a sum of scaled channel rows, written
     /// contiguously (the sum runs over channels in order, as a per-sample dot product would).
     #[inline(always)]
-    fn chunk<B: Buf<T>, L: Loader<T>>(&self, n: usize, data: L, t0: usize, t1: usize) {
+    fn chunk<B: Buf<T>, L: Loader<T>>(&self, n: usize, data: L, t0: usize, t1: usize) -> usize {
         let mut xb = vec![T::zero(); n * BLOCK];
+        let mut non_finite = 0;
         let mut t = t0;
         while t < t1 {
             let len = (t1 - t).min(BLOCK);
@@ -278,9 +319,12 @@ impl<T: Scalar> ChunkKernel<T> for SourcesKernel<'_, T> {
                         out[b] += c * row[b];
                     }
                 }
+                // the block is still in the cache
+                non_finite += out.iter().filter(|v| !v.finite()).count();
             }
             t += len;
         }
+        non_finite
     }
 }
 
@@ -332,5 +376,53 @@ mod tests {
                 assert_eq!(reference.as_ref(), Some(&out));
             }
         }
+    }
+
+    #[test]
+    fn non_finite_sources_are_counted_by_both_writers() {
+        for n in [3, STREAMED_MAX_CHANNELS + 1] {
+            for len in [5, 100, 3 * crate::data::CHUNK + 13] {
+                let k = 2;
+                let mut x = data(n, len);
+                let mean = vec![0.0; n];
+                let vc = vec![1.0; k * n];
+                let mut out = vec![0.0; k * len];
+                let clean = Samples::new(MatRef::from_row_major_slice(&x, n, len));
+                assert_eq!(
+                    write_sources_streamed_or_blocked(&clean, &mean, &vc, k, &mut out),
+                    0
+                );
+                // A NaN in channel 0 and an infinity in channel 1, at the start, in the middle
+                // (inside a vector) and at the end: every source row gets each of them.
+                let bad = [0, len / 2, len - 1];
+                for (j, &t) in bad.iter().enumerate() {
+                    x[t] = f64::NAN;
+                    x[len + (t + 1) % len] = if j % 2 == 0 {
+                        f64::INFINITY
+                    } else {
+                        -f64::INFINITY
+                    };
+                }
+                let marked = (0..len)
+                    .filter(|&t| !(x[t] + x[len + t]).is_finite() || x[t].is_nan())
+                    .count();
+                let view = Samples::new(MatRef::from_row_major_slice(&x, n, len));
+                let got = write_sources_streamed_or_blocked(&view, &mean, &vc, k, &mut out);
+                assert_eq!(got, k * marked, "n {n} len {len}");
+                assert_eq!(got, out.iter().filter(|v| !v.is_finite()).count());
+                let blocked = write_sources_blocked(&view, &mean, &vc, k, &mut out);
+                assert_eq!(blocked, got);
+            }
+        }
+    }
+
+    fn write_sources_streamed_or_blocked(
+        x: &Samples<'_, f64>,
+        mean: &[f64],
+        vc: &[f64],
+        k: usize,
+        out: &mut [f64],
+    ) -> usize {
+        <f64 as SourceWriter>::write_sources(x, mean, vc, k, out)
     }
 }

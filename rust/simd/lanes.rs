@@ -57,7 +57,6 @@ pub trait Lanes: Copy {
     unsafe fn fence();
 
     /// The lanes in order.
-    #[cfg(test)]
     ///
     /// # Safety
     /// The instruction set is available.
