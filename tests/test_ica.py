@@ -164,3 +164,19 @@ def test_public_names():
     assert issubclass(ica.ConvergenceWarning, UserWarning)
     assert effprof.robustica is ica.robustica
     assert effprof.Whitening is ica.Whitening
+
+
+def test_data_at_a_tiny_scale_are_whitened_and_separated():
+    # x * 1e-160 has a subnormal covariance (1e-320): the eigendecomposition is done on the
+    # covariance scaled by a power of two and the eigenvalues scaled back (as LAPACK does for
+    # the reference); the covariance itself is only as precise as subnormal numbers allow.
+    from effprof import reference
+
+    mixture = make_mixture(3, 3, 5000, kinds=("uniform", "laplace", "sine"))
+    tiny = mixture.x * 1e-160
+    whitening = ica.whiten(tiny)
+    expected = ica.whiten(mixture.x).eigenvalues * 1e-320
+    np.testing.assert_allclose(whitening.eigenvalues, expected, rtol=0.05)
+    np.testing.assert_allclose(whitening.eigenvalues, reference.whiten(tiny).eigenvalues, rtol=0.05)
+    result = ica.robustica(tiny, stop_on_small_gradient=True)
+    assert amari_index(np.linalg.pinv(result.mixing) @ mixture.a) < 0.1
