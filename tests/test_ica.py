@@ -180,3 +180,29 @@ def test_data_at_a_tiny_scale_are_whitened_and_separated():
     np.testing.assert_allclose(whitening.eigenvalues, reference.whiten(tiny).eigenvalues, rtol=0.05)
     result = ica.robustica(tiny, stop_on_small_gradient=True)
     assert amari_index(np.linalg.pinv(result.mixing) @ mixture.a) < 0.1
+
+
+def test_small_scale_without_prewhitening_warns_and_the_relative_stop_separates():
+    # The published thresholds are absolute (Q(μ)² > eps): at a 1e-6 scale every step candidate
+    # is dropped and all sources "converge" in one iteration. That stays the default (it is the
+    # reference's behaviour), with a warning; stop_on_small_gradient uses relative tests and
+    # iterates exactly as at unit scale.
+    from effprof import reference
+    from effprof._validation import ScaleWarning
+
+    mixture = make_mixture(5, 3, 5000, kinds=("uniform", "laplace", "sine"))
+    small = mixture.x * 1e-6
+    with pytest.warns(ScaleWarning, match="largest channel variance of X is 6.18e-12"):
+        published = ica.robustica(small, prewhiten=False)
+    assert published.n_iter.tolist() == reference.robustica(small, prewhiten=False).n_iter.tolist()
+    assert issubclass(ScaleWarning, RuntimeWarning)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ica.robustica(mixture.x, prewhiten=False)  # unit scale: no warning
+        relative = ica.robustica(small, prewhiten=False, stop_on_small_gradient=True)
+    unit = ica.robustica(mixture.x, prewhiten=False, stop_on_small_gradient=True)
+    assert relative.n_iter.tolist() == unit.n_iter.tolist() and relative.n_iter[0] > 1
+    np.testing.assert_allclose(relative.sources * 1e6, unit.sources, rtol=1e-6, atol=1e-9)
+    oracle = reference.robustica(small, prewhiten=False, stop_on_small_gradient=True)
+    assert oracle.n_iter.tolist() == relative.n_iter.tolist()
+    np.testing.assert_allclose(oracle.sources, relative.sources, rtol=1e-8, atol=1e-14)

@@ -48,6 +48,7 @@ class _RobustICADict(TypedDict):
         ]
         | None
     )
+    data_power: float  # largest channel variance of x
 
 def whiten(
     x: NDArray[_Scalar],

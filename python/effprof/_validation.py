@@ -46,6 +46,36 @@ class ConvergenceWarning(UserWarning):
     """A source reached ``max_iter`` iterations without meeting a termination test."""
 
 
+class ScaleWarning(ConvergenceWarning, RuntimeWarning):
+    """The data's scale makes RobustICA's absolute thresholds meaningless (without
+    prewhitening): the iterations may stop at once without separating."""
+
+
+# Without prewhitening, the published tests E|y|² ≥ eps and Q(μ)² > eps compare powers of the
+# data with eps: below about this power (or above the upper one, where Q² overflows) they decide
+# the iterations instead of the data.
+SCALE_POWER_LOW = 1e3 * float(np.sqrt(np.finfo(np.float64).eps))
+SCALE_POWER_HIGH = 1e150
+
+
+def warn_scale(data_power: float | None, prewhiten: bool, stop_on_small_gradient: bool) -> None:
+    """Warn (ScaleWarning) when the absolute thresholds of the published stop depend on the
+    data's scale: no prewhitening, the published stop, and a largest channel variance outside
+    ``[SCALE_POWER_LOW, SCALE_POWER_HIGH]``."""
+    if prewhiten or stop_on_small_gradient or data_power is None:
+        return
+    if SCALE_POWER_LOW <= data_power <= SCALE_POWER_HIGH or not data_power > 0:
+        return
+    warnings.warn(
+        f"the largest channel variance of X is {data_power:.3g}: without prewhitening, the "
+        "published termination tests compare powers with an absolute eps=2.2e-16, so at this "
+        "scale they may stop the iterations at once without separating; prewhiten, rescale X "
+        "(e.g. to unit variance), or pass stop_on_small_gradient=True (scale-relative tests)",
+        ScaleWarning,
+        stacklevel=3,
+    )
+
+
 _SHAPE_HINT = "expected a 2-D array of shape (channels, samples)"
 
 

@@ -29,6 +29,7 @@ from effprof._validation import (
     check_options,
     check_rcond,
     warn_not_converged,
+    warn_scale,
 )
 
 __all__ = [
@@ -196,12 +197,12 @@ def robustica(
     Returns:
         RobustICAResult. Warns :class:`ConvergenceWarning` when a source reaches ``max_iter``
         without converging (never with ``tol <= 0``).
-    """
 
     The core reads ``X`` in place, without a copy and with the GIL released: changing ``X``
     (from another thread, or through another view of its memory) while the call runs is
     undefined. When that makes the sources NaN or inf, the call raises ValueError instead of
     returning them.
+    """
     x = as_data_matrix(X)
     options = check_options(
         x,
@@ -254,6 +255,7 @@ def robustica(
         mean=np.asarray(raw["mean"]),
     )
     warn_not_converged(result.converged, options["tol"], options["max_iter"])
+    warn_scale(raw.get("data_power"), options["prewhiten"], options["stop_on_small_gradient"])
     return result
 
 

@@ -102,13 +102,16 @@ def _canonical_phase(vectors: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 
 
-def _gradient(w: np.ndarray, z: np.ndarray, projector: np.ndarray) -> tuple[np.ndarray, float]:
-    """Projected kurtosis gradient at ``w`` (not normalised) and its norm (0 if ``y`` is null)."""
+def _gradient(
+    w: np.ndarray, z: np.ndarray, projector: np.ndarray, power_floor: float = EPS
+) -> tuple[np.ndarray, float]:
+    """Projected kurtosis gradient at ``w`` (not normalised) and its norm (0 if ``E|y|²`` is
+    below ``power_floor``)."""
     n_samples = z.shape[1]
     y = w.conj() @ z
     power = np.abs(y) ** 2  # |y|²
     e_power = np.mean(power)  # E|y|²
-    if e_power < EPS:
+    if e_power < power_floor:
         return np.zeros_like(w), 0.0
     e_square = np.mean(y * y)  # E{y²}
     e_fourth = np.mean(power**2)  # E|y|⁴
@@ -122,8 +125,13 @@ def _gradient(w: np.ndarray, z: np.ndarray, projector: np.ndarray) -> tuple[np.n
     return gradient, float(np.linalg.norm(gradient))
 
 
-def _optimal_step(w: np.ndarray, g: np.ndarray, z: np.ndarray, kurtsign: float) -> float:
+def _optimal_step(
+    w: np.ndarray, g: np.ndarray, z: np.ndarray, kurtsign: float, relative: bool = False
+) -> float:
     """Step ``μ`` maximising the contrast along ``w + μ g`` (``g`` unit norm), 0 if none.
+
+    Candidates with ``Q(μ)² <= eps`` are dropped (published); ``relative``: ``<= eps E|y|⁴``
+    instead, so that the test does not depend on the scale of the data.
 
     Along the line, ``y + μ γ`` with ``γ = g^H z``: ``K(μ) = P(μ) / Q(μ)² - 2`` where ``P`` is
     the quartic numerator ``E|y+μγ|⁴ - |E{(y+μγ)²}|²`` and ``Q(μ) = E|y+μγ|²``. The stationary
@@ -166,7 +174,8 @@ def _optimal_step(w: np.ndarray, g: np.ndarray, z: np.ndarray, kurtsign: float) 
     # numpy.roots drops vanishing leading coefficients, lowering the degree
     candidates = np.real(np.roots([a4, a3, a2, a1, a0]))
     q_squared = (i2 * candidates**2 + i1 * candidates + i0) ** 2
-    keep = q_squared > EPS  # drop candidates where the output power vanishes
+    # drop candidates where the output power vanishes
+    keep = q_squared > (EPS * e_y_power**2 if relative else EPS)
     candidates = candidates[keep]
     if candidates.size == 0:
         return 0.0
@@ -274,10 +283,13 @@ def _robustica(
         w = w / np.linalg.norm(w)
         w = projector @ w
 
+        # stop_on_small_gradient: thresholds relative to the data's power (the published ones
+        # are absolute, and stop data of a small scale at once without prewhitening)
+        power_floor = EPS * float(np.max(np.mean(np.abs(z) ** 2, axis=1))) if stop_early else EPS
         iterations = 0
         while True:
             iterations += 1
-            gradient, norm_g = _gradient(w, z, projector)
+            gradient, norm_g = _gradient(w, z, projector, power_floor)
             if stop_early and norm_g < tol_s:
                 converged[k] = True
                 if trace is not None:
@@ -287,7 +299,7 @@ def _robustica(
                 step = 0.0
             else:
                 gradient = gradient / norm_g
-                step = _optimal_step(w, gradient, z, signs[k])
+                step = _optimal_step(w, gradient, z, signs[k], relative=stop_early)
             w_new = projector @ (w + step * gradient)
             norm_new = np.linalg.norm(w_new)
             if trace is not None:

@@ -87,11 +87,17 @@ fn horner(c: &[f64], x: f64) -> f64 {
     c.iter().fold(0.0, |acc, &ci| acc * x + ci)
 }
 
+#[cfg(test)]
 /// Kurtosis along the line at step `mu`, and whether `Q(μ)² > eps` (the candidate is usable).
 pub fn line_kurtosis(p: &StepPolynomials, mu: f64) -> Option<f64> {
+    line_kurtosis_above(p, mu, f64::EPSILON)
+}
+
+/// [`line_kurtosis`] with the candidate usable when `Q(μ)² > q2_floor`.
+pub fn line_kurtosis_above(p: &StepPolynomials, mu: f64, q2_floor: f64) -> Option<f64> {
     let q = horner(&p.i, mu);
     let q2 = q * q;
-    if q2 <= f64::EPSILON || !q2.is_finite() {
+    if q2 <= q2_floor || !q2.is_finite() {
         return None;
     }
     let k = horner(&p.h, mu) / q2 - 2.0;
@@ -100,11 +106,18 @@ pub fn line_kurtosis(p: &StepPolynomials, mu: f64) -> Option<f64> {
 
 /// Optimal step size: the real part of each root of `a`, keeping the candidate that maximises
 /// `s · K(μ)` (`s = ±1`) or `|K(μ)|` (`s = 0`); the first one on ties; 0 when none is usable.
+#[cfg(test)]
 pub fn optimal_step(p: &StepPolynomials, kurtsign: f64) -> f64 {
+    optimal_step_above(p, kurtsign, f64::EPSILON)
+}
+
+/// [`optimal_step`] with candidates usable when `Q(μ)² > q2_floor` (a scale-relative floor
+/// instead of the published absolute `eps`).
+pub fn optimal_step_above(p: &StepPolynomials, kurtsign: f64, q2_floor: f64) -> f64 {
     let mut best: Option<(f64, f64)> = None;
     for root in poly_roots(&p.a) {
         let mu = root.re;
-        let Some(k) = line_kurtosis(p, mu) else {
+        let Some(k) = line_kurtosis_above(p, mu, q2_floor) else {
             continue;
         };
         let score = if kurtsign == 0.0 {

@@ -2,7 +2,7 @@
 //! termination tests (docs/algorithm.md, "Extracting one source"), in the space of the
 //! whitened/deflated data.
 use crate::error::{CoreError, Result};
-use crate::ica::contrast::{gradient, optimal_step, step_polynomials, LineMoments};
+use crate::ica::contrast::{gradient, optimal_step_above, step_polynomials, LineMoments};
 use crate::ica::engine::LineEngine;
 use crate::linalg::{dot, norm, Dense};
 use crate::scalar::Scalar;
@@ -34,6 +34,16 @@ impl<T: Scalar> Problem<'_, T> {
         (ya2, y2)
     }
 
+    /// Largest power `E|z_i|²` of the rows of `Z = L Xc`.
+    fn largest_power(&self, l: &Dense<T>) -> f64 {
+        (0..l.rows)
+            .map(|i| {
+                let v: Vec<T> = (0..l.cols).map(|j| l[(i, j)].conj()).collect();
+                self.second_order(&v).0
+            })
+            .fold(0.0, f64::max)
+    }
+
     /// Iterates one extracting vector `w` (in the space of `Z = L Xc`) to convergence.
     pub fn extract(
         &self,
@@ -47,6 +57,15 @@ impl<T: Scalar> Problem<'_, T> {
             Some(p) => p.mul_vec(&v),
             None => v,
         };
+        // The published tests (E|y|² ≥ eps, Q(μ)² > eps) are absolute: data of a small scale
+        // without prewhitening stop at once. Where effprof chooses the stop
+        // (stop_on_small_gradient) they are relative to the power of the data being separated.
+        let relative = self.stop_on_small_gradient;
+        let power_floor = if relative {
+            eps * self.largest_power(l)
+        } else {
+            eps
+        };
         let mut iterations = 0;
         loop {
             iterations += 1;
@@ -58,7 +77,7 @@ impl<T: Scalar> Problem<'_, T> {
             let mut norm_g = 0.0;
             let mut mu = 0.0;
             let mut g = vec![T::zero(); w.len()];
-            if ya2 >= eps {
+            if ya2 >= power_floor {
                 // Step 3: gradient, from x-space sums mapped by L.
                 let a = l.mul_vec(&ax);
                 let b = l.mul_vec(&self.mom.pcov.mul_vec(&vc));
@@ -93,7 +112,8 @@ impl<T: Scalar> Problem<'_, T> {
                         // E{|y|² Re(y γ*)} = Re(a^H g): already known from pass 1.
                         ya2_r: dot(&a, &g).re(),
                     };
-                    mu = optimal_step(&step_polynomials(&line), kurtsign);
+                    let q2_floor = if relative { eps * ya2 * ya2 } else { eps };
+                    mu = optimal_step_above(&step_polynomials(&line), kurtsign, q2_floor);
                 }
             }
             // Step 5: update.

@@ -30,6 +30,9 @@ pub struct Output<T> {
     pub converged: Vec<bool>,
     pub mean: Vec<T>,
     pub whitening: Option<Whitening<T>>,
+    /// Largest channel variance of `x`: the scale the absolute thresholds meet without
+    /// prewhitening.
+    pub data_power: f64,
 }
 
 /// RobustICA of `x` (channels × samples, any strides).
@@ -90,6 +93,7 @@ pub fn robustica_into<T: IcaScalar>(
         n_iter: sep.n_iter,
         extracting: sep.extracting,
         converged: sep.converged,
+        data_power: (0..n).map(|i| mom.cov[(i, i)].re()).fold(0.0, f64::max),
         mean: mom.mean,
         whitening: sep.whitening,
     })

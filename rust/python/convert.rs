@@ -195,6 +195,7 @@ pub fn output_to_py<'py, T: Element + Scalar>(
     d.set_item("extracting", dense_to_py(py, out.extracting))?;
     d.set_item("converged", PyArray1::from_vec(py, out.converged))?;
     d.set_item("mean", PyArray1::from_vec(py, out.mean))?;
+    d.set_item("data_power", out.data_power)?;
     match out.whitening {
         Some(w) => d.set_item("whitening", whitening_to_py(py, w)?)?,
         None => d.set_item("whitening", py.None())?,
