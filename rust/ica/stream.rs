@@ -30,6 +30,7 @@ use crate::kernels::tensor::{
     LaneAccumulator, RawSums, TensorKernel, TilePlan, MAX_STREAM_CHANNELS,
 };
 use crate::linalg::Dense;
+use crate::simd::{dispatch, isa, Lanes, SimdKernel};
 use crate::stats::pilot::{pilot, Pilot};
 use crate::stats::tensor::{from_raw_sums, from_weighted_sums};
 use faer::MatRef;
@@ -203,8 +204,24 @@ impl<'a> Chunk<'a> {
         }
     }
 
+    /// Whether samples `t0..t0 + len` of channel `i` hold a value that is not finite or exceeds
+    /// [`MAX_ABS`], read in place.
+    #[inline(always)]
+    fn row_is_bad(&self, i: usize, t0: usize, len: usize) -> bool {
+        debug_assert!(i < self.n && t0 + len <= self.len);
+        let at = i as isize * self.rs + t0 as isize * self.cs;
+        // SAFETY: (i, t0 .. t0 + len) lies inside the viewed array.
+        unsafe {
+            match self.elem {
+                Elem::F64 => any_bad((self.ptr as *const f64).offset(at), self.cs, len),
+                Elem::F32 => any_bad((self.ptr as *const f32).offset(at), self.cs, len),
+            }
+        }
+    }
+
     /// Position `(channel, sample)` of the first value (in sample order) that is not finite or
     /// exceeds [`MAX_ABS`] in magnitude, if any.
+    #[inline(always)]
     pub fn first_bad(&self) -> Option<(usize, usize)> {
         let mut row = [0.0f64; PIECE];
         let mut t0 = 0;
@@ -212,8 +229,7 @@ impl<'a> Chunk<'a> {
             let len = (self.len - t0).min(PIECE);
             let mut bad = false;
             for i in 0..self.n {
-                self.load_row(i, t0, 0.0, &mut row[..len]);
-                bad |= row_is_bad(&row[..len]);
+                bad |= self.row_is_bad(i, t0, len);
             }
             if bad {
                 for t in t0..t0 + len {
@@ -301,13 +317,25 @@ unsafe fn store_converted<T: StreamElem>(base: *mut T, cs: isize, src: &[f64]) {
     }
 }
 
-/// True if some value is NaN, infinite or larger than [`MAX_ABS`] in magnitude (branch-free, so
-/// that it vectorises).
+/// True if one of `len` values `cs` elements apart from `base` is NaN, infinite or larger than
+/// [`MAX_ABS`] in magnitude (branch-free, so that it vectorises).
+///
+/// # Safety
+/// `base` addresses `len` readable values `cs` elements apart.
 #[inline(always)]
-fn row_is_bad(row: &[f64]) -> bool {
+unsafe fn any_bad<T: StreamElem>(base: *const T, cs: isize, len: usize) -> bool {
     let mut bad = 0u8;
-    for &v in row {
-        bad |= !(v.abs() <= MAX_ABS) as u8;
+    // SAFETY: the caller's promise.
+    unsafe {
+        if cs == 1 {
+            for &v in std::slice::from_raw_parts(base, len) {
+                bad |= !(v.to_f64().abs() <= MAX_ABS) as u8;
+            }
+        } else {
+            for b in 0..len {
+                bad |= !((*base.offset(b as isize * cs)).to_f64().abs() <= MAX_ABS) as u8;
+            }
+        }
     }
     bad != 0
 }
@@ -661,6 +689,7 @@ impl StreamSeparator {
 
     /// Checks `x` against this separator (channels, element type, finite and bounded values):
     /// the state is untouched whatever the answer.
+    #[inline(always)]
     pub fn check(&self, x: &Chunk<'_>) -> Result<()> {
         let n = self.opts.n_channels;
         if x.channels() != n {
@@ -692,7 +721,16 @@ impl StreamSeparator {
     }
 
     /// Separates the samples of `x` into `out` (`k × len`) and learns from them.
+    ///
+    /// The per-sample loops (check, centring, writing the sources) run compiled for the
+    /// detected instruction set ([`crate::simd::dispatch`]); they are plain `f64` arithmetic,
+    /// so the output does not depend on it.
     pub fn push(&mut self, x: &Chunk<'_>, out: &mut Out<'_>) -> Result<()> {
+        dispatch(isa(), PushKernel { sep: self, x, out })
+    }
+
+    #[inline(always)]
+    fn push_here(&mut self, x: &Chunk<'_>, out: &mut Out<'_>) -> Result<()> {
         self.check(x)?;
         if x.is_empty() {
             return Ok(());
@@ -738,6 +776,7 @@ impl StreamSeparator {
     }
 
     /// Samples `t0..t0 + len` of `x` (one segment), piece by piece.
+    #[inline(always)]
     fn segment(&mut self, x: &Chunk<'_>, t0: usize, len: usize, out: &mut Out<'_>) {
         let n = self.opts.n_channels;
         let mut done = 0;
@@ -768,6 +807,7 @@ impl StreamSeparator {
     /// Adds the `m` centred samples in `xs` (absolute start `abs`) to the block's lane sums, in
     /// groups of 8 counted from the block start (a group split between chunks waits in
     /// `pending`).
+    #[inline(always)]
     fn accumulate_piece(&mut self, abs: u64, m: usize) {
         let n = self.opts.n_channels;
         let b = self.opts.update_every as u64;
@@ -817,6 +857,7 @@ impl StreamSeparator {
 
     /// Writes the sources of the `m` centred samples in `xs` (absolute start `abs`) to
     /// `out[:, t .. t + m]`; NaN before the first update.
+    #[inline(always)]
     fn output_piece(&mut self, abs: u64, t: usize, m: usize, out: &mut Out<'_>) {
         let (n, k) = (self.opts.n_channels, self.k);
         let Some(model) = &self.model else {
@@ -863,6 +904,7 @@ impl StreamSeparator {
     }
 
     /// The warm-up samples are complete: the pilot basis from them, then their sums.
+    #[inline(never)]
     fn start_pilot(&mut self) {
         let n = self.opts.n_channels;
         let len = self.pilot_len;
@@ -886,6 +928,7 @@ impl StreamSeparator {
     }
 
     /// The block that ends at `pos` is complete: its sums join the memory, then an update.
+    #[inline(never)]
     fn complete_block(&mut self) {
         let n = self.opts.n_channels;
         let b = self.opts.update_every;
@@ -1082,6 +1125,22 @@ impl StreamSeparator {
             }
         });
         self.model = Some(model);
+    }
+}
+
+/// [`StreamSeparator::push`] compiled for one instruction set.
+struct PushKernel<'s, 'x, 'o, 'a, 'b> {
+    sep: &'s mut StreamSeparator,
+    x: &'x Chunk<'a>,
+    out: &'o mut Out<'b>,
+}
+
+impl SimdKernel for PushKernel<'_, '_, '_, '_, '_> {
+    type Output = Result<()>;
+
+    #[inline(always)]
+    unsafe fn run<V: Lanes>(self) -> Result<()> {
+        self.sep.push_here(self.x, self.out)
     }
 }
 
@@ -1404,24 +1463,40 @@ fn copy_sums(dst: &mut RawSums, src: &RawSums) {
     dst.s4.copy_from_slice(&src.s4);
 }
 
-/// `dst[b] = Σ_i w[i] xs[i][b] − c` (channels in order).
+/// Samples per tile of [`rows_combination`]: its partial sums stay in vector registers.
+const TILE: usize = 8;
+
+/// `dst[b] = Σ_i w[i] xs[i][b] − c` (channels in order), a tile of samples at a time: one pass
+/// over `dst`, the same operations in the same order as channel by channel.
 #[inline(always)]
 fn rows_combination(xs: &[f64], n: usize, w: &[f64], c: f64, dst: &mut [f64]) {
     let m = dst.len();
-    let first = &xs[..m];
     let w0 = w[0];
-    for (d, &x) in dst.iter_mut().zip(first) {
-        *d = w0 * x;
-    }
-    for i in 1..n {
-        let wi = w[i];
-        let row = &xs[i * PIECE..i * PIECE + m];
-        for (d, &x) in dst.iter_mut().zip(row) {
-            *d += wi * x;
+    let mut tiles = dst.chunks_exact_mut(TILE);
+    for (j, tile) in (&mut tiles).enumerate() {
+        let b = j * TILE;
+        let mut d = [0.0f64; TILE];
+        for (d, &x) in d.iter_mut().zip(&xs[b..b + TILE]) {
+            *d = w0 * x;
+        }
+        for (&wi, i) in w[1..n].iter().zip(1..) {
+            let row = &xs[i * PIECE + b..i * PIECE + b + TILE];
+            for (d, &x) in d.iter_mut().zip(row) {
+                *d += wi * x;
+            }
+        }
+        for (o, &d) in tile.iter_mut().zip(&d) {
+            *o = d - c;
         }
     }
-    for d in dst.iter_mut() {
-        *d -= c;
+    let start = m / TILE * TILE;
+    for (b, o) in tiles.into_remainder().iter_mut().enumerate() {
+        let b = start + b;
+        let mut d = w0 * xs[b];
+        for (&wi, i) in w[1..n].iter().zip(1..) {
+            d += wi * xs[i * PIECE + b];
+        }
+        *o = d - c;
     }
 }
 
