@@ -192,7 +192,10 @@ def robustica(
             C-contiguous, writeable, not overlapping ``X``, dtype float64 for real data and
             complex128 for complex data. ``result.sources`` is then ``out`` itself. Without it
             the sources get a new array (whose memory is recycled once that array is released,
-            see :func:`clear_buffer_cache`).
+            see :func:`clear_buffer_cache`). An ``out`` whose memory overlaps ``X``'s is refused
+            (compared by address ranges, so two arrays over one buffer are caught); two separate
+            mappings of one file (two ``np.memmap`` of the same file) have different addresses
+            and cannot be told apart: never pass such a pair as ``X`` and ``out``.
 
     Returns:
         RobustICAResult. Warns :class:`ConvergenceWarning` when a source reaches ``max_iter``
