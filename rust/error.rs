@@ -51,12 +51,20 @@ pub enum CoreError {
         rcond: f64,
         rank: usize,
     },
+    /// Channels whose scales differ too much for the whitening even after scaling them to unit
+    /// variance (`ratio`: standard deviation of `small` over that of `large`).
+    DynamicRange {
+        small: usize,
+        large: usize,
+        ratio: f64,
+    },
     /// The eigendecomposition did not converge.
     Eigen(String),
     /// `n_sources` / `n_components` outside `1..=channels`.
     CountOutOfRange {
         name: &'static str,
-        value: i128,
+        /// The value as decimal text (it may not fit any integer type).
+        value: String,
         channels: usize,
     },
     /// `rcond` outside `[0, 1)`.
@@ -230,6 +238,17 @@ impl fmt::Display for CoreError {
                  pass n_components={rank} to reduce instead",
                 py_exp(*eigenvalue_ratio, 3),
                 py_exp(*rcond, 1)
+            ),
+            CoreError::DynamicRange {
+                small,
+                large,
+                ratio,
+            } => write!(
+                f,
+                "dynamic range too large: channel {small} has {} times the standard deviation of \
+                 channel {large}, and the covariance is singular even with the channels scaled \
+                 to unit variance; convert the channels to comparable units, or remove one",
+                py_exp(*ratio, 1)
             ),
             CoreError::Eigen(msg) => write!(f, "eigendecomposition failed: {msg}"),
             CoreError::CountOutOfRange {

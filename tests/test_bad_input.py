@@ -314,3 +314,43 @@ def test_input_changed_by_another_thread_during_the_call_is_an_error():
         if detected:
             break
     assert detected, "the mutation never landed between the two passes; raise max_iter"
+
+
+@pytest.mark.parametrize("value", [2**63, 2**64, -(2**63) - 1, 10**40])
+def test_integer_options_beyond_64_bits_are_value_errors_naming_the_option(value):
+    # pyo3 raised a bare OverflowError ("Python int too large to convert to C long")
+    import effprof
+    from effprof import _core
+
+    x = make_mixture(0, 3, 500).x
+    calls = {
+        "max_iter": [
+            lambda: effprof.robustica(x, max_iter=value),
+            lambda: _core.robustica(x, max_iter=value),
+            lambda: effprof.RobustICA(max_iter=value).fit(x.T),
+            lambda: effprof.StreamSeparator(3, max_iter=value),
+        ],
+        "n_sources": [
+            lambda: _core.robustica(x, n_sources=value),
+            lambda: effprof.robustica(x, n_sources=value),
+            lambda: effprof.StreamSeparator(3, n_sources=value),
+        ],
+        "n_components": [
+            lambda: _core.whiten(x, value),
+            lambda: effprof.RobustICA(n_components=value).fit(x.T),
+        ],
+        "n_channels": [lambda: effprof.StreamSeparator(value)],
+        "update_every": [lambda: effprof.StreamSeparator(3, update_every=value)],
+        "window": [lambda: effprof.StreamSeparator(3, window=value)],
+    }
+    for name, group in calls.items():
+        for call in group:
+            with pytest.raises(ValueError, match=rf"{name}={value} .*(at most|between)"):
+                call()
+
+
+def test_a_stream_window_of_too_many_blocks_is_refused_before_allocating():
+    import effprof
+
+    with pytest.raises(ValueError, match="at most 65536 are kept"):
+        effprof.StreamSeparator(3, window=2**40, update_every=1024)

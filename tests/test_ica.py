@@ -206,3 +206,50 @@ def test_small_scale_without_prewhitening_warns_and_the_relative_stop_separates(
     oracle = reference.robustica(small, prewhiten=False, stop_on_small_gradient=True)
     assert oracle.n_iter.tolist() == relative.n_iter.tolist()
     np.testing.assert_allclose(oracle.sources, relative.sources, rtol=1e-8, atol=1e-14)
+
+
+def test_a_channel_in_other_units_is_not_called_constant():
+    # A channel 1e6 times larger than the others: its variance ratio 1e-12 is below rcond, so the
+    # published whitening finds the covariance singular and called channel 0 "constant". The
+    # whitening of the channels scaled to unit variance is used then; data the published
+    # whitening handles (1e4 here) give exactly the published results.
+    from effprof import reference
+
+    mixture = make_mixture(5, 3, 5000, kinds=("uniform", "laplace", "sine"))
+    for scale in (1e4, 1e6, 1e9, 1e-7):
+        x = mixture.x.copy()
+        x[1] *= scale
+        for mode in ("moments", "datapass"):
+            result = ica.robustica(x, stop_on_small_gradient=True, mode=mode)
+            unscaled_mixing = result.mixing / np.array([[1.0], [scale], [1.0]])
+            assert amari_index(np.linalg.pinv(unscaled_mixing) @ mixture.a) < 0.05, (scale, mode)
+        if scale == 1e4:
+            oracle = reference.robustica(x, stop_on_small_gradient=True)
+            np.testing.assert_allclose(result.sources, oracle.sources, rtol=1e-5, atol=1e-6)
+        else:
+            with pytest.raises(ValueError, match="singular"):
+                reference.robustica(x)
+    # genuinely dependent channels are still reported as such
+    x = mixture.x.copy()
+    x[2] = 3.0 * x[0]
+    x[1] *= 1e6
+    with pytest.raises(ValueError, match="duplicate|linearly dependent|singular"):
+        ica.robustica(x)
+    # a constant channel with rounding-level noise is still named constant
+    x = mixture.x.copy()
+    x[2] = 3.0 + 1e-12 * (np.arange(x.shape[1]) % 7)
+    with pytest.raises(ValueError, match="channel 2 is constant"):
+        ica.robustica(x)
+
+
+def test_channels_tens_of_orders_apart_are_separated_or_refused_with_the_reason():
+    # The fourth-order moment tensor cannot hold channels 1e100 apart (it used to return
+    # unseparated sources): mode="auto" reads the data instead, mode="moments" says why not.
+    mixture = make_mixture(5, 3, 5000, kinds=("uniform", "laplace", "sine"))
+    x = mixture.x.copy()
+    x[1] *= 1e100
+    result = ica.robustica(x, stop_on_small_gradient=True)
+    unscaled_mixing = result.mixing / np.array([[1.0], [1e100], [1.0]])
+    assert amari_index(np.linalg.pinv(unscaled_mixing) @ mixture.a) < 0.05
+    with pytest.raises(ValueError, match="dynamic range too large"):
+        ica.robustica(x, mode="moments")

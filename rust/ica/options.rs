@@ -124,7 +124,7 @@ impl<T: Scalar> Options<T> {
         if k == 0 || k > channels {
             return Err(CoreError::CountOutOfRange {
                 name: "n_sources",
-                value: k as i128,
+                value: k.to_string(),
                 channels,
             });
         }

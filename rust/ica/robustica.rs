@@ -15,6 +15,10 @@ use crate::stats::whitening::{whiten_moments, Whitening};
 use crate::stats::Moments;
 use faer::MatRef;
 
+/// Largest ratio of the channels' standard deviations for which `Mode::Auto` uses the moment
+/// tensor (beyond it the data passes; `Mode::Moments` refuses).
+const TENSOR_MAX_SCALE_RATIO: f64 = 1e40;
+
 /// Result of [`robustica`].
 #[derive(Clone, Debug)]
 pub struct Output<T> {
@@ -71,10 +75,33 @@ pub fn robustica_into<T: IcaScalar>(
         Mode::Auto if n > AUTO_TENSOR_MAX_CHANNELS => None,
         Mode::Auto | Mode::Moments => T::tensor_engine(&samples),
     };
-    let (mom, engine) = match tensor {
+    let used_tensor = tensor.is_some();
+    let (mut mom, mut engine) = match tensor {
         Some(result) => result?,
         None => data_pass(samples)?,
     };
+    if used_tensor {
+        // The fourth-order tensor of channels whose scales differ by tens of orders of
+        // magnitude loses the small ones (its entries span the fourth power of the ratio).
+        let sd: Vec<f64> = (0..n).map(|i| mom.cov[(i, i)].re().sqrt()).collect();
+        let (small, large) = (0..n).fold((0, 0), |(s, l), i| {
+            (
+                if sd[i] < sd[s] { i } else { s },
+                if sd[i] > sd[l] { i } else { l },
+            )
+        });
+        // (A zero-variance channel is reported as constant by `separate`.)
+        if sd[small] > 0.0 && sd[small] < sd[large] / TENSOR_MAX_SCALE_RATIO {
+            if opts.mode == Mode::Moments {
+                return Err(CoreError::DynamicRange {
+                    small,
+                    large,
+                    ratio: sd[small] / sd[large],
+                });
+            }
+            (mom, engine) = data_pass(samples)?;
+        }
+    }
     let (sep, mom) = separate(mom, engine, len, opts, &checked, None)?;
     let vc_rows = sep.xspace.adjoint();
     advise_huge_pages(sources);

@@ -40,6 +40,9 @@ use std::marker::PhantomData;
 /// between the output and the accumulation.
 const PIECE: usize = 512;
 
+/// Most blocks a window memory keeps (a ring of block sums, each a few KiB).
+const MAX_WINDOW_BLOCKS: usize = 1 << 16;
+
 /// Largest magnitude accepted in a chunk: fourth powers of larger values overflow float64 sums.
 pub const MAX_ABS: f64 = 1e75;
 
@@ -568,7 +571,17 @@ impl StreamSeparator {
                         w.div_ceil(opts.update_every).max(1) * opts.update_every
                     )));
                 }
-                w / opts.update_every
+                let blocks = w / opts.update_every;
+                if blocks > MAX_WINDOW_BLOCKS {
+                    return Err(CoreError::invalid(format!(
+                        "window={w} holds {blocks} blocks of update_every={} samples, at most \
+                         {MAX_WINDOW_BLOCKS} are kept (one moment sum each); raise update_every \
+                         or use forgetting={} for a memory of about that many samples",
+                        opts.update_every,
+                        1.0 - 1.0 / w as f64
+                    )));
+                }
+                blocks
             }
             Memory::Forgetting(l) => {
                 if !(l > 0.0 && l <= 1.0) {

@@ -23,13 +23,13 @@ use pyo3::types::{PyDict, PyTuple};
 pub fn whiten<'py>(
     py: Python<'py>,
     x: &Bound<'py, PyAny>,
-    n_components: Option<i64>,
+    n_components: Option<BigInt>,
     rcond: f64,
 ) -> PyResult<Bound<'py, PyTuple>> {
     fn run<'py, T: Element + IcaScalar>(
         py: Python<'py>,
         a: &PyReadonlyArray2<'py, T>,
-        n_components: Option<i64>,
+        n_components: Option<BigInt>,
         rcond: f64,
     ) -> PyResult<Bound<'py, PyTuple>> {
         let m = optional_count(n_components, "n_components", a.shape()[0])?;
@@ -72,7 +72,7 @@ pub fn simd_path() -> &'static str {
 pub fn robustica<'py>(
     py: Python<'py>,
     x: &Bound<'py, PyAny>,
-    n_sources: Option<i64>,
+    n_sources: Option<BigInt>,
     kurtsign: Option<Vec<f64>>,
     tol: f64,
     max_iter: BigInt,

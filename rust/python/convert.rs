@@ -82,25 +82,28 @@ pub fn whitening_to_py<'py, T: Element + Scalar>(
 }
 
 /// An optional count argument (`n_sources`, `n_components`): `None`, or at least 1 (the upper
-/// bound, the number of channels, is checked by the core).
+/// bound, the number of channels, is checked by the core); any other value, also one beyond 64
+/// bits, is the core's range error.
 pub fn optional_count(
-    value: Option<i64>,
+    value: Option<BigInt>,
     name: &'static str,
     channels: usize,
 ) -> Result<Option<usize>, CoreError> {
-    match value {
+    let out_of_range = |value: String| CoreError::CountOutOfRange {
+        name,
+        value,
+        channels,
+    };
+    match value.map(|v| v.0) {
         None => Ok(None),
-        Some(v) if v >= 1 => Ok(Some(v as usize)),
-        Some(v) => Err(CoreError::CountOutOfRange {
-            name,
-            value: v as i128,
-            channels,
-        }),
+        Some(Ok(v)) if v >= 1 => Ok(Some(v as usize)),
+        Some(Ok(v)) => Err(out_of_range(v.to_string())),
+        Some(Err(text)) => Err(out_of_range(text)),
     }
 }
 
 /// An integer argument that may not fit 64 bits: its value, or its decimal text when it does not
-/// fit (so that the core's range error can name it).
+/// fit (so that the range error can name it instead of pyo3's OverflowError).
 pub struct BigInt(pub Result<i64, String>);
 
 impl BigInt {

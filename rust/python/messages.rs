@@ -50,7 +50,7 @@ pub fn error_message(kind: &str, fields: Option<&Bound<'_, PyDict>>) -> PyResult
                     "n_components" => "n_components",
                     _ => return Err(PyValueError::new_err(format!("no count named {name:?}"))),
                 },
-                value: field!("value"),
+                value: get("value")?.str()?.to_string(),
                 channels: field!("channels"),
             }
         }

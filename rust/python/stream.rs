@@ -40,14 +40,20 @@ fn elem_of(dtype: Option<&Bound<'_, PyAny>>) -> PyResult<Elem> {
     }
 }
 
-fn count(value: i64, name: &str) -> PyResult<usize> {
-    if value >= 1 {
-        Ok(value as usize)
-    } else {
-        Err(PyValueError::new_err(format!(
-            "{name} must be a positive integer, got {value}"
-        )))
+/// A positive integer argument (`n_channels`, `update_every`, `window`); anything else, also a
+/// value beyond 64 bits, is a ValueError naming it and its range.
+fn count(value: BigInt, name: &str) -> PyResult<usize> {
+    match value.0 {
+        Ok(v) if v >= 1 => Ok(v as usize),
+        Ok(v) => Err(count_error(name, &v.to_string())),
+        Err(text) => Err(count_error(name, &text)),
     }
+}
+
+fn count_error(name: &str, value: &str) -> PyErr {
+    PyValueError::new_err(format!(
+        "{name}={value} is out of range: it must be a positive integer of at most 2**63 - 1"
+    ))
 }
 
 /// A 2-D array of element `T` as `(ptr, rows, cols, row stride, col stride)` in elements.
@@ -233,19 +239,20 @@ impl StreamSeparator {
     #[new]
     #[pyo3(signature = (
         n_channels, n_sources=None, *, kurtsign=None, deflation="orthogonalization", window=None,
-        forgetting=None, update_every=4096, tol=1e-3, max_iter=BigInt(Ok(200)), dtype=None
+        forgetting=None, update_every=BigInt(Ok(4096)), tol=1e-3, max_iter=BigInt(Ok(200)),
+        dtype=None
     ), text_signature = "(n_channels, n_sources=None, *, kurtsign=None, \
         deflation='orthogonalization', window=None, forgetting=None, update_every=4096, \
         tol=0.001, max_iter=200, dtype=None)")]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        n_channels: i64,
-        n_sources: Option<i64>,
+        n_channels: BigInt,
+        n_sources: Option<BigInt>,
         kurtsign: Option<Vec<f64>>,
         deflation: &str,
-        window: Option<i64>,
+        window: Option<BigInt>,
         forgetting: Option<f64>,
-        update_every: i64,
+        update_every: BigInt,
         tol: f64,
         max_iter: BigInt,
         dtype: Option<&Bound<'_, PyAny>>,
