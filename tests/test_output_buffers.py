@@ -9,6 +9,8 @@ visible to Python, that ``out=`` gives the very same numbers as the default, and
 from __future__ import annotations
 
 import gc
+import mmap
+import sys
 
 import numpy as np
 import pytest
@@ -219,3 +221,33 @@ def test_out_over_the_same_memory_as_x_through_another_object_is_refused(tmp_pat
     wide[:3] = x0
     ica.robustica(wide[:3], out=np.frombuffer(wide, np.float64, 3 * t, offset=24 * t).reshape(3, t))
     np.testing.assert_array_equal(wide[3:], ica.robustica(x0).sources)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="file ranges from /proc/self/maps")
+def test_out_mapping_the_same_file_bytes_as_x_is_refused(tmp_path):
+    # Two np.memmap of one file are two mappings at different addresses over the same file
+    # bytes: only the file ranges show that writing the sources would change the data read.
+    x0 = np.ascontiguousarray(make_mixture(2, 3, 3000).x)
+    t = x0.shape[1]
+    path = tmp_path / "record.bin"
+    path.write_bytes(x0.tobytes() + bytes(8 * t * 4))
+    x = np.memmap(path, dtype=np.float64, mode="r+", shape=(3, t))
+    before = np.array(x)
+    for offset_rows in (0, 1, 2):  # the same bytes, then partial overlaps
+        out = np.memmap(path, dtype=np.float64, mode="r+", shape=(3, t), offset=8 * t * offset_rows)
+        assert not np.may_share_memory(x, out)
+        with pytest.raises(ValueError, match=r"out overlaps x: both map bytes .*record\.bin"):
+            ica.robustica(x, out=out)
+        del out
+    # np.frombuffer of a second mmap.mmap of the same file
+    with open(path, "r+b") as handle, mmap.mmap(handle.fileno(), 0) as mapping:
+        out = np.frombuffer(mapping, dtype=np.float64, count=3 * t).reshape(3, t)
+        with pytest.raises(ValueError, match="out overlaps x"):
+            ica.robustica(x, out=out)
+        del out
+    np.testing.assert_array_equal(x, before)
+    # the same file, disjoint bytes: accepted, and equal to the in-memory result
+    out = np.memmap(path, dtype=np.float64, mode="r+", shape=(3, t), offset=8 * t * 3)
+    result = ica.robustica(x, out=out)
+    assert result.sources is out
+    np.testing.assert_array_equal(np.asarray(out), ica.robustica(before).sources)

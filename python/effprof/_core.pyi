@@ -78,7 +78,8 @@ def robustica(
     (one pass accumulating the moment tensor, then iterations independent of ``T``; real data
     only) or ``"auto"`` (the tensor for real data with up to 24 channels).
     ``out``: a C-contiguous, writeable ``(k, T)`` array of the data's dtype, not overlapping ``x``
-    (address ranges compared; two memory maps of one file are not detected),
+    (address ranges compared; two memory maps of one file are caught by ``effprof.robustica``
+    on Linux, not here),
     to write the sources into (returned as ``sources``). Without it the sources get a new array
     whose memory is kept for reuse when the array is released (see ``clear_buffer_cache``).
     """

@@ -20,6 +20,7 @@ from typing import Any, cast
 import numpy as np
 
 from effprof import _core
+from effprof._mapped_files import refuse_file_overlap
 from effprof._validation import (
     ConvergenceWarning,
     ICAMode,
@@ -193,9 +194,9 @@ def robustica(
             complex128 for complex data. ``result.sources`` is then ``out`` itself. Without it
             the sources get a new array (whose memory is recycled once that array is released,
             see :func:`clear_buffer_cache`). An ``out`` whose memory overlaps ``X``'s is refused
-            (compared by address ranges, so two arrays over one buffer are caught); two separate
-            mappings of one file (two ``np.memmap`` of the same file) have different addresses
-            and cannot be told apart: never pass such a pair as ``X`` and ``out``.
+            (compared by address ranges, so two arrays over one buffer are caught, and, on
+            Linux, by file ranges, so two ``np.memmap`` of one file are caught too; elsewhere
+            never pass such a pair as ``X`` and ``out``).
 
     Returns:
         RobustICAResult. Warns :class:`ConvergenceWarning` when a source reaches ``max_iter``
@@ -224,6 +225,8 @@ def robustica(
     # scan here cost two more passes over the data).
     optional: dict[str, Any] = {} if mode == "auto" else {"mode": mode}
     if out is not None:
+        if isinstance(out, np.ndarray):
+            refuse_file_overlap(x, out)
         optional["out"] = out
     raw = _core.robustica(
         x,
