@@ -114,7 +114,12 @@ class StreamSeparator:
         chunk: NDArray[np.float64] | NDArray[np.float32],
         out: NDArray[np.float64] | NDArray[np.float32] | None = None,
     ) -> NDArray[np.float64] | NDArray[np.float32]:
-        """Separate ``chunk``; returns the sources of exactly those samples."""
+        """Separate ``chunk``; returns the sources of exactly those samples.
+
+        ``out``: a C-contiguous, writeable ``(n_sources, len)`` array of the chunk's dtype, not
+        overlapping ``chunk`` (address ranges compared; two memory maps of one file are not
+        detected: never pass such a pair).
+        """
     def flush(self) -> NDArray[np.float64] | NDArray[np.float32]:
         """The sources held back: none, an empty ``(n_sources, 0)`` array."""
     def reset(self) -> None:
