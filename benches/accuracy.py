@@ -871,11 +871,7 @@ def main(argv: list[str] | None = None) -> int:
     st = settings_for(args)
     default = default_variant()
     jobs = [(fam, v, seed) for fam in st.families for v in st.speeds for seed in range(st.seeds)]
-    bar = None
-    if not args.no_progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(jobs), unit="run", file=sys.stderr)
+    bar = progress_bar(len(jobs), args.no_progress)
     records: list[dict] = []
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="effprof-accuracy-") as tmp:
@@ -942,6 +938,15 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def progress_bar(total: int, disabled: bool):
+    """A tqdm bar over ``total`` runs on stderr, or None when progress is switched off."""
+    if disabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="run", file=sys.stderr)
+
+
 def main_random(args: argparse.Namespace) -> int:
     """``--random-vehicles N``: the mode check's calls on vehicles it was not tuned on."""
     here = Path(__file__)
@@ -957,11 +962,7 @@ def main_random(args: argparse.Namespace) -> int:
     )
     length = args.length if args.length is not None else 200.0
     jobs = [(random_vehicle(i), soil) for i in range(args.random_vehicles) for soil in RANDOM_SOILS]
-    bar = None
-    if not args.no_progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(jobs), unit="run", file=sys.stderr)
+    bar = progress_bar(len(jobs), args.no_progress)
     records: list[dict] = []
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="effprof-accuracy-") as tmp:
