@@ -154,24 +154,9 @@ impl<T: Scalar> Options<T> {
         };
         let dim = if self.prewhiten { k } else { channels };
         if let Some(w0) = &self.w_init {
-            if w0.rows != dim || w0.cols != k {
-                return Err(CoreError::WInitShape {
-                    dim,
-                    sources: k,
-                    shape: format!("({}, {})", w0.rows, w0.cols),
-                });
-            }
-            if !w0.data.iter().all(|v| v.finite()) {
-                return Err(CoreError::WInitNonFinite);
-            }
             // With regression and dimension reduction, source `j` uses entries `j..` only.
             let reduced = self.deflation == Deflation::Regression && self.dimred;
-            for column in 0..k {
-                let first = if reduced { column } else { 0 };
-                if (first..dim).all(|i| w0[(i, column)] == T::zero()) {
-                    return Err(CoreError::WInitZeroColumn { column, reduced });
-                }
-            }
+            check_warm_start(w0, dim, k, reduced)?;
         }
         if self.prewhiten {
             check_whitening(channels, Some(k), self.rcond)?;
@@ -185,4 +170,31 @@ impl<T: Scalar> Options<T> {
             dim,
         })
     }
+}
+
+/// A warm start (`dim × k`) is usable: finite, and no column zero in the part that is used
+/// (entries `j..` of column `j` when `reduced`, else the whole column).
+pub(crate) fn check_warm_start<T: Scalar>(
+    w0: &Dense<T>,
+    dim: usize,
+    k: usize,
+    reduced: bool,
+) -> Result<()> {
+    if w0.rows != dim || w0.cols != k {
+        return Err(CoreError::WInitShape {
+            dim,
+            sources: k,
+            shape: format!("({}, {})", w0.rows, w0.cols),
+        });
+    }
+    if !w0.data.iter().all(|v| v.finite()) {
+        return Err(CoreError::WInitNonFinite);
+    }
+    for column in 0..k {
+        let first = if reduced { column } else { 0 };
+        if (first..dim).all(|i| w0[(i, column)] == T::zero()) {
+            return Err(CoreError::WInitZeroColumn { column, reduced });
+        }
+    }
+    Ok(())
 }

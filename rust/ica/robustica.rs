@@ -7,7 +7,9 @@ use crate::error::{CoreError, Result};
 use crate::ica::engine::{data_pass, IcaScalar, LineEngine};
 use crate::ica::extraction::{Problem, Stop};
 use crate::ica::mixing::mixing;
-use crate::ica::options::{Checked, Deflation, Mode, Options, AUTO_TENSOR_MAX_CHANNELS};
+use crate::ica::options::{
+    check_warm_start, Checked, Deflation, Mode, Options, AUTO_TENSOR_MAX_CHANNELS,
+};
 use crate::linalg::householder::complement_basis;
 use crate::linalg::{norm, Dense};
 use crate::scalar::Scalar;
@@ -174,7 +176,8 @@ pub(crate) fn separate<'a, T: Scalar>(
         (None, _) => None,
     };
     if let Some(w0) = &warm {
-        check_warm_start(w0, dim0, k)?;
+        // Mapped into the whitened space, so the whole column is used.
+        check_warm_start(w0, dim0, k, false)?;
     }
     let w_init = warm.as_ref().or(opts.w_init.as_ref());
     let tol_s = opts.tol / (len as f64).sqrt();
@@ -264,27 +267,4 @@ pub(crate) fn separate<'a, T: Scalar>(
         },
         problem.mom,
     ))
-}
-
-/// A warm start (`dim × k`, mapped into the whitened space) is usable: finite, nonzero columns.
-fn check_warm_start<T: Scalar>(w0: &Dense<T>, dim: usize, k: usize) -> Result<()> {
-    if w0.rows != dim || w0.cols != k {
-        return Err(CoreError::WInitShape {
-            dim,
-            sources: k,
-            shape: format!("({}, {})", w0.rows, w0.cols),
-        });
-    }
-    if !w0.data.iter().all(|v| v.finite()) {
-        return Err(CoreError::WInitNonFinite);
-    }
-    for column in 0..k {
-        if (0..dim).all(|i| w0[(i, column)] == T::zero()) {
-            return Err(CoreError::WInitZeroColumn {
-                column,
-                reduced: false,
-            });
-        }
-    }
-    Ok(())
 }
