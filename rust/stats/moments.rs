@@ -31,11 +31,8 @@ impl<T> Moments<T> {
     }
 }
 
-/// Mean and covariance in one pass over the samples, rejecting non-finite values.
-///
-/// Chunks are reduced about their own mean and merged pairwise in chunk order (Chan et al.),
-/// which avoids the cancellation of `E{x x^H} − m m^H`.
-pub fn moments<T: Scalar>(x: &Samples<'_, T>) -> Result<Moments<T>> {
+/// The channel count of data that moments can be taken of: at least one channel, two samples.
+pub(crate) fn moment_channels<T: Scalar>(x: &Samples<'_, T>) -> Result<usize> {
     let n = x.channels();
     if n == 0 {
         return Err(CoreError::NoChannels);
@@ -46,6 +43,15 @@ pub fn moments<T: Scalar>(x: &Samples<'_, T>) -> Result<Moments<T>> {
             needed: 2,
         });
     }
+    Ok(n)
+}
+
+/// Mean and covariance in one pass over the samples, rejecting non-finite values.
+///
+/// Chunks are reduced about their own mean and merged pairwise in chunk order (Chan et al.),
+/// which avoids the cancellation of `E{x x^H} − m m^H`.
+pub fn moments<T: Scalar>(x: &Samples<'_, T>) -> Result<Moments<T>> {
+    let n = moment_channels(x)?;
     let chunks = map_chunks(x, &CovKernel);
     let mut count = 0usize;
     let mut mean = vec![T::zero(); n];

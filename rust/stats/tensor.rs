@@ -22,7 +22,7 @@ use crate::kernels::monomials::{multiplicity, Monomials};
 use crate::kernels::tensor::{RawSums, TensorKernel, TilePlan};
 use crate::kernels::Pass2Sums;
 use crate::linalg::Dense;
-use crate::stats::moments::Moments;
+use crate::stats::moments::{moment_channels, Moments};
 use crate::stats::pilot::{constant_channels, pilot, Pilot};
 
 /// The central fourth-order moment tensor of the data in the pilot basis, ready to contract.
@@ -75,16 +75,7 @@ pub fn raw_sums(x: &Samples<'_, f64>, index: &Monomials, pilot: &Pilot) -> Resul
 
 /// Mean, covariance (x-space) and central fourth-order tensor (pilot basis) in one pass.
 pub fn tensor_moments(x: &Samples<'_, f64>) -> Result<(Moments<f64>, TensorMoments)> {
-    let n = x.channels();
-    if n == 0 {
-        return Err(CoreError::NoChannels);
-    }
-    if x.len() < 2 {
-        return Err(CoreError::TooFewSamples {
-            samples: x.len(),
-            needed: 2,
-        });
-    }
+    let n = moment_channels(x)?;
     let index = Monomials::new(n);
     let pilot = pilot(x);
     let sums = raw_sums(x, &index, &pilot)?;
