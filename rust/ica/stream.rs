@@ -126,6 +126,25 @@ impl Elem {
     }
 }
 
+/// `$call` with `$p` the address of `(row, t0)` in a type-erased view (`ptr`, `elem`, `rs`,
+/// `cs`), typed `*$kind f64` or `*$kind f32` by `elem`: one match, each arm its own
+/// monomorphised call. Unsafe: `(row, t0)` must lie inside the view.
+macro_rules! at_typed {
+    ($view:expr, $kind:tt, $row:expr, $t0:expr, |$p:ident| $call:expr) => {{
+        let at = $row as isize * $view.rs + $t0 as isize * $view.cs;
+        match $view.elem {
+            Elem::F64 => {
+                let $p = ($view.ptr as *$kind f64).offset(at);
+                $call
+            }
+            Elem::F32 => {
+                let $p = ($view.ptr as *$kind f32).offset(at);
+                $call
+            }
+        }
+    }};
+}
+
 /// A chunk: `n × len` samples of one element type, any strides, read in place.
 #[derive(Clone, Copy)]
 pub struct Chunk<'a> {
@@ -197,14 +216,8 @@ impl<'a> Chunk<'a> {
     #[inline(always)]
     fn load_row(&self, i: usize, t0: usize, shift: f64, dst: &mut [f64]) {
         debug_assert!(i < self.n && t0 + dst.len() <= self.len);
-        let at = i as isize * self.rs + t0 as isize * self.cs;
         // SAFETY: (i, t0 .. t0 + len) lies inside the viewed array.
-        unsafe {
-            match self.elem {
-                Elem::F64 => load_shifted((self.ptr as *const f64).offset(at), self.cs, shift, dst),
-                Elem::F32 => load_shifted((self.ptr as *const f32).offset(at), self.cs, shift, dst),
-            }
-        }
+        unsafe { at_typed!(self, const, i, t0, |p| load_shifted(p, self.cs, shift, dst)) }
     }
 
     /// Whether samples `t0..t0 + len` of channel `i` hold a value that is not finite or exceeds
@@ -212,14 +225,8 @@ impl<'a> Chunk<'a> {
     #[inline(always)]
     fn row_is_bad(&self, i: usize, t0: usize, len: usize) -> bool {
         debug_assert!(i < self.n && t0 + len <= self.len);
-        let at = i as isize * self.rs + t0 as isize * self.cs;
         // SAFETY: (i, t0 .. t0 + len) lies inside the viewed array.
-        unsafe {
-            match self.elem {
-                Elem::F64 => any_bad((self.ptr as *const f64).offset(at), self.cs, len),
-                Elem::F32 => any_bad((self.ptr as *const f32).offset(at), self.cs, len),
-            }
-        }
+        unsafe { at_typed!(self, const, i, t0, |p| any_bad(p, self.cs, len)) }
     }
 
     /// Position `(channel, sample)` of the first value (in sample order) that is not finite or
@@ -384,14 +391,8 @@ impl<'a> Out<'a> {
     #[inline(always)]
     fn store_row(&mut self, r: usize, t0: usize, src: &[f64]) {
         debug_assert!(r < self.k && t0 + src.len() <= self.len);
-        let at = r as isize * self.rs + t0 as isize * self.cs;
         // SAFETY: (r, t0 .. t0 + len) lies inside the viewed array, which we borrow mutably.
-        unsafe {
-            match self.elem {
-                Elem::F64 => store_converted((self.ptr as *mut f64).offset(at), self.cs, src),
-                Elem::F32 => store_converted((self.ptr as *mut f32).offset(at), self.cs, src),
-            }
-        }
+        unsafe { at_typed!(self, mut, r, t0, |p| store_converted(p, self.cs, src)) }
     }
 
     /// Direct address of row `r` from sample `t0` when the output is contiguous float64.
