@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
 import select
 import sys
@@ -309,12 +308,11 @@ def open_stream_folder(
 
 
 def _write_report(folder: Path, report: dict[str, Any]) -> None:
-    from effprof.report import to_jsonable
+    from effprof.serialize import dumps
 
     partial = folder / ".report.json.partial"
     with open(partial, "w", encoding="utf-8") as fh:
-        json.dump(to_jsonable(report), fh, indent=2, allow_nan=False)
-        fh.write("\n")
+        fh.write(dumps(report))
     os.replace(partial, folder / "report.json")
 
 
@@ -460,9 +458,9 @@ def run_stream(args: argparse.Namespace, config: Any, overrides: dict[str, Any],
             f"{Path(args.out) / 'profiles.csv'})"
         ) from error
     if args.json:
-        from effprof.report import to_jsonable
+        from effprof.serialize import dumps
 
-        print(json.dumps({"out": str(args.out), "report": to_jsonable(report)}, indent=2))
+        sys.stdout.write(dumps({"out": str(args.out), "report": report}))
         return 0
     stream = report["stream"]
     say(

@@ -38,8 +38,8 @@ import numpy as np
 from scipy import integrate
 
 from effprof import dynamics, noise_model, preprocess, psd, roughness_stats, stages
-from effprof import profile as profile_mod
 from effprof.methods import kinematic
+from effprof.methods.integrate import profiles_from_integration
 from effprof.pipeline import EstimateConfig
 
 __all__ = ["DEFAULT_LATENCY_S", "ProfileBlock", "RunningRoughness", "StreamEstimator"]
@@ -189,7 +189,7 @@ class _ModeMean:
         self.origin = ""
         self.blocks = 0
 
-    def add(self, modes: list[profile_mod.Mode], origin: str) -> None:
+    def add(self, modes: list[dynamics.Mode], origin: str) -> None:
         self.blocks += 1
         for m in modes:
             acc = self.sums.setdefault(m.name, [0.0, 0.0, 0.0])
@@ -198,9 +198,9 @@ class _ModeMean:
             acc[2] += 1.0
         self.origin = origin
 
-    def modes(self) -> list[profile_mod.Mode]:
+    def modes(self) -> list[dynamics.Mode]:
         return [
-            profile_mod.Mode(name, s[0] / s[2], s[1] / s[2], f"mean of {int(s[2])} blocks")
+            dynamics.Mode(name, s[0] / s[2], s[1] / s[2], f"mean of {int(s[2])} blocks")
             for name, s in self.sums.items()
             if 2 * s[2] >= self.blocks  # a mode found in at least half of the blocks
         ]
@@ -250,7 +250,7 @@ class StreamEstimator:
         self.latency_s = _positive(latency_s, "latency_s")
         self.vehicle = dict(vehicle or {})
         if cfg.inverse_filter == "vehicle":
-            profile_mod.vehicle_modes(self.vehicle)  # the parameters' error now, not mid-stream
+            dynamics.vehicle_modes(self.vehicle)  # the parameters' error now, not mid-stream
         longest = 1.0 / cfg.band_cpm[0]
         self.context_m = (
             CONTEXT_WAVELENGTHS * longest
@@ -718,7 +718,7 @@ class StreamEstimator:
                     [np.dot(w["left"], disp.mean(axis=1)), np.dot(w["right"], disp.mean(axis=1))]
                 )
         else:
-            left, right, _ = profile_mod.profiles_from_integration(disp, names)
+            left, right, _ = profiles_from_integration(disp, names)
             self._count.integrate_blocks += 1
             offsets = disp.mean(axis=1)[[names.index("left"), names.index("right")]]
         if KEEP_BLOCK_MEAN:
