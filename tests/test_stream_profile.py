@@ -165,14 +165,15 @@ def test_memory_does_not_grow_with_the_stream(runs):
     est = StreamEstimator(sample_rate_hz=run.fs_hz, speed_kmh=5.41, latency_s=20.0)
 
     def buffers():
-        return sum(v.nbytes for v in vars(est).values() if isinstance(v, np.ndarray))
+        parts = (vars(est), vars(est._core))  # the front (validation, stops) and the stages
+        return sum(v.nbytes for p in parts for v in p.values() if isinstance(v, np.ndarray))
 
     sizes = []
     for _ in range(3):
         for i in range(0, a.shape[1], 40000):
             est.push(*a[:, i : i + 40000])
         sizes.append(buffers())
-    assert sizes[0] == sizes[1] == sizes[2]
+    assert sizes[0] == sizes[1] == sizes[2] > 1e5
     assert est.n_seen == 3 * a.shape[1] and est.report()["stream"]["blocks"] > 10
 
 

@@ -75,6 +75,15 @@ def add_arguments(sub: argparse.ArgumentParser) -> None:
         f"({DEFAULT_LATENCY_S:g}; shorter agrees less with 'effprof estimate')",
     )
     sub.add_argument(
+        "--top-speed-kmh",
+        type=float,
+        default=None,
+        metavar="KMH",
+        help="the highest speed the stream will reach: sets the analysis rate a high-rate "
+        "stream is decimated to (as 'effprof estimate' does from the run's top speed); default "
+        "--speed-kmh, a run's own speeds, or the first 10 s' top speed x 1.25",
+    )
+    sub.add_argument(
         "--sources",
         action="store_true",
         help="also separate the acceleration channels (left, right, noise) online with "
@@ -179,6 +188,7 @@ class _Source:
         self.vehicle: dict[str, Any] = {}
         self.inputs: list[Any] = []
         self.description: dict[str, Any] = {}
+        self.top_speed_kmh: float | None = None
         source = args.run
         suffix = Path(source).suffix.lower() if source != "-" else ""
         if args.format is not None or source == "-" or suffix == ".npy":
@@ -224,6 +234,8 @@ class _Source:
             self._kind = "run"
             self.fs_hz = float(run.fs_hz)
             self.speed_kmh = None
+            speeds = np.asarray(run.speed_mps, dtype=float)
+            self.top_speed_kmh = float(speeds.max()) * 3.6 if speeds.size else None
             self.vehicle = dict(getattr(run, "vehicle", None) or {})
             self.inputs += [source, run.meta.get("file"), run.meta.get("toml")]
             self.roles = [r for r in ("left", "right", "noise") if r in run.accel] + ["speed"]
@@ -396,6 +408,7 @@ def run_stream(args: argparse.Namespace, config: Any, overrides: dict[str, Any],
         speed_kmh=source.speed_kmh,
         latency_s=args.latency,
         vehicle=source.vehicle,
+        top_speed_kmh=getattr(args, "top_speed_kmh", None) or source.top_speed_kmh or None,
     )
     want_sources = bool(getattr(args, "sources", False))
     folder = open_stream_folder(
@@ -469,6 +482,15 @@ def run_stream(args: argparse.Namespace, config: Any, overrides: dict[str, Any],
         f"{stream['distance_m']:.1f} m) at {report['times_real_time'] or 0:.0f}x real time; "
         f"latency {estimator.latency_s:g} s",
     )
+    if stream.get("decimation"):
+        d = stream["decimation"]
+        say(
+            args,
+            f"decimated {d['input_rate_hz']:g} -> {d['analysis_rate_hz']:.4g} Hz (x{d['factor']})",
+        )
+    if stream.get("stops", {}).get("stopped_samples"):
+        st = stream["stops"]
+        say(args, f"stops: {st['stretches']}, {st['stopped_s']:.1f} s dropped from the grid")
     written = f"profiles.csv ({stream['n_points']} points), "
     if sources is not None:
         separated = ",".join(sources.channels)

@@ -37,12 +37,20 @@ from typing import Any
 import numpy as np
 from scipy import integrate
 
-from effprof import dynamics, noise_model, preprocess, psd, roughness_stats, stages
+from effprof import decimation, dynamics, noise_model, preprocess, psd, roughness_stats, stages
 from effprof.methods import kinematic
 from effprof.methods.integrate import profiles_from_integration
 from effprof.pipeline import EstimateConfig
+from effprof.stream_decimation import BlockDecimator
 
-__all__ = ["DEFAULT_LATENCY_S", "ProfileBlock", "RunningRoughness", "StreamEstimator"]
+__all__ = [
+    "DEFAULT_LATENCY_S",
+    "PLAN_S",
+    "PLAN_SPEED_HEADROOM",
+    "ProfileBlock",
+    "RunningRoughness",
+    "StreamEstimator",
+]
 
 #: default latency (s): the smallest latency tested (60, 30, 10, 3, 1 s) at which every run of
 #: benches/stream_profiles.py (three presets, 2-10 km/h, one varying speed) met correlation
@@ -64,6 +72,10 @@ RESAMPLE_MARGIN_PERIODS = 20.0
 #: fastest speed the grid buffer is sized for (faster driving shortens the history kept)
 MAX_SPEED_MPS = 40.0 / 3.6
 STREAM_METHODS = ("kinematic", "integrate")
+#: without a known top speed, the decimation is planned on this many seconds of input: their
+#: highest speed times PLAN_SPEED_HEADROOM (a stream later faster than that is warned about)
+PLAN_S = 10.0
+PLAN_SPEED_HEADROOM = 1.25
 KEEP_BLOCK_MEAN = True
 
 
@@ -206,57 +218,28 @@ class _ModeMean:
         ]
 
 
-class StreamEstimator:
-    """Left/right effective profiles of a stream of wheel accelerations, with fixed latency.
-
-    ``push(left, right, noise=None, speed=None)`` takes the next samples of each channel
-    (m/s², equal lengths, any length ≥ 1) and returns the :class:`ProfileBlock` that became
-    final; ``flush()`` (alias ``finish()``) ends the stream and returns the rest. The first chunk
-    decides whether there is an axle-midpoint (``noise``) channel. ``speed`` (m/s) is a number
-    for the chunk or one value per sample; without it the constructor's ``speed_kmh`` is used.
-
-    ``config`` is the :class:`~effprof.pipeline.EstimateConfig` of the batch estimate (method
-    ``kinematic``, the default, or ``integrate``). ``latency_s`` (default
-    :data:`DEFAULT_LATENCY_S`, chosen by ``benches/stream_profiles.py``) bounds the time between
-    the front axle passing a grid point and the point being emitted; shorter latencies agree less
-    with the batch estimate of the whole record (the first ``2 / band_cpm[0]`` metres of a
-    stream wait until that much has been driven). ``vehicle`` holds the run's ``[vehicle]``
-    parameters for the inverse tyre/axle filter. A bad chunk (lengths differ, NaN/inf, negative
-    speed, other channels than before) raises ValueError and leaves the state unchanged.
-    """
+class _GridStream:
+    """The stages of the estimate on validated samples at the analysis rate (stops applied,
+    decimated): :class:`StreamEstimator` validates, applies ``stop_speed_mps`` and decimates,
+    then feeds this."""
 
     def __init__(
         self,
         config: EstimateConfig | None = None,
         *,
         sample_rate_hz: float,
-        speed_kmh: float | None = None,
-        latency_s: float = DEFAULT_LATENCY_S,
-        vehicle: dict[str, Any] | None = None,
-        context_m: float | None = None,
-        max_window_s: float = 120.0,
+        latency_s: float,
+        vehicle: dict[str, Any],
+        context_m: float,
+        max_window_s: float,
     ) -> None:
         cfg = EstimateConfig() if config is None else config
-        if not isinstance(cfg, EstimateConfig):
-            raise TypeError(f"config must be an EstimateConfig, got {type(cfg).__name__}")
-        if cfg.method not in STREAM_METHODS:
-            raise ValueError(
-                f"streamed estimation supports method {' or '.join(STREAM_METHODS)}, got "
-                f"{cfg.method!r}; estimate ICA-based methods on the whole record"
-            )
         self.config = cfg
-        self.fs_hz = _positive(sample_rate_hz, "sample_rate_hz")
-        self.speed_mps = None if speed_kmh is None else _positive(speed_kmh, "speed_kmh") / 3.6
-        self.latency_s = _positive(latency_s, "latency_s")
-        self.vehicle = dict(vehicle or {})
-        if cfg.inverse_filter == "vehicle":
-            dynamics.vehicle_modes(self.vehicle)  # the parameters' error now, not mid-stream
+        self.fs_hz = float(sample_rate_hz)
+        self.latency_s = float(latency_s)
+        self.vehicle = vehicle
         longest = 1.0 / cfg.band_cpm[0]
-        self.context_m = (
-            CONTEXT_WAVELENGTHS * longest
-            if context_m is None
-            else _positive(context_m, "context_m")
-        )
+        self.context_m = context_m
         self.min_block_m = 2.0 * longest
         dx = cfg.dx_m
         # the anti-alias low-pass before the grid: zero-phase, so points this far behind the
@@ -268,7 +251,7 @@ class StreamEstimator:
         self.noise_block = NOISE_BLOCK_PERIODS * nperseg_noise
         per_mode = int(math.ceil(MODE_BLOCK_S * self.fs_hz / self.noise_block))
         self.mode_block = self.noise_block * max(1, per_mode)
-        window_s = _positive(max_window_s, "max_window_s")
+        window_s = max_window_s
         self._s_cap = self.hop + int(window_s * self.fs_hz)
         self._context_pts = int(math.ceil(self.context_m / dx))
         reach_m = (self.latency_s + 2 * HOP_FRACTION * self.latency_s) * MAX_SPEED_MPS
@@ -348,77 +331,10 @@ class StreamEstimator:
         """Length of the Welch segments of the running roughness statistics."""
         return self._rough["left"].nperseg * self.config.dx_m
 
-    # ---------------------------------------------------------------------------------- input
-
-    def _validate(
-        self, left: Any, right: Any, noise: Any, speed: Any
-    ) -> tuple[np.ndarray, np.ndarray]:
-        if self._finished:
-            raise ValueError("the stream was flushed (finished); start a new StreamEstimator")
-        rows = []
-        for name, value in (("left", left), ("right", right), ("noise", noise)):
-            if value is None:
-                if name != "noise":
-                    raise ValueError(f"push() needs the {name} channel")
-                continue
-            arr = np.asarray(value)
-            if arr.dtype.kind not in "biuf":
-                raise ValueError(f"channel {name!r} must be real numbers, got dtype {arr.dtype}")
-            if arr.ndim != 1:
-                raise ValueError(f"channel {name!r} must be 1-D (samples), got shape {arr.shape}")
-            rows.append((name, arr))
-        names = [n for n, _ in rows]
-        if self._names is not None and names != self._names:
-            raise ValueError(
-                f"this chunk has channels {names}, the stream has {self._names}: every chunk "
-                "needs the same channels"
-            )
-        size = rows[0][1].size
-        for name, arr in rows:
-            if arr.size != size:
-                raise ValueError(
-                    f"channel lengths differ in this chunk: left has {size} samples, {name} "
-                    f"{arr.size}"
-                )
-        if size == 0:
-            raise ValueError("empty chunk: push at least one sample per channel")
-        block = np.empty((len(rows), size))
-        for i, (name, arr) in enumerate(rows):
-            block[i] = arr
-            if not np.all(np.isfinite(block[i])):
-                j = int(np.argmax(~np.isfinite(block[i])))
-                raise ValueError(f"channel {name!r} has NaN or inf at chunk sample {j}")
-        if speed is None:
-            if self.speed_mps is None:
-                raise ValueError("no speed: give speed_kmh to the estimator or speed= to push()")
-            v = np.full(size, self.speed_mps)
-        else:
-            try:
-                v = np.asarray(speed, dtype=float)
-            except (TypeError, ValueError):
-                raise ValueError(f"speed must be numbers (m/s), got {speed!r}") from None
-            if v.ndim == 0:
-                v = np.full(size, float(v))
-            elif v.shape != (size,):
-                raise ValueError(
-                    f"speed must be one number or one value per sample ({size}), got shape "
-                    f"{v.shape}"
-                )
-            if not np.all(np.isfinite(v)):
-                raise ValueError("speed contains NaN or inf")
-            if np.any(v < 0):
-                j = int(np.argmax(v < 0))
-                raise ValueError(
-                    f"speed is negative at chunk sample {j} ({v[j]:g} m/s): reversing is not "
-                    "supported"
-                )
-        return block, v
-
-    def push(self, left: Any, right: Any, noise: Any = None, speed: Any = None) -> ProfileBlock:
-        """Add the next samples; return the stretch of the profiles that became final."""
-        block, v = self._validate(left, right, noise, speed)
+    def feed(self, block: np.ndarray, v: np.ndarray, names: list[str]) -> ProfileBlock:
+        """Add the next samples (channels x samples, speeds); return what became final."""
         if self._names is None:
-            self._names = ["left", "right"] + (["noise"] if noise is not None else [])
+            self._names = list(names)
             self._allocate(len(self._names))
         # distance of every new sample (trapezoidal, continuing from the previous sample)
         t = np.arange(v.size + 1) / self.fs_hz
@@ -449,15 +365,16 @@ class StreamEstimator:
         if self._finished:
             return _empty_block()
         if self._total == 0:
-            raise ValueError("nothing was pushed: the stream has no samples")
+            raise ValueError(
+                "no sample reached the analysis (the stream is shorter than the decimation "
+                "filter's delay)"
+            )
         if self._bias is None:
             self._start_integration(self._t_fill)
         self._resample(final=True)
         out = self._emit(final=True)
         self._finished = True
         return out
-
-    finish = flush
 
     # ------------------------------------------------------------------------------- internals
 
@@ -848,6 +765,407 @@ class StreamEstimator:
             },
             "warnings": warnings,
         }
+
+
+class StreamEstimator:
+    """Left/right effective profiles of a stream of wheel accelerations, with fixed latency.
+
+    ``push(left, right, noise=None, speed=None)`` takes the next samples of each channel
+    (m/s², equal lengths, any length ≥ 1) and returns the :class:`ProfileBlock` that became
+    final; ``flush()`` (alias ``finish()``) ends the stream and returns the rest. The first chunk
+    decides whether there is an axle-midpoint (``noise``) channel. ``speed`` (m/s) is a number
+    for the chunk or one value per sample; without it the constructor's ``speed_kmh`` is used.
+
+    ``config`` is the :class:`~effprof.pipeline.EstimateConfig` of the batch estimate (method
+    ``kinematic``, the default, or ``integrate``). ``latency_s`` (default
+    :data:`DEFAULT_LATENCY_S`, chosen by ``benches/stream_profiles.py``) bounds the time between
+    the front axle passing a grid point and the point being emitted; shorter latencies agree less
+    with the batch estimate of the whole record (the first ``2 / band_cpm[0]`` metres of a
+    stream wait until that much has been driven). ``vehicle`` holds the run's ``[vehicle]``
+    parameters for the inverse tyre/axle filter. A bad chunk (lengths differ, NaN/inf, negative
+    speed, other channels than before) raises ValueError and leaves the state unchanged.
+
+    As the batch estimate (:func:`effprof.stages.analysis_run`), speeds below
+    ``config.stop_speed_mps`` count as stops (set to 0: those samples add no distance and are
+    dropped from the grid; a chunk entirely stopped returns an empty block), and with
+    ``config.decimate`` a stream sampled at least :data:`effprof.decimation.MIN_FACTOR` times
+    above the analysis rate is decimated to it block by block
+    (:class:`effprof.stream_decimation.BlockDecimator`: the batch's linear-phase FIR, its delay
+    compensated, so streamed profiles lie on the batch's grid). The analysis rate depends on the
+    top speed: ``top_speed_kmh`` if given, else ``speed_kmh``, else the highest speed of the
+    first :data:`PLAN_S` seconds times :data:`PLAN_SPEED_HEADROOM` (those samples wait until
+    the rate is decided; the report warns if the stream later drives faster than planned).
+    """
+
+    def __init__(
+        self,
+        config: EstimateConfig | None = None,
+        *,
+        sample_rate_hz: float,
+        speed_kmh: float | None = None,
+        latency_s: float = DEFAULT_LATENCY_S,
+        vehicle: dict[str, Any] | None = None,
+        context_m: float | None = None,
+        max_window_s: float = 120.0,
+        top_speed_kmh: float | None = None,
+    ) -> None:
+        cfg = EstimateConfig() if config is None else config
+        if not isinstance(cfg, EstimateConfig):
+            raise TypeError(f"config must be an EstimateConfig, got {type(cfg).__name__}")
+        if cfg.method not in STREAM_METHODS:
+            raise ValueError(
+                f"streamed estimation supports method {' or '.join(STREAM_METHODS)}, got "
+                f"{cfg.method!r}; estimate ICA-based methods on the whole record"
+            )
+        self.config = cfg
+        self.fs_hz = _positive(sample_rate_hz, "sample_rate_hz")
+        self.speed_mps = None if speed_kmh is None else _positive(speed_kmh, "speed_kmh") / 3.6
+        self.latency_s = _positive(latency_s, "latency_s")
+        self.vehicle = dict(vehicle or {})
+        if cfg.inverse_filter == "vehicle":
+            dynamics.vehicle_modes(self.vehicle)  # the parameters' error now, not mid-stream
+        longest = 1.0 / cfg.band_cpm[0]
+        self.context_m = (
+            CONTEXT_WAVELENGTHS * longest
+            if context_m is None
+            else _positive(context_m, "context_m")
+        )
+        self.min_block_m = 2.0 * longest
+        self._max_window_s = _positive(max_window_s, "max_window_s")
+        psd_points = int(2 ** math.ceil(math.log2(2.0 * longest / cfg.dx_m)))
+        self.psd_segment_m = psd_points * cfg.dx_m
+        if top_speed_kmh is not None:
+            self.top_speed_mps: float | None = _positive(top_speed_kmh, "top_speed_kmh") / 3.6
+            planned_from = "top_speed_kmh"
+        else:
+            self.top_speed_mps = self.speed_mps
+            planned_from = "speed_kmh"
+        self._mode_hz = stages._mode_frequencies(SimpleNamespace(vehicle=self.vehicle))
+        self._names: list[str] | None = None
+        self._core: _GridStream | None = None
+        self._decimator: BlockDecimator | None = None
+        self._decimation: dict[str, Any] | None = None
+        self._finished = False
+        self._total = 0
+        self._speed_min = math.inf
+        self._speed_max = 0.0
+        self._speed_sum = 0.0
+        self._stops = {"stretches": 0, "stopped_samples": 0, "creeping_samples": 0}
+        self._was_stopped = False
+        self._faster_than_planned = 0
+        self._plan_n = max(1, int(round(PLAN_S * self.fs_hz)))
+        self._plan_fill = 0
+        if not cfg.decimate or self._factor(0.0) == 1:
+            self._start(1, None, "no decimation" if cfg.decimate else "decimate = false")
+        elif self.top_speed_mps is not None:
+            self._start(self._factor(self.top_speed_mps), self.top_speed_mps, planned_from)
+
+    # ------------------------------------------------------------------------------ properties
+
+    @property
+    def n_seen(self) -> int:
+        """Samples pushed so far (at the input rate)."""
+        return self._total
+
+    @property
+    def channel_names(self) -> list[str] | None:
+        return None if self._names is None else list(self._names)
+
+    @property
+    def distance_m(self) -> float:
+        """Distance travelled by the front axle so far (of the samples analysed so far)."""
+        return 0.0 if self._core is None else self._core.distance_m
+
+    @property
+    def emitted_to_m(self) -> float | None:
+        """Distance of the last emitted grid point (None before the first)."""
+        return None if self._core is None else self._core.emitted_to_m
+
+    @property
+    def finished(self) -> bool:
+        return self._finished
+
+    @property
+    def analysis_rate_hz(self) -> float | None:
+        """The rate the stages run at (the input rate / the decimation factor; None until
+        decided, within the first :data:`PLAN_S` seconds)."""
+        return None if self._core is None else self._core.fs_hz
+
+    @property
+    def decimation_factor(self) -> int | None:
+        if self._core is None:
+            return None
+        return 1 if self._decimation is None else int(self._decimation["factor"])
+
+    # ------------------------------------------------------------------------------ decimation
+
+    def _factor(self, top_speed_mps: float) -> int:
+        cfg = self.config
+        rate, _ = decimation.analysis_rate_hz(cfg.band_cpm, top_speed_mps, self._mode_hz, cfg.dx_m)
+        return decimation.decimation_factor(self.fs_hz, rate)
+
+    def _start(self, q: int, top_speed_mps: float | None, planned_from: str) -> None:
+        """The analysis rate is decided: the stages at fs / q (behind the FIR when q > 1)."""
+        cfg = self.config
+        delay_s = 0.0
+        if q > 1:
+            assert top_speed_mps is not None
+            _, highest = decimation.analysis_rate_hz(
+                cfg.band_cpm, top_speed_mps, self._mode_hz, cfg.dx_m
+            )
+            self._decimation = {
+                **decimation.Decimation(
+                    input_rate_hz=self.fs_hz,
+                    analysis_rate_hz=self.fs_hz / q,
+                    factor=q,
+                    highest_frequency_used_hz=highest,
+                    filter=decimation.filter_text(q),
+                ).to_dict(),
+                "planned_top_speed_mps": top_speed_mps,
+                "planned_from": planned_from,
+                "streamed": "block-wise polyphase FIR, history carried between chunks; its "
+                "delay is taken from the latency",
+            }
+            delay_s = ((decimation._antialias_fir(q).size - 1) // 2) / self.fs_hz
+        self._planned_top_mps = top_speed_mps if planned_from == "first samples" else None
+        fs = self.fs_hz / q
+        self._core = _GridStream(
+            cfg,
+            sample_rate_hz=fs,
+            latency_s=max(self.latency_s - delay_s, 1.0 / fs),
+            vehicle=self.vehicle,
+            context_m=self.context_m,
+            max_window_s=self._max_window_s,
+        )
+
+    # ---------------------------------------------------------------------------------- input
+
+    def _validate(self, left: Any, right: Any, noise: Any, speed: Any) -> np.ndarray:
+        """The chunk as (channels + speed) x samples, checked; nothing changed yet."""
+        if self._finished:
+            raise ValueError("the stream was flushed (finished); start a new StreamEstimator")
+        rows = []
+        for name, value in (("left", left), ("right", right), ("noise", noise)):
+            if value is None:
+                if name != "noise":
+                    raise ValueError(f"push() needs the {name} channel")
+                continue
+            arr = np.asarray(value)
+            if arr.dtype.kind not in "biuf":
+                raise ValueError(f"channel {name!r} must be real numbers, got dtype {arr.dtype}")
+            if arr.ndim != 1:
+                raise ValueError(f"channel {name!r} must be 1-D (samples), got shape {arr.shape}")
+            rows.append((name, arr))
+        names = [n for n, _ in rows]
+        if self._names is not None and names != self._names:
+            raise ValueError(
+                f"this chunk has channels {names}, the stream has {self._names}: every chunk "
+                "needs the same channels"
+            )
+        size = rows[0][1].size
+        for name, arr in rows:
+            if arr.size != size:
+                raise ValueError(
+                    f"channel lengths differ in this chunk: left has {size} samples, {name} "
+                    f"{arr.size}"
+                )
+        if size == 0:
+            raise ValueError("empty chunk: push at least one sample per channel")
+        block = np.empty((len(rows) + 1, size))
+        for i, (name, arr) in enumerate(rows):
+            block[i] = arr
+            if not np.all(np.isfinite(block[i])):
+                j = int(np.argmax(~np.isfinite(block[i])))
+                raise ValueError(f"channel {name!r} has NaN or inf at chunk sample {j}")
+        v = block[-1]
+        if speed is None:
+            if self.speed_mps is None:
+                raise ValueError("no speed: give speed_kmh to the estimator or speed= to push()")
+            v[:] = self.speed_mps
+        else:
+            try:
+                given = np.asarray(speed, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"speed must be numbers (m/s), got {speed!r}") from None
+            if given.ndim != 0 and given.shape != (size,):
+                raise ValueError(
+                    f"speed must be one number or one value per sample ({size}), got shape "
+                    f"{given.shape}"
+                )
+            v[:] = given
+            if not np.all(np.isfinite(v)):
+                raise ValueError("speed contains NaN or inf")
+            if np.any(v < 0):
+                j = int(np.argmax(v < 0))
+                raise ValueError(
+                    f"speed is negative at chunk sample {j} ({v[j]:g} m/s): reversing is not "
+                    "supported"
+                )
+        return block
+
+    def _apply_stops(self, v: np.ndarray) -> None:
+        """Speeds below stop_speed_mps -> 0 (in place), counted as the batch counts them."""
+        threshold = self.config.stop_speed_mps
+        stopped = v < threshold if threshold > 0 else v <= 0
+        n_stopped = int(np.count_nonzero(stopped))
+        if n_stopped:
+            starts = int(np.count_nonzero(stopped[1:] & ~stopped[:-1]))
+            starts += int(bool(stopped[0]) and not self._was_stopped)
+            self._stops["stretches"] += starts
+            self._stops["stopped_samples"] += n_stopped
+            creeping = stopped & (v > 0)
+            self._stops["creeping_samples"] += int(np.count_nonzero(creeping))
+            v[creeping] = 0.0
+        self._was_stopped = bool(stopped[-1])
+
+    def push(self, left: Any, right: Any, noise: Any = None, speed: Any = None) -> ProfileBlock:
+        """Add the next samples; return the stretch of the profiles that became final."""
+        block = self._validate(left, right, noise, speed)
+        if self._names is None:
+            self._names = ["left", "right"] + (["noise"] if noise is not None else [])
+        v = block[-1]
+        self._apply_stops(v)
+        self._total += v.size
+        self._speed_min = min(self._speed_min, float(v.min()))
+        self._speed_max = max(self._speed_max, float(v.max()))
+        self._speed_sum += float(v.sum())
+        out: list[ProfileBlock] = []
+        if self._core is None:  # the first PLAN_S seconds: collected until the rate is decided
+            if self._plan_fill == 0:
+                self._plan = np.empty((block.shape[0], self._plan_n))
+            take = min(block.shape[1], self._plan_n - self._plan_fill)
+            self._plan[:, self._plan_fill : self._plan_fill + take] = block[:, :take]
+            self._plan_fill += take
+            block = block[:, take:]
+            if self._plan_fill < self._plan_n:
+                return _empty_block()
+            out.append(self._decide())
+        if block.shape[1]:
+            out.append(self._analyse(block))
+        return _concat(out)
+
+    def _decide(self) -> ProfileBlock:
+        """The first PLAN_S seconds are in: the rate from their top speed; analyse them."""
+        plan = self._plan[:, : self._plan_fill]
+        top = float(plan[-1].max()) * PLAN_SPEED_HEADROOM
+        q = self._factor(top) if top > 0 else 1
+        self._start(q, top, "first samples" if q > 1 else "no decimation")
+        out = self._analyse(plan)
+        del self._plan
+        return out
+
+    def _analyse(self, block: np.ndarray) -> ProfileBlock:
+        core = self._core
+        assert core is not None and self._names is not None
+        nch = len(self._names)
+        if self._decimation is None:
+            return core.feed(block[:nch], block[nch], self._names)
+        if self._decimator is None:
+            self._decimator = BlockDecimator(nch, 1, self._decimation["factor"])
+        if self._planned_top_mps is not None:
+            self._faster_than_planned += int(np.count_nonzero(block[nch] > self._planned_top_mps))
+        return _concat(
+            [core.feed(d[:nch], d[nch], self._names) for d in self._decimator.push(block)]
+        )
+
+    def flush(self) -> ProfileBlock:
+        """End of the stream: emit every remaining grid point (as the batch estimate would)."""
+        if self._finished:
+            return _empty_block()
+        if self._total == 0:
+            raise ValueError("nothing was pushed: the stream has no samples")
+        out = []
+        if self._core is None:
+            out.append(self._decide())
+        core = self._core
+        assert core is not None and self._names is not None
+        if self._decimator is not None:
+            rest = self._decimator.flush()
+            if rest is not None and rest.shape[1]:
+                nch = len(self._names)
+                out.append(core.feed(rest[:nch], rest[nch], self._names))
+        out.append(core.flush())
+        self._finished = True
+        return _concat(out)
+
+    finish = flush
+
+    # -------------------------------------------------------------------------------- results
+
+    def roughness(self) -> dict[str, psd.Roughness | None]:
+        """Roughness statistics of the profiles emitted so far (None per track until a PSD
+        segment of ``psd_segment_m`` metres is complete): the running Welch PSD of the
+        unshrunk estimate, with the band-pass's response divided out and the noise PSD of the
+        kinematic projection (running sensor noise levels, the latest block's weights and
+        inverse filter) subtracted, fitted and given intervals as the batch's."""
+        if self._core is None:
+            return {"left": None, "right": None}
+        return self._core.roughness()
+
+    def stops(self) -> dict[str, Any]:
+        """The stops so far, as the batch report's ``preprocessing.stops``."""
+        n = self._stops["stopped_samples"]
+        return {
+            "stop_speed_mps": float(self.config.stop_speed_mps),
+            "stretches": self._stops["stretches"],
+            "stopped_samples": n,
+            "stopped_s": n / self.fs_hz,
+            "creeping_samples": self._stops["creeping_samples"],
+        }
+
+    def report(self) -> dict[str, Any]:
+        """A JSON-friendly summary of the stream so far (``report.json`` of ``effprof stream``)."""
+        core = self._core
+        if core is None:  # still within the first PLAN_S seconds
+            core = _GridStream(
+                self.config,
+                sample_rate_hz=self.fs_hz,
+                latency_s=self.latency_s,
+                vehicle=self.vehicle,
+                context_m=self.context_m,
+                max_window_s=self._max_window_s,
+            )
+        report = core.report()
+        stream = report["stream"]
+        mean_speed = self._speed_sum / self._total if self._total else float("nan")
+        stops = self.stops()
+        stream.update(
+            {
+                "fs_hz": self.fs_hz,
+                "analysis_rate_hz": self.analysis_rate_hz,
+                "n_samples": self._total,
+                "duration_s": self._total / self.fs_hz,
+                "finished": self._finished,
+                "latency_s": self.latency_s,
+                "speed": {
+                    "mean_mps": mean_speed,
+                    "min_mps": self._speed_min if self._total else None,
+                    "max_mps": self._speed_max if self._total else None,
+                    "mean_kmh": mean_speed * 3.6,
+                },
+                "decimation": self._decimation,
+                "stops": stops,
+            }
+        )
+        warnings = report["warnings"]
+        if stops["creeping_samples"]:
+            warnings.insert(
+                0,
+                f"{stops['creeping_samples']} samples move at less than stop_speed_mps = "
+                f"{stops['stop_speed_mps']:g} m/s but not at 0 (creeping, or GNSS jitter at a "
+                f"standstill): counted as stopped; {stops['stretches']} stop(s), "
+                f"{stops['stopped_s']:.1f} s in all, are dropped from the distance grid",
+            )
+        if self._faster_than_planned and self._decimation is not None:
+            d = self._decimation
+            warnings.append(
+                f"{self._faster_than_planned} samples are faster than the "
+                f"{d['planned_top_speed_mps']:.3g} m/s the decimation to "
+                f"{d['analysis_rate_hz']:g} Hz was planned for (the first {PLAN_S:g} s' top "
+                f"speed x {PLAN_SPEED_HEADROOM:g}): fewer samples per grid step there; give "
+                "top_speed_kmh (--top-speed-kmh) or decimate = false"
+            )
+        return report
 
 
 def _concat(blocks: list[ProfileBlock]) -> ProfileBlock:
