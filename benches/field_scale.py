@@ -72,31 +72,66 @@ def write_recording(directory: Path, seconds: float) -> Path:
     return toml_path
 
 
-def _child_peak_mb(command: list[str]) -> tuple[float, float, subprocess.CompletedProcess]:
-    """Wall time and peak resident memory (MB) of one child process."""
+#: run in the child: its own VmHWM (the high-water mark of the memory the command itself
+#: mapped) written at exit. ``ru_maxrss`` from wait4 is not that: exec records the forked
+#: copy of the parent's high-water mark into it, so a parent that ever held more than the
+#: command (e.g. after writing the recording) would be reported instead.
+_PEAK_WRAPPER = """
+import atexit, os, runpy, sys
+def _peak():
+    with open("/proc/self/status") as status:
+        for line in status:
+            if line.startswith("VmHWM:"):
+                with open(os.environ["FIELD_SCALE_PEAK_FILE"], "w") as out:
+                    out.write(line.split()[1])
+atexit.register(_peak)
+sys.argv = sys.argv[1:]
+if sys.argv[0] == "-m":
+    sys.argv = sys.argv[1:]
+    runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
+else:
+    exec(compile(sys.argv[0], "<command>", "exec"))
+"""
+
+
+def _child_peak_mb(
+    arguments: list[str],
+) -> tuple[float, float, float, subprocess.CompletedProcess]:
+    """Wall time, the child's own peak resident memory (VmHWM, MB) and wait4's ru_maxrss (MB)
+    of ``python ARGUMENTS`` run in a fresh process."""
+    peak_file = Path(os.environ.get("TMPDIR", "/tmp")) / f"field-scale-peak-{os.getpid()}"
+    peak_file.unlink(missing_ok=True)
+    command = [sys.executable, "-c", _PEAK_WRAPPER, *arguments]
+    env = {**os.environ, "FIELD_SCALE_PEAK_FILE": str(peak_file)}
     start = time.perf_counter()
     pid = os.fork()
-    if pid == 0:  # the child: exec the command with its output to files
+    if pid == 0:  # the child: exec the command with stdin from /dev/null
         with open(os.devnull, "rb") as null_in:
             os.dup2(null_in.fileno(), 0)
-        os.execv(command[0], command)
+        os.execve(command[0], command, env)
     _, status, usage = os.wait4(pid, 0)
     wall = time.perf_counter() - start
     code = os.waitstatus_to_exitcode(status)
     done = subprocess.CompletedProcess(command, code)
-    return wall, usage.ru_maxrss / 1024, done
+    try:
+        own_peak = int(peak_file.read_text()) / 1024
+        peak_file.unlink()
+    except (OSError, ValueError):
+        own_peak = float("nan")
+    return wall, own_peak, usage.ru_maxrss / 1024, done
 
 
 def run_estimate(toml: Path, out: Path, *extra: str) -> dict:
     load = os.getloadavg()[0]
-    command = [sys.executable, "-m", "effprof", "estimate", str(toml), "-o", str(out)]
-    wall, peak, done = _child_peak_mb([*command, "--no-figures", "--quiet", *extra])
+    command = ["-m", "effprof", "estimate", str(toml), "-o", str(out)]
+    wall, peak, maxrss, done = _child_peak_mb([*command, "--no-figures", "--quiet", *extra])
     if done.returncode != 0:
         raise SystemExit(f"effprof estimate failed (exit {done.returncode})")
     report = json.loads((out / "report.json").read_text())
     return {
         "wall_s": wall,
         "peak_rss_mb": peak,
+        "wait4_maxrss_mb": maxrss,
         "load_average_1min": round(load, 2),
         "decimation": report["preprocessing"].get("decimation"),
     }
@@ -105,7 +140,7 @@ def run_estimate(toml: Path, out: Path, *extra: str) -> dict:
 def libraries_peak_mb() -> float:
     """Peak memory of a process that only imports what `effprof estimate` imports."""
     code = "import effprof.cli, effprof.pipeline, scipy.signal, scipy.optimize, pyarrow.csv"
-    _, peak, _ = _child_peak_mb([sys.executable, "-c", code])
+    _, peak, _, _ = _child_peak_mb([code])
     return peak
 
 

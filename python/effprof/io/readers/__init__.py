@@ -15,13 +15,14 @@ from effprof._limits import format_bytes
 from effprof.io.errors import RunError
 from effprof.io.progress import want_progress
 from effprof.io.readers.csv import CsvOptions, read_csv
+from effprof.io.readers.csv_blocks import CsvBlocks, iter_blocks
 from effprof.io.readers.hdf5 import read_hdf5
 from effprof.io.readers.mat import read_mat
 from effprof.io.readers.npz import read_npz
 from effprof.io.readers.tdms import read_tdms
 from effprof.io.table import Table, nfc
 
-__all__ = ["TABLE_FORMATS", "open_table", "read_table"]
+__all__ = ["TABLE_FORMATS", "CsvBlocks", "CsvOptions", "iter_blocks", "open_table", "read_table"]
 
 TABLE_FORMATS = {
     ".csv": "csv",

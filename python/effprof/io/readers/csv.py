@@ -10,7 +10,7 @@ from collections import Counter
 from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, cast
+from typing import cast
 
 import numpy as np
 
@@ -83,19 +83,20 @@ def _read_csv(
             time_column = None
     requested = None if columns is None else {nfc(c) for c in columns}
     if requested is not None and not requested <= set(names):
-        requested = None  # a name the file lacks: read all, so the message can list them
+        # a name the file lacks: the others are read, the message (Table.column) lists all
+        requested &= set(names)
     wanted = [n for n in names if requested is None or n in requested] or names
-    table = None
+    read = None
     try:
-        table = _read_fast(
-            path, options, delimiter, names, wanted, header_lines, time_column, show_progress
-        )
+        read = _read_fast(path, options, wanted, time_column, show_progress)
     except (ValueError, UnicodeDecodeError, _Irregular):
-        table = None
-    if table is None:
+        read = None
+    if read is None:
         if options != DEFAULT_OPTIONS:
             return _read_with_options_slowly(path, options, time_column)
         return read_csv_slowly(path, False, requested)
+    table, origins = read
+    _ORIGINS.update(origins)
     return Table(
         path,
         "csv",
@@ -186,120 +187,95 @@ def _sniff(header: str, decimal: str) -> str:
 def _read_fast(
     path: Path,
     options: CsvOptions,
-    delimiter: str,
-    names: list[str],
     wanted: list[str],
-    header_lines: int,
     time_column: str | None,
     show_progress: bool = False,
-) -> dict[str, np.ndarray] | None:
+) -> tuple[dict[str, np.ndarray], dict[str, int]] | None:
+    """The ``wanted`` columns by the block reader (pyarrow's streaming reader, else numpy's)
+    and the time origins; None when the file holds no data rows.
+
+    The rows are counted first (line ends in the bytes, a pass over the file at disk/cache
+    speed) so that each column is allocated once at its final size and the blocks are copied
+    in: reading holds the columns plus one block (and pyarrow's read-ahead), where growing
+    the arrays geometrically would hold the old and the new array at every growth (up to 2.5x
+    the columns). Line ends over-count by the header and comment lines (trimmed at the end);
+    an encoding whose line end is not the byte 0x0A just grows the arrays."""
+    # imported here: csv_blocks builds on this module's header parsing and careful parser
+    from effprof.io.readers.csv_blocks import CsvBlocks
+
+    blocks = CsvBlocks(path, wanted, options, time_column, _READ_BLOCK_BYTES)
+    if blocks._careful is not None:
+        raise _Irregular("the careful parser reads this file")
+    capacity = _count_line_ends(path) + 1
+    out = {n: np.empty(capacity) for n in wanted}
+    n = 0
+    bar = None
+    if show_progress:
+        from tqdm import tqdm
+
+        size = path.stat().st_size
+        bar = tqdm(total=size, unit="B", unit_scale=True, desc=f"reading {path.name}",
+                   file=sys.stderr)  # fmt: skip
     try:
-        import pyarrow  # noqa: F401
-    except ImportError:
-        return _read_numpy(path, options, delimiter, names, wanted, header_lines, time_column)
-    return _read_pyarrow(
-        path, options, delimiter, names, wanted, header_lines, time_column, show_progress
-    )
-
-
-def _read_pyarrow(
-    path: Path,
-    options: CsvOptions,
-    delimiter: str,
-    names: list[str],
-    wanted: list[str],
-    header_lines: int,
-    time_column: str | None,
-    show_progress: bool = False,
-) -> dict[str, np.ndarray] | None:
-    import pyarrow as pa
-    from pyarrow import csv as pacsv
-
-    comment = options.comment
-
-    def invalid(row: Any) -> str:  # comment lines among the data are skipped
-        if comment and str(row.text).lstrip().startswith(comment):
-            return "skip"
-        return "error"
-
-    encoding = options.encoding.lower().replace("_", "-")
-    types = {n: pa.float64() for n in wanted if n != time_column}
-    block = 1 << 22
-    arguments = {
-        "read_options": pacsv.ReadOptions(
-            skip_rows=header_lines,
-            column_names=names,
-            encoding="utf8" if encoding in ("utf-8-sig", "utf-8", "utf8") else encoding,
-            block_size=block,
-        ),
-        "parse_options": pacsv.ParseOptions(delimiter=delimiter, invalid_row_handler=invalid),
-        "convert_options": pacsv.ConvertOptions(
-            include_columns=wanted,
-            column_types=types,
-            decimal_point=options.decimal,
-            null_values=[""],
-            strings_can_be_null=True,
-        ),
-    }
-    # pyarrow decodes a bad row's text for the handler; bytes that are not text make that
-    # decoding fail before the handler runs, which Python would print as an ignored exception:
-    # such a row simply counts as an error (the careful parser then names the encoding problem)
-    previous_hook = sys.unraisablehook
-
-    def quiet_undecodable(unraisable: Any) -> None:
-        if not isinstance(unraisable.exc_value, UnicodeDecodeError):
-            previous_hook(unraisable)
-
-    sys.unraisablehook = quiet_undecodable
-    try:
-        if show_progress:  # block by block, so the bar moves (single-threaded)
-            from tqdm import tqdm
-
-            size = path.stat().st_size
-            with tqdm(
-                total=size, unit="B", unit_scale=True, desc=f"reading {path.name}", file=sys.stderr
-            ) as bar:
-                batches = []
-                for batch in pacsv.open_csv(path, **arguments):
-                    batches.append(batch)
-                    bar.update(min(block, size - bar.n))
-                bar.update(size - bar.n)
-            table = pa.Table.from_batches(batches) if batches else None
-            if table is None:
-                return None
-        else:
-            # the system allocator: what the read frees is reused by the NumPy arrays after
-            # it (Arrow's own pool would keep it for Arrow)
-            table = pacsv.read_csv(path, memory_pool=pa.system_memory_pool(), **arguments)
-    except (pa.ArrowInvalid, pa.ArrowNotImplementedError, pa.ArrowTypeError) as exc:
-        raise _Irregular(str(exc)) from exc
+        for block in blocks:
+            rows = len(block[wanted[0]])
+            if n + rows > capacity:
+                capacity = max(n + rows, capacity + capacity // 2)
+                for name in wanted:
+                    out[name] = _resized(out[name], capacity)
+            for name in wanted:
+                out[name][n : n + rows] = block[name]
+            n += rows
+            if bar is not None:
+                bar.update(min(size * rows // max(capacity, 1), size - bar.n))
     finally:
-        sys.unraisablehook = previous_hook
-    if table.num_rows == 0:
+        if bar is not None:
+            bar.update(size - bar.n)
+            bar.close()
+    if n == 0:
         return None
-    out: dict[str, np.ndarray] = {}
     for name in wanted:
-        # one column at a time, its Arrow buffers released before the next is converted: the
-        # peak holds the NumPy columns plus one Arrow column, not two copies of the table
-        column = table.column(name)
-        table = table.drop_columns([name])
-        if pa.types.is_timestamp(column.type) or pa.types.is_string(column.type):
-            out[name] = _seconds_from_times(column.to_numpy(zero_copy_only=False), name)
-        else:
-            out[name] = np.ascontiguousarray(
-                column.to_numpy(zero_copy_only=False), dtype=np.float64
-            )
-        del column
-    return out or None
+        if n < capacity:
+            out[name] = _resized(out[name], n)
+    return out, blocks.time_origins_ns
+
+
+#: bytes per block of the whole-file read (csv_blocks.DEFAULT_BLOCK_BYTES: pyarrow's read-ahead
+#: of 32 blocks is what reading holds beside the columns)
+_READ_BLOCK_BYTES = 1 << 19
+
+
+def _count_line_ends(path: Path) -> int:
+    count = 0
+    with open(path, "rb") as handle:
+        while chunk := handle.read(1 << 24):
+            count += chunk.count(b"\n")
+    return count
+
+
+def _resized(values: np.ndarray, n: int) -> np.ndarray:
+    """``values`` with ``n`` elements: in place when it owns its memory (a shrinking realloc
+    does not copy), else a copy."""
+    try:
+        values.resize(n, refcheck=False)
+    except ValueError:
+        grown = np.empty(n)
+        k = min(n, values.size)
+        grown[:k] = values[:k]
+        return grown
+    return values
 
 
 #: first value (ns since the epoch) of each date-time column read in this thread, by name
 _ORIGINS: dict[str, int] = {}
 
 
-def _seconds_from_times(values: np.ndarray, name: str) -> np.ndarray:
-    """ISO 8601 date-times (or numbers as text) -> seconds from the first value (which is
-    kept in ``_ORIGINS[name]`` for the table)."""
+def _seconds_from_times(
+    values: np.ndarray, name: str, origins: dict[str, int] | None = None
+) -> np.ndarray:
+    """ISO 8601 date-times (or numbers as text) -> seconds from the first value, which is
+    kept in ``_ORIGINS[name]`` for the table; with ``origins`` (blocks), seconds from the value
+    it holds for ``name``, set from this first block when it holds none."""
     if values.dtype.kind == "M":
         times = values.astype("datetime64[ns]")
     else:
@@ -313,36 +289,39 @@ def _seconds_from_times(values: np.ndarray, name: str) -> np.ndarray:
         except ValueError as exc:
             raise _Irregular(f"column {name!r}: {exc}") from None
     ticks = times.astype(np.int64)
-    _ORIGINS[name] = int(ticks[0])
-    return cast("np.ndarray", (ticks - ticks[0]) / 1e9)
+    if origins is None:  # a whole column
+        origin = _ORIGINS[name] = int(ticks[0])
+    else:  # a block: seconds from the first block's first value
+        origin = origins.setdefault(name, int(ticks[0]))
+    return cast("np.ndarray", (ticks - origin) / 1e9)
 
 
-def _read_numpy(
-    path: Path,
+def _parse_lines(
+    raw_lines: list[str],
     options: CsvOptions,
     delimiter: str,
     names: list[str],
     wanted: list[str],
-    header_lines: int,
     time_column: str | None,
+    origins: dict[str, int],
 ) -> dict[str, np.ndarray] | None:
+    """numpy's reader on lines of data rows (line ends kept or not): the ``wanted`` columns,
+    or None when the lines hold no row."""
     indices = [names.index(n) for n in wanted]
     numeric = [i for i, n in zip(indices, wanted, strict=True) if n != time_column]
-    with open(path, newline="", encoding=options.encoding) as handle:
-        for _ in range(header_lines):
-            handle.readline()
-        body = handle.read()
-    if options.decimal != ".":
-        # the delimiter is never the decimal sign (sniffed or checked), so this is safe
-        body = body.replace(options.decimal, ".")
     # only whole lines are comments: a comment sign inside a row is damage the careful parser
     # names (numpy's own `comments` would cut the row there and read what precedes it)
     comment = options.comment
     lines = [
-        line
-        for line in body.splitlines()
+        line.rstrip("\r\n")
+        for line in raw_lines
         if line.strip() and not (comment and line.lstrip().startswith(comment))
     ]
+    if not lines:
+        return None
+    if options.decimal != ".":
+        # the delimiter is never the decimal sign (sniffed or checked), so this is safe
+        lines = [line.replace(options.decimal, ".") for line in lines]
     # loadtxt with usecols accepts rows with missing or extra cells, which would shift values
     # into the wrong columns: every data row must have the header's cell count (a trailing
     # delimiter allowed)
@@ -351,19 +330,21 @@ def _read_numpy(
         count = line.count(delimiter)
         if count != expected and not (count == expected + 1 and line.rstrip().endswith(delimiter)):
             raise _Irregular("a row with another cell count than the header")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
-        data = np.loadtxt(
-            lines, delimiter=delimiter, ndmin=2, dtype=np.float64, comments=None,
-            usecols=numeric or None,
-        )  # fmt: skip
-    out = {names[i]: np.ascontiguousarray(data[:, k]) for k, i in enumerate(numeric)}
+    out: dict[str, np.ndarray] = {}
+    if numeric:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
+            data = np.loadtxt(
+                lines, delimiter=delimiter, ndmin=2, dtype=np.float64, comments=None,
+                usecols=numeric,
+            )  # fmt: skip
+        if data.shape[0] != len(lines):
+            raise _Irregular("rows numpy's reader did not read")
+        out = {names[i]: np.ascontiguousarray(data[:, k]) for k, i in enumerate(numeric)}
     if time_column in wanted:
         j = names.index(time_column)
         cells = [row[j] for row in csv.reader(lines, delimiter=delimiter)]
-        out[time_column] = _seconds_from_times(np.asarray(cells), time_column)
-    if not out or data.shape[0] == 0:
-        return None
+        out[time_column] = _seconds_from_times(np.asarray(cells), time_column, origins)
     return {n: out[n] for n in wanted}
 
 
