@@ -227,6 +227,11 @@ class _Source:
                     "--channels is for raw and .npy input; a run names its columns in "
                     "[channels] (or --left/--right/--noise)"
                 )
+            from effprof.stream_input import streams_incrementally
+
+            if streams_incrementally(source, overrides):
+                self._open_csv_run(source, overrides)
+                return
             from effprof.io import read_run
 
             run = read_run(source, progress=False, **overrides)
@@ -244,7 +249,40 @@ class _Source:
             self.name = run.name
         self._source = source
 
+    def _open_csv_run(self, source: str, overrides: dict[str, Any]) -> None:
+        """A CSV run, read block by block (effprof.stream_input)."""
+        import warnings
+
+        from effprof.io import RunWarning
+        from effprof.stream_input import CsvRunStream
+
+        run = CsvRunStream(source, overrides)
+        for message in run.warns:
+            warnings.warn(f"{run.name}: {message}", RunWarning, stacklevel=2)
+        self._csv_run = run
+        self._run = None
+        self._kind = "csv"
+        self._source = source
+        self.fs_hz = run.fs_hz
+        self.speed_kmh = None
+        self.top_speed_kmh = run.top_speed_kmh
+        self.vehicle = dict(run.vehicle)
+        self.inputs += [source, run.meta.get("file"), run.meta.get("toml")]
+        self.roles = list(run.roles)
+        self.scale = 1.0
+        self.description = {
+            "input": str(source),
+            "format": "csv",
+            "read": run.meta["read"],
+            "speed": run.meta["speed"],
+            "warnings": list(run.warns),
+        }
+        self.name = run.name
+
     def blocks(self) -> Iterator[dict[str, np.ndarray]]:
+        if self._kind == "csv":
+            yield from self._csv_run.blocks()
+            return
         if self._kind == "run":
             run = self._run
             assert run is not None  # set with kind "run"

@@ -1,0 +1,199 @@
+"""`effprof stream RUN.toml` on a CSV run read block by block (effprof.stream_input): the same
+profile as the run read whole, every way of giving the speed, the batch reader's messages for a
+bad row in a later block (with the profile up to there kept), decimation of a high-rate run."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from effprof import io, simulate
+from effprof.stream_input import CsvRunStream, streams_incrementally
+from effprof.streaming import StreamEstimator
+
+FS = 500.0
+
+
+@pytest.fixture(scope="module")
+def csv_run(tmp_path_factory):
+    """A simulated run (varying speed) as a logger's CSV: time, accelerations, speed, distance;
+    a 10 Hz GNSS speed file beside it; one TOML per way of giving the speed."""
+    d = tmp_path_factory.mktemp("csvrun")
+    sim = simulate.simulate_run(
+        "grass_field", speed_kmh=4.0, length_m=90.0, seed=8, fs_hz=FS, speed_variation=0.15
+    )
+    run = io.read_run(simulate.write_run(sim, d))
+    n = run.speed_mps.size
+    t = np.arange(n) / FS
+    v = run.speed_mps
+    x = np.concatenate([[0.0], np.cumsum((v[1:] + v[:-1]) / 2 / FS)])
+    a = run.accel
+    table = np.column_stack([t, a["left"], a["right"], a["noise"], v, x])
+    np.savetxt(
+        d / "log.csv", table, delimiter=",", header="t,al,ar,an,v,x", comments="", fmt="%.10g"
+    )
+    tg = np.arange(0, t[-1] + 0.2, 0.1)
+    np.savetxt(
+        d / "gnss.csv", np.column_stack([tg, np.interp(tg, t, v)]), delimiter=",",
+        header="time,speed", comments="", fmt="%.10g",
+    )  # fmt: skip
+    head = '[run]\nfile = "log.csv"\ntime_column = "t"\n'
+    channels = '[channels]\nleft = "al"\nright = "ar"\nnoise = "an"\n'
+    tomls = {
+        "column": head + 'speed_column = "v"\n' + channels,
+        "distance": head + 'distance_column = "x"\n' + channels,
+        "gnss": head + channels + '[speed]\nfile = "gnss.csv"\ntime_column = "time"\n'
+        'column = "speed"\n',
+        "constant": head + "speed_kmh = 4.0\n" + channels,
+    }
+    paths = {}
+    for kind, text in tomls.items():
+        paths[kind] = d / f"{kind}.toml"
+        paths[kind].write_text(text)
+    return run, paths, d
+
+
+def _main(args):
+    from effprof.cli import main
+
+    return main(list(args))
+
+
+def _profiles(out):
+    return np.loadtxt(out / "profiles.csv", delimiter=",", skiprows=1)
+
+
+def _stream_whole(run):
+    """The stream of the run read whole (what `effprof stream` did before)."""
+    est = StreamEstimator(sample_rate_hz=run.fs_hz, vehicle=run.vehicle)
+    a, v = run.accel, run.speed_mps
+    step = 65536
+    blocks = [
+        est.push(a["left"][i : i + step], a["right"][i : i + step], a["noise"][i : i + step],
+                 speed=v[i : i + step])
+        for i in range(0, v.size, step)
+    ] + [est.flush()]  # fmt: skip
+    return np.column_stack(
+        [
+            np.concatenate([getattr(b, f) for b in blocks])
+            for f in ("distance_m", "left_m", "right_m")
+        ]
+    )
+
+
+@pytest.mark.parametrize("kind", ["column", "distance", "gnss"])
+def test_csv_run_streams_block_by_block_like_the_whole_read(csv_run, tmp_path, kind, monkeypatch):
+    _, paths, _ = csv_run
+    toml = str(paths[kind])
+    assert streams_incrementally(toml, {})
+    whole = io.read_run(toml)
+    # the blocks are the file's rows in the batch's units, checked, in order
+    blocks = list(CsvRunStream(toml, {}).blocks())
+    assert len(blocks) > 2
+    for role in ("left", "right", "noise"):
+        np.testing.assert_array_equal(np.concatenate([b[role] for b in blocks]), whole.accel[role])
+    speed = np.concatenate([b["speed"] for b in blocks])
+    np.testing.assert_allclose(speed, whole.speed_mps, rtol=0, atol=1e-9)
+    # nothing reads the file whole
+    monkeypatch.setattr(io, "read_run", None)
+    out = tmp_path / "out"
+    assert _main(["stream", toml, "-o", str(out), "-q"]) == 0
+    monkeypatch.undo()
+    got, ref = _profiles(out), _stream_whole(whole)
+    assert got.shape == ref.shape
+    scale = np.abs(ref[:, 1:]).max()
+    np.testing.assert_allclose(got[:, 0], ref[:, 0], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(got[:, 1:], ref[:, 1:], rtol=0, atol=1e-4 * scale)
+    report = json.loads((out / "report.json").read_text())
+    assert report["run"]["format"] == "csv" and "block by block" in report["run"]["read"]
+    assert report["stream"]["n_samples"] == whole.speed_mps.size
+
+
+def _bad_copy(csv_run, tmp_path, row, column, value):
+    """The CSV run with one cell of a later block replaced."""
+    _, paths, d = csv_run
+    lines = (d / "log.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    cells = lines[row].split(",")
+    cells[header.index(column)] = value
+    lines[row] = ",".join(cells)
+    (tmp_path / "log.csv").write_text("\n".join(lines) + "\n")
+    toml = tmp_path / "run.toml"
+    toml.write_text(paths["column"].read_text())
+    return toml
+
+
+@pytest.mark.parametrize(
+    ("column", "value", "match"),
+    [
+        ("ar", "", "gap"),
+        ("al", "2e6", "beyond"),
+        ("v", "-1", "negative"),
+        ("t", "0.5", "not strictly increasing"),
+    ],
+)
+def test_a_bad_row_in_a_later_block_is_named_as_the_batch_names_it(
+    csv_run, tmp_path, column, value, match, capsys
+):
+    row = 30_000  # far beyond the first block
+    toml = _bad_copy(csv_run, tmp_path, row, column, value)
+    with pytest.raises(io.RunError, match=match) as batch:
+        io.read_run(toml)
+    out = tmp_path / "out"
+    assert _main(["stream", str(toml), "-o", str(out), "-q", "--latency", "5"]) != 0
+    err = capsys.readouterr().err
+    # the batch's message (row and line of the file), then where the profile so far is
+    assert str(batch.value) in err and "profiles.csv" in err
+    assert len(_profiles(out)) > 1000  # what was final before the bad row is kept
+    report = json.loads((out / "report.json").read_text())
+    assert str(batch.value) in report["error"]
+
+
+def test_the_first_block_is_checked_as_the_batch_checks_a_run(csv_run, tmp_path):
+    _, paths, d = csv_run
+    # a missing column: the batch reader's did-you-mean message, before OUT is touched
+    toml = tmp_path / "typo.toml"
+    text = paths["column"].read_text().replace('file = "log.csv"', f'file = "{d / "log.csv"}"')
+    toml.write_text(text.replace('left = "al"', 'left = "a1"'))
+    with pytest.raises(io.RunError) as batch:
+        io.read_run(toml)
+    with pytest.raises(io.RunError) as streamed:
+        CsvRunStream(str(toml), {})
+    assert str(streamed.value) == str(batch.value)
+    # accelerations in g read as m/s²: the batch's gravity warning
+    lines = (d / "log.csv").read_text().splitlines()
+    rows = [line.split(",") for line in lines[1:]]
+    for cells in rows:
+        cells[1] = repr(float(cells[1]) / 9.81 + 1.0)
+    (tmp_path / "log.csv").write_text("\n".join([lines[0]] + [",".join(c) for c in rows]) + "\n")
+    g_toml = tmp_path / "g.toml"
+    g_toml.write_text(paths["column"].read_text())
+    with warnings.catch_warnings(record=True):
+        warnings.simplefilter("always")
+        whole = io.read_run(g_toml)
+    stream = CsvRunStream(str(g_toml), {})
+    gravity = [w for w in whole.meta["warnings"] if "gravity in g" in w]
+    assert gravity and [w for w in stream.warns if "gravity in g" in w]
+
+
+def test_a_high_rate_csv_run_is_decimated_while_streaming(tmp_path):
+    fs = 2000.0
+    sim = simulate.simulate_run("hard_field_road", speed_kmh=5.0, length_m=60.0, seed=2, fs_hz=fs)
+    run = io.read_run(simulate.write_run(sim, tmp_path))
+    n = run.speed_mps.size
+    table = np.column_stack([np.arange(n) / fs, run.accel["left"], run.accel["right"]])
+    np.savetxt(tmp_path / "hr.csv", table, delimiter=",", header="t,l,r", comments="", fmt="%.9g")
+    toml = tmp_path / "hr.toml"
+    toml.write_text(
+        '[run]\nfile = "hr.csv"\ntime_column = "t"\nspeed_kmh = 5.0\n'
+        '[channels]\nleft = "l"\nright = "r"\n'
+    )
+    out = tmp_path / "out"
+    assert _main(["stream", str(toml), "-o", str(out), "-q", "--latency", "20"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    dec = report["stream"]["decimation"]
+    assert dec["factor"] >= 6 and dec["planned_from"] == "top_speed_kmh"
+    assert report["stream"]["n_samples"] == n and len(_profiles(out)) > 1000
