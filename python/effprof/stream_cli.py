@@ -3,7 +3,8 @@
 Input: raw interleaved samples (``--format f32|f64``, little-endian, one frame = one value per
 ``--channels`` entry) from standard input (``-``) or a file, read in fixed blocks; an ``.npy``
 array (samples × channels, memory-mapped); or any run ``effprof estimate`` reads (TOML run
-description, CSV, NPZ, ...; read whole, then streamed). Output: ``OUT/profiles.csv`` (the columns
+description, CSV, NPZ, ...): a CSV run block by block (:mod:`effprof.stream_input`), other
+formats read whole, then streamed. Output: ``OUT/profiles.csv`` (the columns
 ``effprof estimate`` writes), appended and flushed block by block, with ``--sources`` also
 ``OUT/sources.csv`` (the acceleration channels separated online by
 :class:`effprof.StreamSeparator`, one row per input sample, written the same way), and
@@ -52,7 +53,21 @@ examples:
 writes OUT/profiles.csv (distance_m,left_m,right_m) as the profile becomes final (flushed block
 by block) and OUT/report.json at the end (roughness statistics, stream summary); with --sources
 also OUT/sources.csv (time_s,source_1,...: the left/right/noise accelerations separated online,
-one row per input sample, written block by block; NaN until the separator is ready)."""
+one row per input sample, written block by block; NaN until the separator is ready).
+
+a CSV run (TOML with a .csv file, or a bare .csv with --left/--right/...) is read block by
+block, in memory that does not grow with the file; every block is checked with the messages of
+'effprof estimate' (gaps, limits, time steps, negative speed, a distance going back). What
+needs the whole record is judged on the first block (~8 000 rows): the gravity/unit warnings,
+the speed plausibility warnings and the rate from the time column (the batch fits the whole
+column). [reference]/[truth] profiles are not read. NPZ/MAT/TDMS/HDF5 runs and a [speed]
+column of the run's own file are read whole.
+
+--stop-speed-mps and --no-decimate act as in 'effprof estimate': speeds below the threshold
+are stops (dropped from the grid; report.json stream.stops), and a stream sampled >= 6x above
+the analysis rate is decimated block by block (report.json stream.decimation); the rate needs
+the top speed: --top-speed-kmh, --speed-kmh, a run's constant or [speed]-file speed, else the
+first 10 s' top speed x 1.25."""
 
 
 def add_arguments(sub: argparse.ArgumentParser) -> None:
