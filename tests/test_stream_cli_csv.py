@@ -197,3 +197,79 @@ def test_a_high_rate_csv_run_is_decimated_while_streaming(tmp_path):
     dec = report["stream"]["decimation"]
     assert dec["factor"] >= 6 and dec["planned_from"] == "top_speed_kmh"
     assert report["stream"]["n_samples"] == n and len(_profiles(out)) > 1000
+
+
+# ---------------------------------------------------------------------------------- fuzzing
+
+FUZZ_FS = 100.0
+FUZZ_ROWS = 3000
+FUZZ_COLUMNS = ("t", "al", "ar", "an", "v")
+FUZZ_VALUES = ("", "nan", "inf", "-inf", "-1", "0", "1e9", "-3e5", "abc", "1,5", "0x10", "1e-300")
+
+
+@pytest.fixture(scope="module")
+def fuzz_rows():
+    rng = np.random.default_rng(5)
+    t = np.arange(FUZZ_ROWS) / FUZZ_FS
+    accel = rng.standard_normal((3, FUZZ_ROWS))
+    speed = 1.2 + 0.1 * np.sin(t)
+    table = np.column_stack([t, *accel, speed])
+    return [",".join(f"{x:.10g}" for x in row) for row in table]
+
+
+def _fuzz_budget():
+    from hypothesis import HealthCheck, settings
+
+    return settings(
+        max_examples=40,
+        derandomize=True,
+        deadline=None,
+        database=None,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+    )
+
+
+def test_fuzzed_cells_are_judged_as_the_batch_judges_them(fuzz_rows, tmp_path):
+    """A cell anywhere replaced by junk, a gap, a limit-breaking or negative value: the stream
+    (small blocks, so the cell is in a later block mostly) raises exactly the batch reader's
+    error, or, where the batch reads the run, yields the same samples."""
+    from hypothesis import given
+    from hypothesis import strategies as st
+
+    toml = tmp_path / "fuzz.toml"
+    toml.write_text(
+        '[run]\nfile = "fuzz.csv"\ntime_column = "t"\nspeed_column = "v"\n'
+        '[channels]\nleft = "al"\nright = "ar"\nnoise = "an"\n'
+    )
+
+    @_fuzz_budget()
+    @given(
+        row=st.integers(0, FUZZ_ROWS - 1),
+        column=st.sampled_from(FUZZ_COLUMNS),
+        value=st.one_of(st.sampled_from(FUZZ_VALUES), st.floats(allow_nan=False).map(repr)),
+    )
+    def check(row, column, value):
+        lines = list(fuzz_rows)
+        cells = lines[row].split(",")
+        cells[FUZZ_COLUMNS.index(column)] = value
+        lines[row] = ",".join(cells)
+        (tmp_path / "fuzz.csv").write_text(",".join(FUZZ_COLUMNS) + "\n" + "\n".join(lines) + "\n")
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                whole = io.read_run(toml)
+        except io.RunError as exc:
+            with pytest.raises(io.RunError) as streamed:
+                list(CsvRunStream(str(toml), {}, block_bytes=4096).blocks())
+            assert str(streamed.value) == str(exc)
+            return
+        stream = CsvRunStream(str(toml), {}, block_bytes=4096)
+        blocks = list(stream.blocks())
+        for role in ("left", "right", "noise"):
+            got = np.concatenate([b[role] for b in blocks])
+            np.testing.assert_array_equal(got, whole.accel[role])
+        speed = np.concatenate([b["speed"] for b in blocks])
+        np.testing.assert_allclose(speed, whole.speed_mps, rtol=1e-12)
+        assert stream.fs_hz == pytest.approx(whole.fs_hz, rel=1e-6)
+
+    check()

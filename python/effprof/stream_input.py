@@ -87,11 +87,18 @@ class CsvRunStream:
 
     ``fs_hz``, ``name``, ``vehicle``, ``roles`` (the acceleration roles and ``speed``),
     ``meta`` and ``warns`` are known when it is made (from the first block); ``blocks()`` yields
-    ``{role: m/s², "speed": m/s}`` per block, checked.
+    ``{role: m/s², "speed": m/s}`` per block, checked. ``block_bytes``: about how much of the
+    file's text one block covers (default the reader's).
     """
 
-    def __init__(self, path: str | os.PathLike[str], overrides: dict[str, Any]) -> None:
-        from effprof.io.readers.csv_blocks import iter_blocks
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        overrides: dict[str, Any],
+        *,
+        block_bytes: int | None = None,
+    ) -> None:
+        from effprof.io.readers.csv_blocks import DEFAULT_BLOCK_BYTES, iter_blocks
 
         desc, source, toml_path, overrides = assembly._description(path, dict(overrides))
         data_path = assembly._data_path(desc, source, toml_path, overrides)
@@ -115,6 +122,7 @@ class CsvRunStream:
             named,
             options=assembly._csv_options(desc),
             time_column=run_section.get("time_column"),
+            block_bytes=block_bytes or DEFAULT_BLOCK_BYTES,
         )
         reader = self._reader
         self._iter = iter(reader)
