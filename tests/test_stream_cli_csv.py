@@ -273,3 +273,40 @@ def test_fuzzed_cells_are_judged_as_the_batch_judges_them(fuzz_rows, tmp_path):
         assert stream.fs_hz == pytest.approx(whole.fs_hz, rel=1e-6)
 
     check()
+
+
+def test_speed_of_the_runs_own_file_streams(csv_run, tmp_path):
+    """[speed] as a gappy column of the run's own file (GNSS every 50th row on its own clock):
+    interpolated as the batch interpolates, the samples after the last value waiting for the
+    next one; a run outlasting its speed values is the batch's error."""
+    run, _, d = csv_run
+    lines = (d / "log.csv").read_text().splitlines()
+    out = [lines[0] + ",gnss_t,gnss_v"]
+    for i, line in enumerate(lines[1:]):
+        cells = line.split(",")
+        gnss = f"{float(cells[0]) + 0.003:.6f},{float(cells[4]) * 3.6:.6f}" if i % 50 == 7 else ","
+        out.append(line + "," + gnss)
+    (tmp_path / "log.csv").write_text("\n".join(out) + "\n")
+    toml = tmp_path / "own.toml"
+    toml.write_text(
+        '[run]\nfile = "log.csv"\ntime_column = "t"\n[channels]\nleft = "al"\nright = "ar"\n'
+        'noise = "an"\n[speed]\ntime_column = "gnss_t"\ncolumn = "gnss_v"\nunits = "km/h"\n'
+    )
+    assert streams_incrementally(str(toml), {})
+    whole = io.read_run(toml)
+    blocks = list(CsvRunStream(str(toml), {}, block_bytes=8192).blocks())
+    assert len(blocks) > 10
+    np.testing.assert_array_equal(np.concatenate([b["left"] for b in blocks]), whole.accel["left"])
+    speed = np.concatenate([b["speed"] for b in blocks])
+    np.testing.assert_allclose(speed, whole.speed_mps, rtol=0, atol=1e-9)
+    # the speed values stop 20 s before the run ends
+    cut = [out[0]] + [
+        line if i < len(out) - 1 - int(20 * FS) else ",".join(line.split(",")[:-2]) + ",,"
+        for i, line in enumerate(out[1:])
+    ]
+    (tmp_path / "log.csv").write_text("\n".join(cut) + "\n")
+    with pytest.raises(io.RunError, match="cover") as batch:
+        io.read_run(toml)
+    with pytest.raises(io.RunError) as streamed:
+        list(CsvRunStream(str(toml), {}, block_bytes=8192).blocks())
+    assert str(streamed.value) == str(batch.value)

@@ -60,8 +60,7 @@ block, in memory that does not grow with the file; every block is checked with t
 'effprof estimate' (gaps, limits, time steps, negative speed, a distance going back). What
 needs the whole record is judged on the first block (~8 000 rows): the gravity/unit warnings,
 the speed plausibility warnings and the rate from the time column (the batch fits the whole
-column). [reference]/[truth] profiles are not read. NPZ/MAT/TDMS/HDF5 runs and a [speed]
-column of the run's own file are read whole.
+column). [reference]/[truth] profiles are not read. NPZ/MAT/TDMS/HDF5 runs are read whole.
 
 --stop-speed-mps and --no-decimate act as in 'effprof estimate': speeds below the threshold
 are stops (dropped from the grid; report.json stream.stops), and a stream sampled >= 6x above

@@ -21,13 +21,15 @@ they differ by the rounding of the time stamps); "the vehicle stands still for N
 stream report's ``stops`` entry; the ``[reference]`` and ``[truth]`` profiles are not read.
 A distance column's speed is its derivative over 0.2 s as in the batch: the last samples of
 each block wait for the next (0.1 s). A ``[speed]`` column of the run's own file (gappy, on its
-own time base) and other formats (NPZ, MAT, TDMS, HDF5) are read whole, as before.
+own time base) is interpolated as the batch does: the samples after its last value so far wait
+for the next one. Other formats (NPZ, MAT, TDMS, HDF5) are read whole, as before.
 """
 
 from __future__ import annotations
 
 import os
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +53,8 @@ __all__ = ["CsvRunStream", "streams_incrementally"]
 
 #: distance column: the batch's smoothing window (s) before the derivative
 DISTANCE_SMOOTHING_S = 0.2
+#: [speed] of the run's own file: values kept from earlier blocks for the interpolation
+OWN_SPEED_KEPT = 4
 
 
 def streams_incrementally(path: str, overrides: dict[str, Any]) -> bool:
@@ -63,14 +67,26 @@ def streams_incrementally(path: str, overrides: dict[str, Any]) -> bool:
         data_path = assembly._data_path(desc, source, toml_path, overrides)
     except RunError:
         return False  # the batch reader names the problem
-    speed = desc.get("speed", {})
     channels = desc.get("channels", {})
     return (
         data_path.suffix.lower() == ".csv"
         and data_path.is_file()
         and bool(channels.get("left") and channels.get("right"))
-        and not (speed and not speed.get("file"))
     )
+
+
+@dataclass
+class _OwnSpeed:
+    """[speed] of the run's own file: the last values, the samples waiting for the next."""
+
+    t: np.ndarray
+    v: np.ndarray
+    held: dict[str, np.ndarray]
+    first_t: float | None = None
+    step: float | None = None
+    moving: bool = False
+    points: int = 0
+    first_row_held: int = 0
 
 
 class _BlockTable(Table):
@@ -117,6 +133,11 @@ class CsvRunStream:
         ):
             if run_section.get(key):
                 named[run_section[key]] = what
+        speed_section = desc.get("speed", {})
+        if speed_section and not speed_section.get("file"):  # [speed] of the run's own file
+            for key, what in (("time_column", "[speed] time"), ("column", "[speed] speed")):
+                if speed_section.get(key):
+                    named.setdefault(speed_section[key], what)
         self._reader = iter_blocks(
             data_path,
             named,
@@ -141,8 +162,12 @@ class CsvRunStream:
             speed_mps, speed_text = asm.speed(n, speed_values)
         except RunError as exc:
             # a stream may start at a standstill: what the batch says of the whole record
-            # ("zero throughout", "never increases") is not said of the first block
-            if not any(t in str(exc) for t in ("zero throughout", "never increases")):
+            # ("zero throughout", "never increases") is not said of the first block; nor that
+            # the run outlasts [speed] data of its own file (later blocks hold more)
+            known = ["zero throughout", "never increases"]
+            if speed_section and not speed_section.get("file"):
+                known += ["the [speed] data cover", "fewer than 2 values"]
+            if not any(t in str(exc) for t in known):
                 raise
             speed_mps, speed_text = None, "given per sample"
         # "stands still for N % of the samples" of the first block says nothing of the run:
@@ -193,6 +218,7 @@ class CsvRunStream:
         # distance column: samples held back for the centred derivative
         self._held: dict[str, np.ndarray] | None = None
         self._x_hist: np.ndarray | None = None
+        self._own: _OwnSpeed | None = None
 
     # ------------------------------------------------------------------------------- set-up
 
@@ -230,7 +256,14 @@ class CsvRunStream:
         if run_section.get("distance_column"):
             column = run_section["distance_column"]
             return "distance", DISTANCE_UNITS[self._resolve(None, column, DISTANCE_UNITS, "m")]
-        if self.desc.get("speed"):
+        section = self.desc.get("speed")
+        if section and not section.get("file"):
+            unit = resolve_unit(
+                section.get("units"), self._units.get(section["column"]), SPEED_UNITS, "m/s",
+                f"[speed] column {section['column']!r}", "[speed] units", [],
+            )  # fmt: skip
+            return "own", SPEED_UNITS[unit]
+        if section:
             self._load_speed_file()
             return "file", 1.0
         if speed_values is not None:
@@ -273,8 +306,8 @@ class CsvRunStream:
         first, accel, speed_mps, time_s = self._first
         del self._first
         n = len(time_s)
-        if self._speed_kind == "distance":
-            speed_mps = None  # the first block's derivative ends at the block: redone here
+        if self._speed_kind in ("distance", "own"):
+            speed_mps = None  # the first block's speed ends at the block: redone here
         elif speed_mps is None:
             speed_mps = self._block_speed(first, self._table(first, 0), self._time_s0, n)
         yield from self._emit(accel, speed_mps, first, n)
@@ -299,6 +332,8 @@ class CsvRunStream:
             yield from self._emit(accel, speed, block, m)
         if self._held is not None and self._speed_kind == "distance":
             yield from self._distance_end()
+        if self._speed_kind == "own":
+            yield from self._own_end()
         if self._rows < 2:
             raise RunError(
                 f"{self.data_path.name}: only {self._rows} sample(s); a run needs many more."
@@ -313,11 +348,13 @@ class CsvRunStream:
     ) -> Iterator[dict[str, np.ndarray]]:
         start = self._rows
         self._rows += m
-        if self._speed_kind != "distance":
+        if self._speed_kind == "distance":
+            yield from self._distance_block(accel, block, start)
+        elif self._speed_kind == "own":
+            yield from self._own_block(accel, block, start)
+        else:
             assert speed is not None
             yield {**accel, "speed": np.asarray(speed, dtype=float)}
-            return
-        yield from self._distance_block(accel, block, start)
 
     def _check_time(self, block: dict[str, np.ndarray], table: _BlockTable) -> None:
         """Increasing, uniform time stamps (the batch's messages), across the block boundary
@@ -446,3 +483,96 @@ class CsvRunStream:
             speed = self._speed_from_distance(self._x_hist)
             yield {**self._held, "speed": speed[-n_held:]}
         self._held = None
+
+    # ------------------------------------------------------- [speed] of the run's own file
+
+    def _own_block(
+        self, accel: dict[str, np.ndarray], block: dict[str, np.ndarray], start: int
+    ) -> Iterator[dict[str, np.ndarray]]:
+        """[speed] in the run's own file (a gappy column, e.g. GNSS every 100th row, on its own
+        time column): the batch interpolates between its values; a sample goes out once the
+        next value after it has come (the last ones wait, until the end of the file)."""
+        section = self.desc["speed"]
+        name = self.data_path.name
+        time_column, column = section["time_column"], section["column"]
+        table = self._table(block, start)
+        t = np.asarray(table.column(time_column, "[speed] time"), dtype=np.float64)
+        v = np.asarray(table.column(column, "[speed] speed"), dtype=np.float64)
+        keep = np.isfinite(t) & np.isfinite(v)
+        t, v = t[keep], v[keep] * self._speed_factor
+        if self._own is None:
+            self._own = _OwnSpeed(t[:0], v[:0], {r: a[:0] for r, a in accel.items()})
+        state = self._own
+        if t.size:
+            prev = state.t[-1:] if state.t.size else t[:0]
+            if np.any(np.diff(np.concatenate([prev, t])) <= 0):
+                raise RunError(
+                    f"{name}: [speed] time column {time_column!r} is not strictly "
+                    "increasing; sort the rows or remove duplicates."
+                )
+            if np.any(v < 0):
+                raise RunError(
+                    f"{name}: [speed] column {column!r} is negative; effprof needs "
+                    "forward travel (speed >= 0)."
+                )
+            if state.first_t is None:
+                state.first_t = float(t[0])
+            if state.step is None and state.points + t.size >= 2:
+                both = np.concatenate([state.t, t])
+                state.step = float(np.median(np.diff(both)))
+                if both[0] > self._time_s0 + 1.5 * state.step:
+                    raise RunError(
+                        self._own_cover_message(
+                            float(both[-1]), self._time_s0 + (start + len(v)) / self.fs_hz
+                        )
+                    )
+            state.points += t.size
+        # the points that interpolation needs: the last known ones (a value's time stamp may lie
+        # after the rows that follow it) and the new ones
+        pts_t = np.concatenate([state.t, t])
+        pts_v = np.concatenate([state.v, v])
+        held = state.held
+        rows = {r: np.concatenate([held[r], accel[r]]) for r in accel}
+        n_rows = rows["left"].size
+        first_row = start + accel["left"].size - n_rows
+        times = self._time_s0 + (first_row + np.arange(n_rows)) / self.fs_hz
+        ready = int(np.searchsorted(times, pts_t[-1], side="right")) if pts_t.size else 0
+        if ready and pts_t.size >= 2:
+            speed = np.interp(times[:ready], pts_t, pts_v)
+            state.moving |= bool(np.any(speed > 0))
+            yield {**{r: a[:ready] for r, a in rows.items()}, "speed": speed}
+        else:
+            ready = 0
+        state.held = {r: a[ready:].copy() for r, a in rows.items()}
+        state.t, state.v = pts_t[-OWN_SPEED_KEPT:].copy(), pts_v[-OWN_SPEED_KEPT:].copy()
+        state.first_row_held = first_row + ready
+
+    def _own_cover_message(self, last_t: float, run_end: float) -> str:
+        state = self._own
+        assert state is not None
+        return (
+            f"{self.data_path.name}: the [speed] data cover {state.first_t:.3f}-"
+            f"{last_t:.3f} s but the run spans {self._time_s0:.3f}-{run_end:.3f} s (on the "
+            "run's clock); record the speed over the whole run, or cut the run to the speed's "
+            "span."
+        )
+
+    def _own_end(self) -> Iterator[dict[str, np.ndarray]]:
+        state = self._own
+        section = self.desc["speed"]
+        name = self.data_path.name
+        if state is None or state.points < 2 or state.step is None:
+            raise RunError(f"{name}: [speed] column {section['column']!r} has fewer than 2 values.")
+        run_end = self._time_s0 + (self._rows - 1) / self.fs_hz
+        last_t = float(state.t[-1])
+        if last_t < run_end - 1.5 * state.step:
+            raise RunError(self._own_cover_message(last_t, run_end))
+        held = state.held
+        n_rows = held["left"].size
+        if n_rows:
+            times = self._time_s0 + (state.first_row_held + np.arange(n_rows)) / self.fs_hz
+            speed = np.interp(times, state.t, state.v)
+            state.moving |= bool(np.any(speed > 0))
+            yield {**held, "speed": speed}
+        if not state.moving:
+            raise RunError(f"{name}: [speed] column {section['column']!r} is zero throughout.")
