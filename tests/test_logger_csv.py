@@ -431,3 +431,34 @@ def test_fuzzed_logger_files_read_the_same_by_both_readers(tmp_path_factory, kin
             np.testing.assert_array_equal(by_arrow[name], by_numpy[name], err_msg=name)
 
     check()
+
+
+def test_stop_speed_on_the_command_line_reaches_the_readers_warning(tmp_path, capsys):
+    # an encoder run that creeps at 0.2 m/s for 6 s: above the default stop speed (0.1 m/s),
+    # below --stop-speed-mps 0.3, which the reader's standing-still warning must use too
+    from effprof.cli import main
+
+    data = signals()
+    speed = np.full(N, 1.25)
+    speed[400:700] = 0.2
+    distance = np.cumsum(speed) / FS
+    write_logger(tmp_path / "log.csv", {**data, "odo": distance}, delimiter=",", decimal=".",
+                 encoding="utf-8")  # fmt: skip
+    toml = describe(tmp_path, "", extra_run='time_column = "time"\ndistance_column = "odo"\n')
+    toml.write_text(toml.read_text().replace("speed_kmh = 4.0\n", ""))
+    assert not any("stands still" in w for w in read(toml).warnings)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run = read_run(toml, stop_speed_mps=0.3)
+    assert any("below stop_speed_mps = 0.3 m/s" in w for w in run.warnings)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        code = main(["estimate", str(toml), "-o", str(tmp_path / "out"), "--no-figures",
+                     "--json", "--stop-speed-mps", "0.3"])  # fmt: skip
+    assert code == 0
+    report = __import__("json").loads(capsys.readouterr().out)["report"]
+    assert report["preprocessing"]["stops"]["stop_speed_mps"] == 0.3
+    said = [w for w in report["warnings"] if "stands still" in w]
+    assert said and all("below stop_speed_mps = 0.3 m/s" in w for w in said)
+    with pytest.raises(RunError, match=r"stop_speed_mps must be a number of m/s, got 'fast'"):
+        read_run(toml, stop_speed_mps="fast")

@@ -77,7 +77,11 @@ class BatchResult:
 
     @property
     def speed_kmh(self) -> float:
-        """Mean speed of the run in km/h (NaN when unknown)."""
+        """Mean speed of the run in km/h (NaN when unknown), as recorded (the estimate's
+        report keeps it when the run's arrays were released to the analysis rate)."""
+        recorded = ((getattr(self.estimate, "report", None) or {}).get("run") or {}).get("speed")
+        if recorded and "mean_kmh" in recorded:
+            return float(recorded["mean_kmh"])
         if self.run is None:
             return float("nan")
         return float(np.mean(self.run.speed_mps) * 3.6)

@@ -536,7 +536,11 @@ def _input_files(args: argparse.Namespace, run: Any = None, paths: Sequence[str]
 def _read(args: argparse.Namespace, path: str) -> Any:
     from effprof.io import read_run
 
-    return read_run(path, progress=None if not args.quiet else False, **_overrides(args))
+    overrides = _overrides(args)
+    stop = getattr(args, "cfg__stop_speed_mps", None)
+    if stop is not None:  # the reader's standing-still warnings use the estimate's threshold
+        overrides["stop_speed_mps"] = stop
+    return read_run(path, progress=None if not args.quiet else False, **overrides)
 
 
 def _progress(args: argparse.Namespace, total: int, desc: str) -> Any:
@@ -553,7 +557,10 @@ def _estimate(args: argparse.Namespace, run: Any, config: Any) -> Any:
     stages = getattr(pipeline, "STAGES", ())
     bar = _progress(args, len(stages), run.name)
     try:
-        return pipeline.estimate(run, _run_config(args, run, config), progress=bar)
+        # the run is read for this estimate only: its full-rate arrays go once decimated
+        return pipeline.estimate(
+            run, _run_config(args, run, config), progress=bar, release_input=True
+        )
     finally:
         if bar is not None:
             bar.close()
@@ -579,11 +586,10 @@ def _fmt(value: Any, digits: int = 2, scale: float = 1.0) -> str:
 def _run_line(run: Any) -> str:
     import numpy as np
 
-    speed = np.asarray(run.speed_mps) * 3.6
+    speed = np.asarray(run.speed_mps)  # no km/h copy of a long record: the figures only
+    mean, low, high = (float(f(speed)) * 3.6 for f in (np.mean, np.min, np.max))
     speed_text = (
-        f"{speed.mean():.2f} km/h"
-        if np.ptp(speed) < 1e-9
-        else f"{speed.mean():.2f} km/h mean ({speed.min():.2f}-{speed.max():.2f})"
+        f"{mean:.2f} km/h" if high - low < 1e-9 else f"{mean:.2f} km/h mean ({low:.2f}-{high:.2f})"
     )
     return (
         f"run {run.name}: {run.n_samples} samples at {run.fs_hz:g} Hz ({run.duration_s:.1f} s), "
@@ -648,6 +654,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     inputs = _input_files(args, run)
     report_mod.check_output(args.out, inputs)  # refuse before the work, not after
     export.check_exports(run, exports)
+    run_line = _run_line(run)  # of the run as read (the estimate releases its full-rate arrays)
     estimate = _estimate(args, run, config)
     try:
         report = report_mod.write_outputs(
@@ -663,7 +670,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     if args.json:
         _emit_json({"out": str(args.out), "report": report})
         return 0
-    _say(args, _run_line(run))
+    _say(args, run_line)
     _say(
         args,
         f"method {estimate.method}; {_band_text(estimate)}; grid step "
@@ -721,6 +728,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
 def _cmd_psd(args: argparse.Namespace) -> int:
     config = _make_config(args)
     run = _read(args, args.run)
+    run_line = _run_line(run)  # of the run as read (the estimate releases its full-rate arrays)
     estimate = _estimate(args, run, config)
     if args.json:
         _emit_json(
@@ -733,7 +741,7 @@ def _cmd_psd(args: argparse.Namespace) -> int:
             }
         )
         return 0
-    _say(args, _run_line(run))
+    _say(args, run_line)
     _say(args, f"method {estimate.method}; {_band_text(estimate)}")
     _say(args, _roughness_table(estimate))
     changes = _original_to_effective(estimate)

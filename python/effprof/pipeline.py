@@ -85,7 +85,9 @@ class Estimate:
     roughness: dict[str, psd.Roughness]
     validation: dict[str, dict[str, Any]] | None
     report: dict[str, Any] = field(default_factory=dict[str, Any])
-    run: Any = None  # the io.Run this came from (not serialised)
+    # the io.Run this came from (not serialised); at the analysis rate when estimated with
+    # release_input=True (the command line's way: the full-rate arrays are freed)
+    run: Any = None
 
     @property
     def dx_m(self) -> float:
@@ -167,12 +169,25 @@ def check(run: Any, config: EstimateConfig | None = None) -> checks_mod.CheckRep
     return report
 
 
-def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = None) -> Estimate:
+def estimate(
+    run: Any,
+    config: EstimateConfig | None = None,
+    *,
+    progress: Any = None,
+    release_input: bool = False,
+) -> Estimate:
     """Estimate the left/right effective profiles of a run and their statistics.
 
     ``progress``: None (quiet), a callable receiving each stage name, or a tqdm-like object
     (``set_description`` / ``update``). Validation against the run's reference/truth is done
     automatically when present (see :func:`validate`).
+
+    ``release_input``: when the run is decimated, replace its full-rate arrays by the
+    analysis-rate ones (the ``run`` object changes: ``fs_hz``, ``time_s``, ``accel``,
+    ``speed_mps``, ``reference``, ``truth``; ``meta["decimation"]`` says from what), so that
+    a long recording is not held through the estimate when nothing else refers to it. The
+    report still describes the run as recorded. For callers that read a run for this one
+    estimate (the command line); by default the run is left as it is.
     """
     cfg = config_for(run) if config is None else config
     if not isinstance(cfg, EstimateConfig):
@@ -183,6 +198,9 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
     method = methods.get_method(cfg.method)
     # the run at the analysis rate, stops applied; `run` itself stays as read (report, .run)
     analysed, analysis = stages.analysis_run(run, cfg, warnings)
+    recorded = stages.recorded_summary(run)
+    if release_input and analysis["decimation"] is not None:
+        stages.take_analysis_arrays(run, analysed, analysis["decimation"])
     fs = float(analysed.fs_hz)
     speed = np.asarray(analysed.speed_mps, dtype=float)
 
@@ -245,7 +263,7 @@ def estimate(run: Any, config: EstimateConfig | None = None, *, progress: Any = 
         run=run,
     )
     preprocessing = stages.preprocessing_report(cfg, speed, rs_info, inverse_info, analysis)
-    est.report = stages.build_report(est, run, preprocessing, warnings)
+    est.report = stages.build_report(est, run, preprocessing, warnings, recorded)
     est.report["projection"] = result.projection
     if cfg.roughness_segment_m is not None:
         est.report["roughness_segments"] = roughness_stats.segments(for_stats, cfg, noises, grid)

@@ -42,11 +42,13 @@ __all__ = [
     "preprocessing_report",
     "profiles_on_grid",
     "record_method_fields",
+    "recorded_summary",
     "roughness",
     "roughness_by_profile",
     "separate",
     "speed_summary",
     "statistics_profiles",
+    "take_analysis_arrays",
 ]
 
 #: covariance condition number above which the separation is reduced to the numerical rank
@@ -79,9 +81,10 @@ def channel_roles(run: Any) -> list[str]:
             raise ValueError(f"channel {r!r} has shape {a.shape}, time has {t.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"channel {r!r} contains NaN or inf")
-        if a.size and np.max(np.abs(a)) > MAX_ACCEL_MPS2:
+        peak = max(float(a.max()), -float(a.min())) if a.size else 0.0  # no |a| copy
+        if peak > MAX_ACCEL_MPS2:
             raise ValueError(
-                f"channel {r!r} reaches {np.max(np.abs(a)):.3g} m/s², beyond {MAX_ACCEL_MPS2:g}: "
+                f"channel {r!r} reaches {peak:.3g} m/s², beyond {MAX_ACCEL_MPS2:g}: "
                 "accelerations must be in m/s² (convert g or raw counts first)"
             )
     if np.asarray(run.speed_mps).shape != t.shape:
@@ -147,6 +150,29 @@ def analysis_run(run: Any, cfg: EstimateConfig, warnings: list[str]) -> tuple[An
         truth=profiles(getattr(run, "truth", None)),
     )
     return decimated, info
+
+
+def recorded_summary(run: Any) -> dict[str, Any]:
+    """What the report says about the run as recorded (rate, samples, duration, speed), taken
+    before :func:`take_analysis_arrays` may replace its arrays."""
+    n_samples = int(np.asarray(run.time_s).size)
+    return {
+        "fs_hz": float(run.fs_hz),
+        "n_samples": n_samples,
+        "speed": speed_summary(np.asarray(run.speed_mps, dtype=float)),
+        "duration_s": float(n_samples / float(run.fs_hz)),
+    }
+
+
+def take_analysis_arrays(run: Any, analysed: Any, decimation_entry: dict[str, Any]) -> None:
+    """Replace ``run``'s full-rate arrays by those of ``analysed`` (its decimated version), so
+    the full-rate ones are freed once nothing else refers to them (``pipeline.estimate``'s
+    ``release_input``)."""
+    for name in ("fs_hz", "time_s", "accel", "speed_mps", "reference", "truth"):
+        setattr(run, name, getattr(analysed, name))
+    meta = getattr(run, "meta", None)
+    if isinstance(meta, dict):
+        meta["decimation"] = dict(decimation_entry)
 
 
 def _stops(speed: np.ndarray, fs: float, threshold: float) -> dict[str, Any]:
@@ -482,10 +508,17 @@ def speed_summary(speed: np.ndarray) -> dict[str, Any]:
 
 
 def build_report(
-    est: Estimate, run: Any, preprocessing: dict[str, Any], warnings: list[str]
+    est: Estimate,
+    run: Any,
+    preprocessing: dict[str, Any],
+    warnings: list[str],
+    recorded: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The report of an estimate (``Estimate.report``, written as report.json)."""
+    """The report of an estimate (``Estimate.report``, written as report.json); ``recorded``:
+    :func:`recorded_summary` of the run as read (default: of ``run`` now)."""
     from effprof import __version__
+
+    recorded = recorded_summary(run) if recorded is None else recorded
 
     meta = dict(getattr(run, "meta", {}) or {})
     sep = None
@@ -500,10 +533,10 @@ def build_report(
             "format": meta.get("format"),
             "channels": meta.get("channels", {r: r for r in est.channel_names}),
             "units": meta.get("units"),
-            "fs_hz": float(run.fs_hz),
-            "n_samples": int(np.asarray(run.time_s).size),
-            "speed": speed_summary(np.asarray(run.speed_mps, dtype=float)),
-            "duration_s": float(np.asarray(run.time_s).size / float(run.fs_hz)),
+            "fs_hz": recorded["fs_hz"],
+            "n_samples": recorded["n_samples"],
+            "speed": recorded["speed"],
+            "duration_s": recorded["duration_s"],
             "distance_m": float(est.distance_m[-1]),
             "simulation": meta.get("simulation"),
         },

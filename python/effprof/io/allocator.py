@@ -3,14 +3,18 @@
 glibc's malloc raises its mmap threshold each time a large block is freed, so after the first
 stage the blocks of a long record come from the heap, and what one stage frees stays resident
 under the next stage's arrays. Fixing the threshold (``mallopt(M_MMAP_THRESHOLD)``) keeps every
-array above it in its own mapping, returned when freed. The command line does this once per
-process; other allocators and platforms are left as they are.
+array above it in its own mapping, returned when freed. pyarrow's default pool (mimalloc or
+jemalloc) keeps what it frees for later Arrow allocations, so the command line also points it at
+the system allocator (``ARROW_DEFAULT_MEMORY_POOL=system``, read when pyarrow is imported).
+The command line does this once per process; other allocators and platforms are left as they
+are.
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import os
 import sys
 
 __all__ = ["return_large_blocks_to_the_os"]
@@ -21,7 +25,11 @@ _THRESHOLD_BYTES = 128 * 1024
 
 
 def return_large_blocks_to_the_os() -> bool:
-    """Fix glibc's mmap threshold (True when it was set; False elsewhere, nothing changed)."""
+    """Fix glibc's mmap threshold (True when it was set; False elsewhere, nothing changed),
+    and make pyarrow's default memory pool the system allocator unless the environment names
+    one."""
+    if "pyarrow" not in sys.modules:
+        os.environ.setdefault("ARROW_DEFAULT_MEMORY_POOL", "system")
     if not sys.platform.startswith("linux"):
         return False
     try:

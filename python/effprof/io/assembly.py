@@ -48,7 +48,13 @@ _TIME_STEP_RTOL = 0.02
 # files larger than this get a progress bar while reading (when progress is on/auto)
 
 
-def read_run(path: Any, *, progress: bool | None = None, **overrides: Any) -> Run:
+def read_run(
+    path: Any,
+    *,
+    progress: bool | None = None,
+    stop_speed_mps: float | None = None,
+    **overrides: Any,
+) -> Run:
     """Read a run from a TOML description, a bare data file plus overrides, or data in memory.
 
     Args:
@@ -57,6 +63,9 @@ def read_run(path: Any, *, progress: bool | None = None, **overrides: Any) -> Ru
             pandas DataFrame, xarray Dataset or mapping of arrays (columns by name; see
             :mod:`effprof.io.memory` for what they imply), checked like a file.
         progress: progress bar on stderr while reading large files (None: only on a terminal).
+        stop_speed_mps: the ``[estimate] stop_speed_mps`` of the run (replacing the TOML's):
+            below it the vehicle counts as stopped, in the reader's standing-still warnings and
+            in the estimate (e.g. the command line's ``--stop-speed-mps``).
         **overrides: any TOML field, replacing the TOML value (None values are ignored):
             ``file, sample_rate_hz, time_column, speed_kmh, speed_column, name, left, right,
             noise, units, reference_left, reference_right, reference_units, truth_left,
@@ -74,10 +83,12 @@ def read_run(path: Any, *, progress: bool | None = None, **overrides: Any) -> Ru
         table, implied = table_from_object(path)
         desc: dict[str, Any] = {}
         apply_overrides(desc, {**implied, **overrides})
+        _set_stop_speed(desc, stop_speed_mps)
         source, toml_path, data_path = f"the {table.path.name}", None, None
         run = _Assembly(desc, source, None, table)
     else:
         desc, source, toml_path, overrides = _description(path, overrides)
+        _set_stop_speed(desc, stop_speed_mps)
         data_path = _data_path(desc, source, toml_path, overrides)
         wanted = wanted_columns(desc)  # NFC-normalises the names in desc
         table = open_table(
@@ -424,16 +435,18 @@ class _Assembly:
                 where,
                 self.warns,
             )
-            t = time_values * TIME_UNITS[time_unit]
+            factor = TIME_UNITS[time_unit]
+            t = time_values if factor == 1.0 else time_values * factor
             fs_hz = _fs_from_time(t, time_column, table)
-            time_s = t[0] + np.arange(n) / fs_hz
+            time_s = _uniform_times(float(t[0]), n, fs_hz)
+            del t
         elif fs_value is not None:
             fs_hz = float(fs_value)
             if not math.isfinite(fs_hz) or fs_hz <= 0:
                 raise RunError(
                     f"{where}: sample_rate_hz must be a positive number, got {fs_value!r}."
                 )
-            time_s = np.arange(n) / fs_hz
+            time_s = _uniform_times(0.0, n, fs_hz)
         elif table.sample_interval_s is not None:
             interval = table.sample_interval_s
             if not (math.isfinite(interval) and interval > 0):
@@ -444,7 +457,7 @@ class _Assembly:
                 )
             fs_hz = 1.0 / interval
             self.warns.append(f"sampling rate {fs_hz:g} Hz taken from the TDMS waveform properties")
-            time_s = np.arange(n) / fs_hz
+            time_s = _uniform_times(0.0, n, fs_hz)
         else:
             raise RunError(
                 f"{source}: no sampling rate: set sample_rate_hz or time_column in [run], or "
@@ -708,12 +721,26 @@ class _Assembly:
         return vehicle
 
 
+def _set_stop_speed(desc: dict[str, Any], value: Any) -> None:
+    """``read_run``'s ``stop_speed_mps`` as the description's [estimate] stop_speed_mps."""
+    if value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise RunError(f"stop_speed_mps must be a number of m/s, got {value!r}.")
+    estimate = desc.get("estimate")
+    if not isinstance(estimate, dict):
+        estimate = desc["estimate"] = {}
+    estimate["stop_speed_mps"] = float(value)
+
+
 def _check_magnitude(
     values: np.ndarray, limit: float, unit: str, column: str, what: str, table: Table, where: str
 ) -> None:
-    peak = np.abs(values)
-    bad = int(np.argmax(peak))
-    if peak[bad] > limit:
+    # the extremes first (no |values| copy of a long record); the index only for the message
+    if values.size == 0 or max(float(values.max()), -float(values.min())) <= limit:
+        return
+    bad = int(np.argmax(np.abs(values)))
+    if abs(values[bad]) > limit:
         raise RunError(
             f"{table.path.name}: column {column!r} ({what}) reaches {values[bad]:.3g} {unit} at "
             f"{table.where(bad)}, beyond {limit:g} {unit}: is the unit right ({where}), or is "
@@ -733,22 +760,25 @@ def _check_distinct(names: dict[str, str], section: str, source: str) -> None:
 
 
 def _fs_from_time(t: np.ndarray, column: str, table: Table) -> float:
-    """Sampling rate from a time column that must be strictly increasing and uniform."""
+    """Sampling rate from a time column that must be strictly increasing and uniform.
+
+    One array of the steps is the only copy of a long record (its median taken in place,
+    the deviation from it judged by the extremes); the index of a bad step is looked for
+    only when there is one."""
     steps = np.diff(t)
-    not_increasing = steps <= 0
-    if not_increasing.any():
-        bad = int(np.argmax(not_increasing)) + 1
+    if steps.size and float(steps.min()) <= 0:
+        bad = int(np.argmax(np.diff(t) <= 0)) + 1
         raise RunError(
             f"{table.path.name}: time column {column!r} is not strictly increasing: "
             f"{t[bad]:g} s at {table.where(bad)} follows {t[bad - 1]:g} s; sort the rows or "
             "remove duplicates."
         )
-    median = float(np.median(steps))
-    deviation = steps  # in place: the steps are not needed again as such
-    deviation -= median
-    np.abs(deviation, out=deviation)
-    deviation /= median
-    if deviation.max() > _TIME_STEP_RTOL:
+    largest, smallest = float(steps.max()), float(steps.min())
+    median = float(np.median(steps, overwrite_input=True))
+    del steps
+    # |step - median| / median is largest at the largest or the smallest step
+    if max(abs(largest - median), abs(smallest - median)) / median > _TIME_STEP_RTOL:
+        deviation = np.abs(np.diff(t) - median) / median
         bad = int(np.argmax(deviation)) + 1
         step = float(t[bad] - t[bad - 1])
         raise RunError(
@@ -760,7 +790,26 @@ def _fs_from_time(t: np.ndarray, column: str, table: Table) -> float:
     # least-squares slope: robust to rounding of individual time stamps (closed form: the
     # Vandermonde matrix of polyfit cost several copies of a long record)
     n = t.size
-    index = np.arange(n, dtype=np.float64)
-    index -= (n - 1) / 2.0
-    slope = float(np.dot(index, t - t.mean()) / np.dot(index, index))
-    return 1.0 / slope
+    mean = t.mean()
+    centre = (n - 1) / 2.0
+    products, squares = [], []
+    for start in range(0, n, _CHUNK):  # in chunks: no index or centred copy of the record
+        index = np.arange(start, min(n, start + _CHUNK), dtype=np.float64)
+        index -= centre
+        products.append(float(np.dot(index, t[start : start + _CHUNK] - mean)))
+        squares.append(float(np.dot(index, index)))
+    return 1.0 / (math.fsum(products) / math.fsum(squares))
+
+
+#: samples per chunk where a long record is worked through in pieces
+_CHUNK = 1 << 18
+
+
+def _uniform_times(start: float, n: int, fs_hz: float) -> np.ndarray:
+    """``start + arange(n) / fs_hz``, the same values, computed chunk by chunk."""
+    out = np.empty(n)
+    for first in range(0, n, _CHUNK):
+        piece = out[first : first + _CHUNK]
+        np.divide(np.arange(first, first + piece.size), fs_hz, out=piece)
+        piece += start
+    return out
