@@ -115,7 +115,7 @@ pub fn optimal_step(p: &StepPolynomials, kurtsign: f64) -> f64 {
 /// instead of the published absolute `eps`).
 pub fn optimal_step_above(p: &StepPolynomials, kurtsign: f64, q2_floor: f64) -> f64 {
     let mut best: Option<(f64, f64)> = None;
-    for root in poly_roots(&p.a) {
+    for root in poly_roots(&p.a).iter() {
         let mu = root.re;
         let Some(k) = line_kurtosis_above(p, mu, q2_floor) else {
             continue;
