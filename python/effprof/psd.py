@@ -21,6 +21,7 @@ probability of the ISO class.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -327,8 +328,20 @@ def passband_power(
 ) -> np.ndarray:
     """Power response of the zero-phase Butterworth band-pass (``preprocess.bandpass``): |H|⁴."""
     lo, hi = _check_band(band_cpm, "passband_cpm")
+    n = np.asarray(n_cpm, dtype=float)
+    key = np.ascontiguousarray(n).tobytes()
+    return _passband_power(filter_order, lo, hi, dx_m, key, n.shape).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _passband_power(
+    filter_order: int, lo: float, hi: float, dx_m: float, n_bytes: bytes, shape: tuple[int, ...]
+) -> np.ndarray:
+    """:func:`passband_power`, once per filter and frequency grid: a long record's per-stretch
+    fits ask for the same one hundreds of times (the stretches share their grid)."""
     sos = signal.butter(filter_order, (lo, hi), btype="bandpass", fs=1.0 / dx_m, output="sos")
-    _, h = signal.sosfreqz(sos, worN=np.asarray(n_cpm, dtype=float), fs=1.0 / dx_m)
+    n = np.frombuffer(n_bytes, dtype=float).reshape(shape)
+    _, h = signal.sosfreqz(sos, worN=n, fs=1.0 / dx_m)
     return cast("np.ndarray", np.abs(h) ** 4)
 
 
