@@ -330,7 +330,7 @@ def passband_power(
     lo, hi = _check_band(band_cpm, "passband_cpm")
     n = np.asarray(n_cpm, dtype=float)
     key = np.ascontiguousarray(n).tobytes()
-    return _passband_power(filter_order, lo, hi, dx_m, key, n.shape).copy()
+    return cast("np.ndarray", _passband_power(filter_order, lo, hi, dx_m, key, n.shape).copy())
 
 
 @functools.lru_cache(maxsize=64)
