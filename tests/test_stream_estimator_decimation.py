@@ -184,3 +184,23 @@ def test_a_chunk_entirely_stopped_returns_an_empty_block():
     assert stops["stopped_s"] == pytest.approx((n - n // 2) / fs)
     d = np.concatenate([b.distance_m for b in got])
     assert d[-1] <= distance + 1e-9 and np.all(np.diff(d) > 0)
+
+
+def test_driving_faster_than_planned_is_warned_about():
+    fs = 2000.0
+    rng = np.random.default_rng(1)
+    n = int(40 * fs)
+    acc = rng.standard_normal((3, n))
+    speed = np.where(np.arange(n) < 15 * fs, 1.0, 3.0)  # the first 10 s plan for 1.25 m/s
+    est = StreamEstimator(sample_rate_hz=fs, latency_s=5.0)
+    for i in range(0, n, 5000):
+        sl = slice(i, i + 5000)
+        est.push(acc[0, sl], acc[1, sl], acc[2, sl], speed=speed[sl])
+    dec = est.report()["stream"]["decimation"]
+    assert dec["planned_from"] == "first samples"
+    assert dec["planned_top_speed_mps"] == pytest.approx(1.25)
+    faster = [w for w in est.report()["warnings"] if "faster than" in w]
+    assert faster and faster[0].startswith(f"{int(np.count_nonzero(speed > 1.25))} samples")
+    # the true top speed given up front: 3 m/s needs 375 Hz, under 6x at 2 kHz: no decimation
+    est = StreamEstimator(sample_rate_hz=fs, latency_s=5.0, top_speed_kmh=3.0 * 3.6)
+    assert est.decimation_factor == 1

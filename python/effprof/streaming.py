@@ -927,7 +927,7 @@ class StreamEstimator:
                 "delay is taken from the latency",
             }
             delay_s = ((decimation._antialias_fir(q).size - 1) // 2) / self.fs_hz
-        self._planned_top_mps = top_speed_mps if planned_from == "first samples" else None
+        self._planned_top_mps = top_speed_mps if q > 1 else None
         fs = self.fs_hz / q
         self._core = _GridStream(
             cfg,
@@ -1158,12 +1158,17 @@ class StreamEstimator:
             )
         if self._faster_than_planned and self._decimation is not None:
             d = self._decimation
+            planned = (
+                f"the first {PLAN_S:g} s' top speed x {PLAN_SPEED_HEADROOM:g}"
+                if d["planned_from"] == "first samples"
+                else d["planned_from"]
+            )
             warnings.append(
                 f"{self._faster_than_planned} samples are faster than the "
                 f"{d['planned_top_speed_mps']:.3g} m/s the decimation to "
-                f"{d['analysis_rate_hz']:g} Hz was planned for (the first {PLAN_S:g} s' top "
-                f"speed x {PLAN_SPEED_HEADROOM:g}): fewer samples per grid step there; give "
-                "top_speed_kmh (--top-speed-kmh) or decimate = false"
+                f"{d['analysis_rate_hz']:g} Hz was planned for ({planned}): fewer samples per "
+                "grid step there; give a higher top_speed_kmh (--top-speed-kmh) or decimate = "
+                "false"
             )
         return report
 
