@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
-from effprof.io import RunError, read_run
+from effprof.io import Run, RunError, read_run
 
 FS = 50.0
 N = 1500
@@ -462,3 +462,26 @@ def test_stop_speed_on_the_command_line_reaches_the_readers_warning(tmp_path, ca
     assert said and all("below stop_speed_mps = 0.3 m/s" in w for w in said)
     with pytest.raises(RunError, match=r"stop_speed_mps must be a number of m/s, got 'fast'"):
         read_run(toml, stop_speed_mps="fast")
+
+
+def test_uniform_times_replace_the_read_ones_only_in_arrays_that_are_ours(tmp_path):
+    # time stamps rounded to 1 ms as loggers write them: the run's times are uniform; a
+    # caller's array is never written to, nor a column that another section reads too
+    rng = np.random.default_rng(2)
+    data = signals()
+    stamps = np.round(10.0 + np.arange(N) / FS + rng.uniform(-2e-4, 2e-4, N), 3)
+    given = stamps.copy()
+    run = Run.from_arrays(data["acc_l"], data["acc_r"], time_s=given, speed_kmh=4.0)
+    np.testing.assert_array_equal(given, stamps)
+    np.testing.assert_allclose(run.time_s, 10.0 + np.arange(N) / run.fs_hz, rtol=0, atol=1e-12)
+    assert run.fs_hz == pytest.approx(FS, rel=1e-5)
+    write_logger(tmp_path / "log.csv", {**data, "time": stamps, "spd": np.full(N, 4.0)},
+                 delimiter=",", decimal=".", encoding="utf-8")  # fmt: skip
+    toml = describe(tmp_path, "", extra_run='time_column = "time"\n')
+    from_file = read(toml)
+    np.testing.assert_array_equal(from_file.time_s, run.time_s)
+    text = toml.read_text().replace("speed_kmh = 4.0\n", "")
+    toml.write_text(text + '[speed]\ntime_column = "time"\ncolumn = "spd"\nunits = "km/h"\n')
+    shared = read(toml)
+    np.testing.assert_array_equal(shared.time_s, run.time_s)
+    np.testing.assert_allclose(shared.speed_mps, 4.0 / 3.6)

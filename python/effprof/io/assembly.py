@@ -418,6 +418,16 @@ class _Assembly:
             raise RunError(f"{table.path.name}: only {n} sample(s); a run needs many more.")
         return n, time_values, speed_values
 
+    def _named_twice(self, column: str) -> bool:
+        """Whether the description names ``column`` for more than one use."""
+        named = [
+            value
+            for section in ("run", "channels", "reference", "truth", "speed")
+            for key, value in (self.desc.get(section) or {}).items()
+            if isinstance(value, str) and key != "file"
+        ]
+        return named.count(column) > 1
+
     def clock(self, n: int, time_values: np.ndarray | None) -> tuple[float, np.ndarray]:
         """Sampling rate and uniform sample times: from the time column, the stated rate or
         the TDMS waveform increment."""
@@ -438,7 +448,14 @@ class _Assembly:
             factor = TIME_UNITS[time_unit]
             t = time_values if factor == 1.0 else time_values * factor
             fs_hz = _fs_from_time(t, time_column, table)
-            time_s = _uniform_times(float(t[0]), n, fs_hz)
+            # the uniform times replace the read ones in their own array when that is ours
+            # and nothing else reads it (no second copy of a long record)
+            reuse = t is not time_values or (
+                table.format != "memory"
+                and t.flags.writeable
+                and not self._named_twice(time_column)
+            )
+            time_s = _uniform_times(float(t[0]), n, fs_hz, out=t if reuse else None)
             del t
         elif fs_value is not None:
             fs_hz = float(fs_value)
@@ -762,18 +779,24 @@ def _check_distinct(names: dict[str, str], section: str, source: str) -> None:
 def _fs_from_time(t: np.ndarray, column: str, table: Table) -> float:
     """Sampling rate from a time column that must be strictly increasing and uniform.
 
-    One array of the steps is the only copy of a long record (its median taken in place,
-    the deviation from it judged by the extremes); the index of a bad step is looked for
-    only when there is one."""
-    steps = np.diff(t)
-    if steps.size and float(steps.min()) <= 0:
+    The steps are judged in chunks (their extremes exactly) and kept only in float32 for
+    their median, the reference of the 2 % uniformity check (half a copy of a long record);
+    the index of a bad step is looked for only when there is one."""
+    n = t.size
+    steps = np.empty(max(n - 1, 0), dtype=np.float32)
+    largest, smallest = -math.inf, math.inf
+    for start in range(0, n - 1, _CHUNK):
+        stop = min(n - 1, start + _CHUNK)
+        chunk = t[start + 1 : stop + 1] - t[start:stop]
+        largest, smallest = max(largest, float(chunk.max())), min(smallest, float(chunk.min()))
+        steps[start:stop] = chunk
+    if steps.size and smallest <= 0:
         bad = int(np.argmax(np.diff(t) <= 0)) + 1
         raise RunError(
             f"{table.path.name}: time column {column!r} is not strictly increasing: "
             f"{t[bad]:g} s at {table.where(bad)} follows {t[bad - 1]:g} s; sort the rows or "
             "remove duplicates."
         )
-    largest, smallest = float(steps.max()), float(steps.min())
     median = float(np.median(steps, overwrite_input=True))
     del steps
     # |step - median| / median is largest at the largest or the smallest step
@@ -805,9 +828,10 @@ def _fs_from_time(t: np.ndarray, column: str, table: Table) -> float:
 _CHUNK = 1 << 18
 
 
-def _uniform_times(start: float, n: int, fs_hz: float) -> np.ndarray:
-    """``start + arange(n) / fs_hz``, the same values, computed chunk by chunk."""
-    out = np.empty(n)
+def _uniform_times(start: float, n: int, fs_hz: float, out: np.ndarray | None = None) -> np.ndarray:
+    """``start + arange(n) / fs_hz``, the same values, computed chunk by chunk (into ``out``
+    when given)."""
+    out = np.empty(n) if out is None else out
     for first in range(0, n, _CHUNK):
         piece = out[first : first + _CHUNK]
         np.divide(np.arange(first, first + piece.size), fs_hz, out=piece)
