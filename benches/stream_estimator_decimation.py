@@ -11,6 +11,9 @@ track; target >= 0.99 and <= 10 %). Speed-up = time without decimation / time wi
 
     python benches/stream_estimator_decimation.py            # 600 m runs
     python benches/stream_estimator_decimation.py --quick    # 150 m runs
+    python benches/stream_estimator_decimation.py --latencies 30 10 3   # + agreement by latency
+
+``--latencies`` also streams each run (decimated, planned factor) at those latencies.
 """
 
 from __future__ import annotations
@@ -71,6 +74,7 @@ def agreement(cat: list[np.ndarray], batch: pipeline.Estimate) -> tuple[float, f
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--latencies", type=float, nargs="*", default=[])
     parser.add_argument("--json", default=str(Path(__file__).with_suffix(".json")))
     args = parser.parse_args()
     length = 150.0 if args.quick else 600.0
@@ -110,6 +114,11 @@ def main() -> None:
                 "corr": corr,
                 "rms_rel": rel,
             }
+        row["by_latency"] = {}
+        for latency in args.latencies:
+            _, cat, _, _ = stream(run, None, latency_s=latency)
+            corr, rel = agreement(cat, batch)
+            row["by_latency"][f"{latency:g}"] = {"corr": corr, "rms_rel": rel}
         for name in ("planned", "batch_factor"):
             row[name]["speedup_cpu"] = row["no_decimate"]["cpu_s"] / row[name]["cpu_s"]
         rows.append(row)
@@ -122,6 +131,9 @@ def main() -> None:
                 f"   {name:13s} q={r['factor']:<3d} {r['times_real_time']:7.0f}x real time  "
                 f"corr {r['corr']:.4f}  RMS diff {100 * r['rms_rel']:5.2f} %{extra}"
             )
+        for latency, r in row["by_latency"].items():
+            rms = 100 * r["rms_rel"]
+            print(f"   latency {latency:>4s} s  corr {r['corr']:.4f}  RMS diff {rms:5.2f} %")
     Path(args.json).write_text(
         json.dumps({"chunk": CHUNK, "length_m": length, "runs": rows}, indent=1)
     )
