@@ -5,6 +5,7 @@ Run as a script (not a test)::
     python benches/accuracy.py            # 6 families x 5 speeds x 2 seeds, 200 m (~25 min)
     python benches/accuracy.py --quick    # 6 families x 3 speeds x 1 seed, 100 m (~3.5 min)
     python benches/accuracy.py --random-vehicles 20   # held-out random vehicles (~10 min)
+    python benches/accuracy.py --random-vehicles 20 --vehicle-seed 7   # another draw
 
 The first two write benches/accuracy.json and benches/accuracy.txt (``--out``, ``--text``);
 ``--variants`` runs only some methods (the default and plain integration always run).
@@ -590,12 +591,17 @@ class RandomVehicle:
     W: float
     Gd_n0_m3: float
     speed_kmh: float
+    run_seed: int  # the simulated run's seed (terrain, speed, engine and sensor noise)
 
     def modes(self) -> list[dict[str, Any]]:
         return simulate.TractorModel(self.params).modes()
 
 
-def random_vehicle(index: int, seed: int = 20261217) -> RandomVehicle:
+#: seed of the held-out vehicles' draw that benches/RESULTS.md reports first
+RANDOM_VEHICLE_SEED = 20261217
+
+
+def random_vehicle(index: int, seed: int = RANDOM_VEHICLE_SEED) -> RandomVehicle:
     """Vehicle with bounce 1.8-4 Hz, axle roll 4-11 Hz, damping 3-12 %, masses, tyres, track
     and wheelbase spread like field tractors; terrain W 1.5-3.5 (Gd(n0) in ISO classes B-D);
     speed 2-10 km/h. The stiffnesses are set from the drawn frequencies with the 1-DOF
@@ -639,6 +645,9 @@ def random_vehicle(index: int, seed: int = 20261217) -> RandomVehicle:
         W=float(rng.uniform(1.5, 3.5)),
         Gd_n0_m3=float(math.exp(rng.uniform(math.log(32e-6), math.log(512e-6)))),
         speed_kmh=float(rng.uniform(2.0, 10.0)),
+        # the first draw's runs keep the seeds they were reported with; another draw gets
+        # other terrain and noise realisations too
+        run_seed=index if seed == RANDOM_VEHICLE_SEED else int(rng.integers(2**31)),
     )
 
 
@@ -655,7 +664,7 @@ def run_random_vehicle(rv: RandomVehicle, soil: str, length: float, fs: float, t
         "hard_field_road",
         speed_kmh=rv.speed_kmh,
         length_m=length,
-        seed=rv.index,
+        seed=rv.run_seed,
         fs_hz=fs,
         vehicle=rv.params,
         terrain=spec,
@@ -861,6 +870,13 @@ def main(argv: list[str] | None = None) -> int:
         help="instead: N held-out random vehicles x both soil models, with and without their "
         "[vehicle] table (writes accuracy_random.json/.txt unless --out/--text are given)",
     )
+    parser.add_argument(
+        "--vehicle-seed",
+        type=int,
+        default=RANDOM_VEHICLE_SEED,
+        help=f"seed of the held-out vehicles' draw (default {RANDOM_VEHICLE_SEED}; another seed "
+        "gives vehicles nothing was checked on)",
+    )
     args = parser.parse_args(argv)
     if args.random_vehicles:
         return main_random(args)
@@ -961,7 +977,11 @@ def main_random(args: argparse.Namespace) -> int:
         else (here.with_name("accuracy_random.txt"))
     )
     length = args.length if args.length is not None else 200.0
-    jobs = [(random_vehicle(i), soil) for i in range(args.random_vehicles) for soil in RANDOM_SOILS]
+    jobs = [
+        (random_vehicle(i, args.vehicle_seed), soil)
+        for i in range(args.random_vehicles)
+        for soil in RANDOM_SOILS
+    ]
     bar = progress_bar(len(jobs), args.no_progress)
     records: list[dict] = []
     t0 = time.perf_counter()
@@ -976,7 +996,8 @@ def main_random(args: argparse.Namespace) -> int:
 
     buffer = io_mod.StringIO()
     print(
-        f"effprof {effprof.__version__}: {args.random_vehicles} random vehicles x "
+        f"effprof {effprof.__version__}: {args.random_vehicles} random vehicles "
+        f"(seed {args.vehicle_seed}) x "
         f"{len(RANDOM_SOILS)} soil models ({', '.join(RANDOM_SOILS)}), {length:g} m, "
         f"{args.fs:g} Hz; a wrong call = auto's RMSE > {WRONG_CALL_FACTOR:g} x the better of "
         "table/none",
@@ -993,6 +1014,7 @@ def main_random(args: argparse.Namespace) -> int:
             {
                 "effprof_version": effprof.__version__,
                 "seconds": seconds,
+                "vehicle_seed": args.vehicle_seed,
                 "summary": summary,
                 "records": records,
             },

@@ -70,3 +70,38 @@ def test_mode_check_on_held_out_vehicles(bench, tmp_path, index, soil):
         rmse = rec["rmse_m"]
         assert not rec["wrong_call"], rec
         assert rmse["auto"] <= rmse["integrate"], rec
+
+
+@pytest.mark.parametrize(("index", "soil"), [(14, "patch"), (4, "elastic")])
+def test_held_out_vehicles_w_without_their_table(bench, tmp_path, index, soil):
+    """Two held-out vehicles that missed W by more than 0.15 without a [vehicle] table: 14 on
+    the patch soil (the body's 3.3 Hz bounce in the anti-phase spectrum was inverted as the
+    axle's roll) and 4 (a 2.8 Hz bounce on W 3.1 terrain with no peak to find, so the fit band
+    stopped below the lowest plausible bounce). Judged by the motion's symmetry, no in-phase
+    peak is inverted as a roll, the bounce is found in the in-phase/anti-phase ratio, and W is
+    within 0.15 on both tracks."""
+    from effprof import io as effprof_io
+    from effprof import pipeline, psd, simulate
+
+    rv = bench.random_vehicle(index)
+    spec = bench._spec(C_m3=rv.Gd_n0_m3 * psd.ISO_N0_CPM**rv.W, W=rv.W)(200.0)
+    sim = simulate.simulate_run(
+        "hard_field_road",
+        speed_kmh=rv.speed_kmh,
+        length_m=200.0,
+        seed=rv.run_seed,
+        fs_hz=500.0,
+        vehicle=rv.params,
+        terrain=spec,
+        soil=bench.RANDOM_SOILS[soil],
+    )
+    run = effprof_io.read_run(simulate.write_run(sim, tmp_path))
+    run.vehicle = {}
+    est = pipeline.estimate(run)
+    inverse = est.report["preprocessing"]["inverse_filter"]
+    assert not [m for m in inverse["modes"] if m["name"] == "roll" and m["fn_hz"] < 5.0]
+    if not inverse["applied"]:
+        bounce = inverse["spectral_check"]["bounce"]["symmetry_search"]["bounce"]
+        assert 2.5 < bounce["fn_hz"] < 3.8
+    rough = bench.roughness_check(est)
+    assert all(abs(rough[t]["W_error"]) <= bench.TARGET_W_ERROR for t in rough), rough

@@ -12,10 +12,24 @@ noise floor count: on the floor the spectrum is the sensors', not the terrain's,
 mode there only reshapes the noise (on a smooth road at walking pace most of 0.5-20 Hz is
 floor, and judging the modes by it dropped or replaced the vehicle's correct bounce mode).
 With too few such frequencies the modes stay as given.
+
+Which kind of motion a resonance is, is decided by its symmetry, not by where it lies
+(:func:`in_phase_share`): a bounce moves both wheels together, so over its peak the in-phase
+part (L+R)/2 carries more power than the anti-phase part (L−R)/2; an axle roll the reverse.
+Both parts see the same terrain through the same tyres, so the contact patch's averaging
+(a notch of the excitation at speed / patch length) scales both alike and cancels in the
+comparison; the same holds for the terrain's spectral slope. A data peak or scanned mode whose
+symmetry contradicts its name is not inverted (the body's bounce shows in the anti-phase
+spectrum of a patch-averaging soil as a bump the roll search took for the axle's roll). When no
+bounce is found or kept, :func:`symmetry_bounce` looks for it in the ratio of the anti-phase to
+the in-phase spectrum (the terrain's spectrum and the patch's notch divide out): the bounce
+found there is reported and bounds the roughness fit band (instead of the lowest plausible
+bounce), but is not inverted.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any, cast
 
 import numpy as np
@@ -23,7 +37,13 @@ from scipy import signal
 
 from effprof.dynamics import Mode, transmissibility
 
-__all__ = ["refine_modes", "spectral_roughness"]
+__all__ = [
+    "in_phase_share",
+    "ratio_confirms_bounce",
+    "refine_modes",
+    "spectral_roughness",
+    "symmetry_bounce",
+]
 
 #: spectral smoothness check of the auto inverse filter (see refine_modes)
 SMOOTHNESS_SCAN_HZ = {"bounce": (1.2, 6.0), "roll": (3.0, 14.0)}
@@ -72,6 +92,179 @@ def _above_noise_floor(f: np.ndarray, p: np.ndarray) -> np.ndarray:
     return cast("np.ndarray", p >= NOISE_FLOOR_FACTOR * float(np.median(p[floor_sel])))
 
 
+#: bins either side of a candidate's frequency (relative) over which its symmetry is judged
+SYMMETRY_HALF_WIDTH = 0.1
+#: the symmetry search uses bins where both spectra stand this many times above their floors
+SYMMETRY_FLOOR_FACTOR = 2.0
+#: modes the symmetry search scans: frequencies (Hz) and damping ratios
+SYMMETRY_SCAN_DAMPING = (0.05, 0.1, 0.2, 0.35)
+#: the roll the symmetry search fits beside the bounce lies at least this factor above it
+SYMMETRY_MIN_ROLL_RATIO = 1.2
+
+
+def _noise_floor(f: np.ndarray, p: np.ndarray) -> float:
+    nyquist = float(f[-1])
+    sel = (f >= NOISE_FLOOR_BAND[0] * nyquist) & (f <= NOISE_FLOOR_BAND[1] * nyquist)
+    return float(np.median(p[sel])) if np.count_nonzero(sel) >= 8 else 0.0
+
+
+def in_phase_share(
+    f: np.ndarray, p_in: np.ndarray, p_anti: np.ndarray, fn_hz: float
+) -> float | None:
+    """Share of the in-phase part in the wheels' motion around ``fn_hz`` (None: undecidable).
+
+    Power above each spectrum's sensor-noise floor, summed over ``fn ± SYMMETRY_HALF_WIDTH``:
+    ``in / (in + anti)``. Above 0.5 the motion there is mainly in-phase (a bounce), below it
+    mainly anti-phase (a roll). Sums over the peak, not ratios per bin, so a bin where the
+    contact patch's notch leaves both parts on the floor counts for nothing rather than for a
+    ratio of two noise values. None when neither part stands above its floor there.
+    """
+    sel = (f >= fn_hz * (1 - SYMMETRY_HALF_WIDTH)) & (f <= fn_hz * (1 + SYMMETRY_HALF_WIDTH))
+    if not np.any(sel):
+        return None
+    fl_in, fl_anti = _noise_floor(f, p_in), _noise_floor(f, p_anti)
+    a = float(np.sum(np.maximum(p_in[sel] - fl_in, 0.0)))
+    b = float(np.sum(np.maximum(p_anti[sel] - fl_anti, 0.0)))
+    # the peak must stand clear of the floors as the smoothness check requires of its bins
+    if a + b <= 0 or a + b < (NOISE_FLOOR_FACTOR - 1.0) * (fl_in + fl_anti) * np.sum(sel):
+        return None
+    return a / (a + b)
+
+
+def _symmetry_agrees(
+    name: str, f: np.ndarray, p_in: np.ndarray, p_anti: np.ndarray, mode: Mode
+) -> tuple[bool, float | None]:
+    share = in_phase_share(f, p_in, p_anti, mode.fn_hz)
+    if share is None:
+        return True, None
+    return (share > 0.5) == (name == "bounce"), share
+
+
+def _log_t2(f: np.ndarray, fn_hz: float, zeta: float) -> np.ndarray:
+    return cast("np.ndarray", np.log(np.abs(transmissibility(f, Mode("", fn_hz, zeta, ""))) ** 2))
+
+
+def _ratio_fit_costs(
+    f: np.ndarray,
+    p_in: np.ndarray,
+    p_anti: np.ndarray,
+    lo_hz: float,
+    hi_hz: float,
+    bounces: list[tuple[float, float]],
+) -> tuple[np.ndarray | None, float, tuple[float, float] | None, dict[str, Any]]:
+    """Weighted residual of the log ratio anti/in for each bounce (best roll beside it).
+
+    Returns (costs per bounce, cost with no bounce, the roll fitted beside the best bounce,
+    info); costs None when too few bins stand clear of the noise floor.
+    """
+    fl_in, fl_anti = _noise_floor(f, p_in), _noise_floor(f, p_anti)
+    q_in, q_anti = p_in - fl_in, p_anti - fl_anti
+    sel = (
+        (f >= lo_hz)
+        & (f <= hi_hz)
+        & (p_in > SYMMETRY_FLOOR_FACTOR * fl_in)
+        & (p_anti > SYMMETRY_FLOOR_FACTOR * fl_anti)
+        & (q_in > 0)
+        & (q_anti > 0)
+    )
+    info: dict[str, Any] = {"bins": int(np.count_nonzero(sel))}
+    if np.count_nonzero(sel) < 16:
+        info["reason"] = "fewer than 16 bins where both parts stand clear of the noise floor"
+        return None, math.inf, None, info
+    fs_, qi, qa = f[sel], q_in[sel], q_anti[sel]
+    info["band_hz"] = [float(fs_[0]), float(fs_[-1])]
+    # the variance of log(q) from a Welch estimate p of q + floor grows as (p / q)^2
+    weight = np.sqrt(1.0 / ((p_in[sel] / qi) ** 2 + (p_anti[sel] / qa) ** 2))
+    basis, _ = np.linalg.qr(np.vander(np.log(fs_), 3) * weight[:, None])
+
+    def residual(v: np.ndarray) -> np.ndarray:
+        v = v * weight
+        return cast("np.ndarray", v - (v @ basis) @ basis.T)
+
+    r_lo, r_hi = SMOOTHNESS_SCAN_HZ["roll"]
+    rolls = [(float(fn), z) for fn in np.geomspace(r_lo, r_hi, 48) for z in SYMMETRY_SCAN_DAMPING]
+    zero = np.zeros_like(fs_)
+    a_b = residual(np.array([_log_t2(fs_, *m) for m in bounces] + [zero]))
+    a_r = residual(np.array([_log_t2(fs_, *m) for m in rolls] + [zero]))
+    r0 = residual(np.log(qa / qi))
+    # |r0 - a_r[j] + a_b[i]|^2 for every pair (i, j), the last row/column being "no mode"
+    cost = (
+        float(r0 @ r0)
+        + np.sum(a_r * a_r, axis=1)[None, :]
+        + np.sum(a_b * a_b, axis=1)[:, None]
+        - 2.0 * (a_r @ r0)[None, :]
+        + 2.0 * (a_b @ r0)[:, None]
+        - 2.0 * (a_b @ a_r.T)
+    )
+    fb = np.array([m[0] for m in bounces] + [0.0])
+    fr = np.array([m[0] for m in rolls] + [np.inf])
+    cost[(fr[None, :] < SYMMETRY_MIN_ROLL_RATIO * fb[:, None])] = np.inf
+    best_roll = np.argmin(cost, axis=1)
+    per_bounce = cost[np.arange(cost.shape[0]), best_roll]
+    i = int(np.argmin(per_bounce[:-1])) if bounces else 0
+    j = int(best_roll[i]) if bounces else len(rolls)
+    roll = rolls[j] if j < len(rolls) else None
+    return per_bounce[:-1], float(per_bounce[-1]), roll, info
+
+
+def symmetry_bounce(
+    f: np.ndarray, p_in: np.ndarray, p_anti: np.ndarray, lo_hz: float, hi_hz: float
+) -> tuple[Mode | None, dict[str, Any]]:
+    """The bounce that best explains the ratio of the anti-phase to the in-phase acceleration
+    spectrum.
+
+    ``log(anti / in) = log|T_roll|² − log|T_bounce|² + a quadratic in log f``: both parts
+    see the same terrain through the same tyres, so the terrain's spectrum and the contact
+    patch's notch divide out, and the quadratic takes the two tracks' coherence (which lowers
+    the anti-phase part at long wavelengths). Fitted by weighted least squares (weights from
+    each bin's noise-floor share) over a grid of bounce × roll modes (the roll at least
+    ``SYMMETRY_MIN_ROLL_RATIO`` above the bounce, or none) on the bins where both spectra stand
+    ``SYMMETRY_FLOOR_FACTOR`` above their floors. The bounce is returned when it fits the ratio
+    clearly better than no bounce (residual below ``SMOOTHNESS_SWITCH`` of it) and its motion is
+    in-phase (:func:`in_phase_share`).
+    """
+    b_lo, b_hi = SMOOTHNESS_SCAN_HZ["bounce"]
+    bounces = [(float(fn), z) for fn in np.geomspace(b_lo, b_hi, 48) for z in SYMMETRY_SCAN_DAMPING]
+    costs, none, roll, info = _ratio_fit_costs(f, p_in, p_anti, lo_hz, hi_hz, bounces)
+    if costs is None:
+        return None, info
+    i = int(np.argmin(costs))
+    info["residual_vs_no_bounce"] = float(costs[i] / none) if none > 0 else 1.0
+    if not info["residual_vs_no_bounce"] < SMOOTHNESS_SWITCH:
+        info["reason"] = "no bounce explains the in-phase/anti-phase ratio"
+        return None, info
+    bounce = Mode("bounce", *bounces[i], "data (in-phase/anti-phase ratio)")
+    if roll is not None:
+        info["roll_fitted_beside"] = Mode("roll", *roll, "ratio fit").to_dict()
+    agrees, share = _symmetry_agrees("bounce", f, p_in, p_anti, bounce)
+    info["in_phase_share"] = share
+    if not agrees:
+        info["reason"] = "the best fitting bounce is not an in-phase motion"
+        return None, info
+    return bounce, info
+
+
+def ratio_confirms_bounce(
+    f: np.ndarray,
+    p_in: np.ndarray,
+    p_anti: np.ndarray,
+    lo_hz: float,
+    hi_hz: float,
+    bounce: Mode,
+) -> float | None:
+    """Residual of the in-phase/anti-phase ratio fit with a bounce at ``bounce``'s frequency
+    (its own damping or one of ``SYMMETRY_SCAN_DAMPING``: a half-power width read off a
+    notched spectrum is not reliable) relative to no bounce (:func:`symmetry_bounce`'s model;
+    None: too few bins clear of the floor)."""
+    dampings = sorted({bounce.zeta, *SYMMETRY_SCAN_DAMPING})
+    costs, none, _, _ = _ratio_fit_costs(
+        f, p_in, p_anti, lo_hz, hi_hz, [(bounce.fn_hz, z) for z in dampings]
+    )
+    if costs is None or not none > 0:
+        return None
+    return float(np.min(costs) / none)
+
+
 def refine_modes(
     accel_left: np.ndarray,
     accel_right: np.ndarray,
@@ -110,8 +303,14 @@ def refine_modes(
     by_name = {m.name: m for m in modes}
     if nperseg < 64 or hi <= 2 * lo:
         return modes, {"skipped": "record too short for the spectral check", **info}
-    for name, sig in (("bounce", 0.5 * (aL + aR)), ("roll", 0.5 * (aL - aR))):
-        f, p = signal.welch(sig, fs=fs_hz, nperseg=nperseg)
+    f_all, p_in = signal.welch(0.5 * (aL + aR), fs=fs_hz, nperseg=nperseg)
+    _, p_anti = signal.welch(0.5 * (aL - aR), fs=fs_hz, nperseg=nperseg)
+
+    def symmetric(name: str, mode: Mode) -> bool:
+        return _symmetry_agrees(name, f_all, p_in, p_anti, mode)[0]
+
+    for name, p in (("bounce", p_in), ("roll", p_anti)):
+        f = f_all
         sel = (f >= lo) & (f <= hi) & (p > 0) & _above_noise_floor(f, p)
         f, p = f[sel], p[sel]
         if f.size < 16:
@@ -139,14 +338,36 @@ def refine_modes(
         for fn in np.geomspace(*SMOOTHNESS_SCAN_HZ[name], 30):
             for zeta in SMOOTHNESS_DAMPING:
                 cand = Mode(name, float(fn), zeta, "data (spectral smoothness)")
+                if not symmetric(name, cand):
+                    continue  # e.g. the body's bounce in the anti-phase spectrum: no roll
                 s = spectral_roughness(f, p, cand, max_gain)
                 if s < s_best:
                     best, s_best = cand, s
         decision = "kept"
         if chosen is not None and s_chosen > SMOOTHNESS_REJECT[name] * s_none:
-            chosen, decision = None, "dropped: undoing it roughens the spectrum"
+            # the in-phase spectrum alone also holds the terrain's slope and the contact
+            # patch's notch; the ratio to the anti-phase one has neither
+            confirm = (
+                ratio_confirms_bounce(f_all, p_in, p_anti, lo, hi, chosen)
+                if name == "bounce"
+                else None
+            )
+            if confirm is not None and confirm < SMOOTHNESS_SWITCH and symmetric(name, chosen):
+                decision = (
+                    "kept: the in-phase/anti-phase ratio confirms it "
+                    f"(residual {confirm:.2f} of no bounce)"
+                )
+            else:
+                chosen, decision = None, "dropped: undoing it roughens the spectrum"
         if best is not None and s_best < SMOOTHNESS_SWITCH * min(s_chosen, s_none):
             chosen, decision = best, "replaced by the smoothest scanned mode"
+        elif chosen is not None and not symmetric(name, chosen):
+            share = _symmetry_agrees(name, f_all, p_in, p_anti, chosen)[1]
+            chosen = None
+            decision = (
+                f"dropped: its motion is mainly {'anti-phase' if name == 'bounce' else 'in-phase'}"
+                f" (in-phase share {share:.2f})"
+            )
         info[name] = {
             "given": by_name[name].to_dict() if name in by_name else None,
             "decision": decision if by_name.get(name) or chosen else "none",
@@ -157,4 +378,9 @@ def refine_modes(
         }
         if chosen is not None:
             out.append(chosen)
+    if not any(m.name == "bounce" for m in out):
+        found, search = symmetry_bounce(f_all, p_in, p_anti, lo, hi)
+        if found is not None:
+            search["bounce"] = found.to_dict()
+        info.setdefault("bounce", {"decision": "none"})["symmetry_search"] = search
     return out, info

@@ -172,7 +172,14 @@ def track_modes(inverse_info: dict[str, Any]) -> tuple[list[Any], list[Any]]:
         if given and given.get("source") == "vehicle" and entry["decision"].startswith("dropped"):
             residual.append(Mode(**given))
     if inverse_info.get("kind", "none") != "none" and not any(m.name == "bounce" for m in residual):
-        residual.append(Mode("bounce", LOWEST_BOUNCE_HZ, 0.05, "lowest plausible"))
+        # the bounce the in-phase/anti-phase ratio shows (effprof.mode_check.symmetry_bounce),
+        # else the lowest a tractor has
+        bounce_check = (inverse_info.get("spectral_check") or {}).get("bounce")
+        search = bounce_check.get("symmetry_search", {}) if isinstance(bounce_check, dict) else {}
+        if "bounce" in search:
+            residual.append(Mode(**search["bounce"]))
+        else:
+            residual.append(Mode("bounce", LOWEST_BOUNCE_HZ, 0.05, "lowest plausible"))
     return [], residual
 
 
