@@ -169,3 +169,17 @@ def test_symmetry_search_finds_no_bounce_without_one():
     f, p_in, p_anti = _spectra(aL, aR)
     mode, search = mode_check.symmetry_bounce(f, p_in, p_anti, 0.5, 20.0)
     assert mode is None, search
+
+
+def test_ratio_confirms_the_bounce_but_not_a_wrong_one_beside_it():
+    """The in-phase/anti-phase ratio confirms a bounce where the wheels really bounce, not a
+    wrong one whose neighbourhood holds the real one's dip (another tractor's parameters)."""
+    rng = np.random.default_rng(7)
+    bounce, roll = Mode("bounce", 3.6, 0.08, "test"), Mode("roll", 9.0, 0.1, "test")
+    aL, aR = _two_wheels(rng, int(FS * 400), bounce, roll, slope=0.3, notch_hz=7.0, noise=0.02)
+    f, p_in, p_anti = _spectra(aL, aR)
+    confirmed, info = mode_check.ratio_confirms_bounce(f, p_in, p_anti, 0.5, 20.0, bounce)
+    assert confirmed, info
+    wrong = Mode("bounce", 2.6, 0.1, "vehicle")
+    confirmed, info = mode_check.ratio_confirms_bounce(f, p_in, p_anti, 0.5, 20.0, wrong)
+    assert not confirmed and info["best_nearby_hz"] > 3.0, info

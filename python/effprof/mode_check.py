@@ -33,7 +33,7 @@ import math
 from typing import Any, cast
 
 import numpy as np
-from scipy import signal
+from scipy import signal, stats
 
 from effprof.dynamics import Mode, transmissibility
 
@@ -244,6 +244,14 @@ def symmetry_bounce(
     return bounce, info
 
 
+#: a given bounce is confirmed by the ratio when the ratio's own best bounce near it lies within
+#: this relative distance (a single-mode fit of a ratio that also holds the body's pitch is
+#: pulled towards the pitch by up to about this much)
+SYMMETRY_CONFIRM_TOLERANCE = 0.2
+#: significance level of the F test by which the ratio confirms a given bounce
+SYMMETRY_CONFIRM_LEVEL = 0.99
+
+
 def ratio_confirms_bounce(
     f: np.ndarray,
     p_in: np.ndarray,
@@ -251,18 +259,41 @@ def ratio_confirms_bounce(
     lo_hz: float,
     hi_hz: float,
     bounce: Mode,
-) -> float | None:
-    """Residual of the in-phase/anti-phase ratio fit with a bounce at ``bounce``'s frequency
-    (its own damping or one of ``SYMMETRY_SCAN_DAMPING``: a half-power width read off a
-    notched spectrum is not reliable) relative to no bounce (:func:`symmetry_bounce`'s model;
-    None: too few bins clear of the floor)."""
+) -> tuple[bool, dict[str, Any]]:
+    """Whether the in-phase/anti-phase ratio shows ``bounce`` (:func:`symmetry_bounce`'s model
+    fitted over ``fn / 2 .. 2 fn``, where this bounce shapes the ratio, rather than the whole
+    band, whose other modes and the soil's notches would drown it).
+
+    Confirmed when a bounce at ``fn`` (its own damping or one of ``SYMMETRY_SCAN_DAMPING``: a
+    half-power width read off a notched spectrum is not reliable) explains the ratio
+    significantly better than no bounce (nested-model F test of its two parameters at the
+    ``SYMMETRY_CONFIRM_LEVEL``), and the best bounce scanned over ``fn / 1.5 .. 1.5 fn`` lies
+    within ``SYMMETRY_CONFIRM_TOLERANCE`` of it (so that a wrong given mode next to the real
+    one is not confirmed by the real one's dip).
+    """
+    lo, hi = max(lo_hz, bounce.fn_hz / 2), min(hi_hz, bounce.fn_hz * 2)
     dampings = sorted({bounce.zeta, *SYMMETRY_SCAN_DAMPING})
-    costs, none, _, _ = _ratio_fit_costs(
-        f, p_in, p_anti, lo_hz, hi_hz, [(bounce.fn_hz, z) for z in dampings]
-    )
+    given = [(bounce.fn_hz, z) for z in dampings]
+    scanned = [
+        (float(fn), z)
+        for fn in np.geomspace(bounce.fn_hz / 1.5, bounce.fn_hz * 1.5, 17)
+        for z in SYMMETRY_SCAN_DAMPING
+    ]
+    costs, none, _, info = _ratio_fit_costs(f, p_in, p_anti, lo, hi, given + scanned)
     if costs is None or not none > 0:
-        return None
-    return float(np.min(costs) / none)
+        return False, info
+    best = scanned[int(np.argmin(costs[len(given) :]))][0]
+    cost = float(np.min(costs[: len(given)]))
+    info["residual_vs_no_bounce"] = cost / none
+    info["best_nearby_hz"] = best
+    # parameters: the quadratic and the roll (no bounce), plus the bounce's two
+    dof = info["bins"] - 7
+    significant = dof > 0 and (
+        cost <= 0
+        or ((none - cost) / 2) / (cost / dof) > float(stats.f.ppf(SYMMETRY_CONFIRM_LEVEL, 2, dof))
+    )
+    confirmed = significant and abs(best / bounce.fn_hz - 1) <= SYMMETRY_CONFIRM_TOLERANCE
+    return bool(confirmed), info
 
 
 def refine_modes(
@@ -347,15 +378,16 @@ def refine_modes(
         if chosen is not None and s_chosen > SMOOTHNESS_REJECT[name] * s_none:
             # the in-phase spectrum alone also holds the terrain's slope and the contact
             # patch's notch; the ratio to the anti-phase one has neither
-            confirm = (
+            confirmed, confirm = (
                 ratio_confirms_bounce(f_all, p_in, p_anti, lo, hi, chosen)
                 if name == "bounce"
-                else None
+                else (False, {})
             )
-            if confirm is not None and confirm < SMOOTHNESS_SWITCH and symmetric(name, chosen):
+            if confirmed and symmetric(name, chosen):
                 decision = (
-                    "kept: the in-phase/anti-phase ratio confirms it "
-                    f"(residual {confirm:.2f} of no bounce)"
+                    "kept: the in-phase/anti-phase ratio confirms it (residual "
+                    f"{confirm['residual_vs_no_bounce']:.2f} of no bounce's, best nearby "
+                    f"{confirm['best_nearby_hz']:.3g} Hz)"
                 )
             else:
                 chosen, decision = None, "dropped: undoing it roughens the spectrum"
