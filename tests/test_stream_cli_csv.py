@@ -310,3 +310,24 @@ def test_speed_of_the_runs_own_file_streams(csv_run, tmp_path):
     with pytest.raises(io.RunError) as streamed:
         list(CsvRunStream(str(toml), {}, block_bytes=8192).blocks())
     assert str(streamed.value) == str(batch.value)
+
+
+def test_stop_speed_reaches_the_stream_from_the_command_line(csv_run, tmp_path):
+    run, paths, d = csv_run
+    lines = (d / "log.csv").read_text().splitlines()
+    rows = [line.split(",") for line in lines[1:]]
+    for i in range(12_000, 15_000):  # 6 s creeping at 0.15 m/s, across block boundaries
+        rows[i][4] = "0.15"
+    (tmp_path / "log.csv").write_text("\n".join([lines[0]] + [",".join(c) for c in rows]) + "\n")
+    toml = tmp_path / "stops.toml"
+    toml.write_text(paths["column"].read_text())
+    from effprof import pipeline
+
+    batch = pipeline.estimate(io.read_run(toml), pipeline.EstimateConfig(stop_speed_mps=0.2))
+    out = tmp_path / "out"
+    assert _main(["stream", str(toml), "-o", str(out), "-q", "--stop-speed-mps", "0.2"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["stream"]["stops"] == pytest.approx(batch.report["preprocessing"]["stops"])
+    assert report["stream"]["stops"]["creeping_samples"] == 3000
+    got = _profiles(out)
+    np.testing.assert_allclose(got[:, 0], batch.distance_m[: len(got)], atol=1e-6)
