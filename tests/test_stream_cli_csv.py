@@ -331,3 +331,28 @@ def test_stop_speed_reaches_the_stream_from_the_command_line(csv_run, tmp_path):
     assert report["stream"]["stops"]["creeping_samples"] == 3000
     got = _profiles(out)
     np.testing.assert_allclose(got[:, 0], batch.distance_m[: len(got)], atol=1e-6)
+
+
+def test_csv_options_and_a_units_row_stream_as_the_batch_reads_them(tmp_path):
+    rng = np.random.default_rng(0)
+    n, fs = 4000, 200.0
+    accel_g = rng.standard_normal((3, n)) * 0.05
+    lines = ["time;acc_l;acc_r;acc_m;speed", "s;g;g;g;km/h"]
+    for i in range(n):
+        cells = (i / fs, *accel_g[:, i], 4.0 + 0.5 * np.sin(i / 300))
+        lines.append(";".join(f"{x:.6f}".replace(".", ",") for x in cells))
+    (tmp_path / "log.csv").write_text("\n".join(lines) + "\n")
+    toml = tmp_path / "run.toml"
+    toml.write_text(
+        '[run]\nfile = "log.csv"\ntime_column = "time"\nspeed_column = "speed"\n'
+        '[run.csv]\ndelimiter = ";"\ndecimal = ","\n'
+        '[channels]\nleft = "acc_l"\nright = "acc_r"\nnoise = "acc_m"\n'
+    )
+    whole = io.read_run(toml)
+    stream = CsvRunStream(str(toml), {}, block_bytes=4096)
+    assert stream.meta["units"] == whole.meta["units"] == {"left": "g", "right": "g", "noise": "g"}
+    blocks = list(stream.blocks())
+    assert len(blocks) > 10
+    for role in ("left", "right", "noise"):
+        np.testing.assert_array_equal(np.concatenate([b[role] for b in blocks]), whole.accel[role])
+    np.testing.assert_array_equal(np.concatenate([b["speed"] for b in blocks]), whole.speed_mps)
