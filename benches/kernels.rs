@@ -117,9 +117,10 @@ fn bench_tensor(c: &mut Criterion) {
         let v: Vec<f64> = (0..n).map(|i| 1.0 / (1.0 + i as f64)).collect();
         let u: Vec<f64> = (0..n).map(|i| (i as f64).cos()).collect();
         // the two contractions of one iteration (gradient, then step polynomial)
+        let mut ax = vec![0.0; n];
         group.bench_with_input(BenchmarkId::new("iteration", n), &n, |b, _| {
             b.iter(|| {
-                let first = tensor.first(black_box(&v));
+                let first = tensor.first_into(black_box(&v), &mut ax);
                 let second = tensor.second(black_box(&v), black_box(&u));
                 (first, second)
             })

@@ -2,13 +2,52 @@
 //!
 //! Pushes a stationary 3-channel mixture in chunks of 4096 samples at the defaults (an update at
 //! every block end) and with `update_every = 2^19` (no update inside the timed pushes), and one
-//! read pass `W x` of the same chunk, interleaved; prints medians of repeated sweeps in µs per
-//! chunk and the update's cost (the difference). `cargo bench --bench stream -- N LOOPS` sets
+//! read pass `W x` of the same chunk, interleaved; prints medians of repeated sweeps in CPU µs per
+//! chunk, the update's cost (the difference) and the allocations per chunk (a counting
+//! allocator). `cargo bench --bench stream -- N LOOPS` sets
 //! the channel count and the number of sweeps (for a profiler, e.g. `perf record`).
 use _core::{Chunk, Elem, Out, StreamOptions, StreamSeparator};
 use faer::{MatMut, MatRef};
+use std::alloc::{GlobalAlloc, Layout, System};
 use std::hint::black_box;
-use std::time::Instant;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// The system allocator, counting allocations (to show that pushes allocate nothing).
+struct Counting;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded unchanged.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded unchanged.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// The calling thread's CPU time in seconds (less disturbed by a loaded machine than the wall
+/// clock).
+fn cpu_now() -> f64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid timespec to write into.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
 
 /// Independent non-Gaussian sources (uniform, Laplacian-like, binary) mixed into `n` channels.
 fn mixture(n: usize, len: usize) -> Vec<f64> {
@@ -62,7 +101,8 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// µs per chunk of pushing `x` (after `warm` samples) through a separator with `update_every`.
-fn pushes(x: &[f64], n: usize, len: usize, update_every: usize, loops: usize) -> Vec<f64> {
+/// Also the allocations per chunk.
+fn pushes(x: &[f64], n: usize, len: usize, update_every: usize, loops: usize) -> (Vec<f64>, f64) {
     let mut opts = StreamOptions::new(n);
     opts.update_every = update_every;
     let mut sep = StreamSeparator::new(opts, Elem::F64).unwrap();
@@ -76,17 +116,20 @@ fn pushes(x: &[f64], n: usize, len: usize, update_every: usize, loops: usize) ->
     .unwrap();
     let mut out = vec![0.0; n * CHUNK_LEN];
     let chunks = (len - warm) / CHUNK_LEN;
-    let mut times = Vec::new();
+    let mut times = Vec::with_capacity(loops);
+    let mut allocations = 0;
     for _ in 0..loops {
-        let start = Instant::now();
+        let before = ALLOCATIONS.load(Ordering::Relaxed);
+        let start = cpu_now();
         for c in 0..chunks {
             let chunk = Chunk::f64(all.subcols(warm + c * CHUNK_LEN, CHUNK_LEN));
             let mut o = Out::f64(MatMut::from_row_major_slice_mut(&mut out, n, CHUNK_LEN));
             sep.push(black_box(&chunk), &mut o).unwrap();
         }
-        times.push(start.elapsed().as_secs_f64() * 1e6 / chunks as f64);
+        times.push((cpu_now() - start) * 1e6 / chunks as f64);
+        allocations += ALLOCATIONS.load(Ordering::Relaxed) - before;
     }
-    times
+    (times, allocations as f64 / (loops * chunks) as f64)
 }
 
 /// µs per chunk of one read pass `y = W x` (plain loops, contiguous rows).
@@ -96,7 +139,7 @@ fn read_passes(x: &[f64], n: usize, len: usize, loops: usize) -> Vec<f64> {
     let chunks = len / CHUNK_LEN;
     let mut times = Vec::new();
     for _ in 0..loops {
-        let start = Instant::now();
+        let start = cpu_now();
         for c in 0..chunks {
             let t0 = c * CHUNK_LEN;
             for r in 0..n {
@@ -115,7 +158,7 @@ fn read_passes(x: &[f64], n: usize, len: usize, loops: usize) -> Vec<f64> {
             }
             black_box(&mut out);
         }
-        times.push(start.elapsed().as_secs_f64() * 1e6 / chunks as f64);
+        times.push((cpu_now() - start) * 1e6 / chunks as f64);
     }
     times
 }
@@ -132,15 +175,21 @@ fn main() {
     let mut with_updates = Vec::new();
     let mut without = Vec::new();
     let mut read = Vec::new();
+    let (mut alloc_updates, mut alloc_without) = (0.0, 0.0);
     for _ in 0..loops {
-        with_updates.extend(pushes(&x, n, len, 4096, 1));
-        without.extend(pushes(&x, n, len, 1 << 19, 1));
+        let (t, a) = pushes(&x, n, len, 4096, 1);
+        with_updates.extend(t);
+        alloc_updates = a;
+        let (t, a) = pushes(&x, n, len, 1 << 19, 1);
+        without.extend(t);
+        alloc_without = a;
         read.extend(read_passes(&x, n, len, 1));
     }
     let (p, q, r) = (median(with_updates), median(without), median(read));
     println!(
         "n = {n}, chunk {CHUNK_LEN}: push {p:.2} µs ({:.2} read passes, {:.1} M samples/s); \
-         without updates {q:.2} µs ({:.2} passes); read pass {r:.2} µs; update ≈ {:.2} µs",
+         without updates {q:.2} µs ({:.2} passes); read pass {r:.2} µs; update ≈ {:.2} µs; \
+         allocations per chunk {alloc_updates:.1} (without updates {alloc_without:.1})",
         p / r,
         CHUNK_LEN as f64 / p,
         q / r,

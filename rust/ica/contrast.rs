@@ -41,16 +41,15 @@ pub fn kurtosis<T: Scalar>(ya2: f64, y2: T, ya4: f64) -> f64 {
 
 /// Gradient `g = 4 ((a − b E{y²}*) p2 − p1 c) / p2³` with `p1 = E|y|⁴ − |E{y²}|²`,
 /// `p2 = E|y|²`, `a = E{|y|² y* z}`, `b = E{y z}`, `c = E{y* z}`.
-pub fn gradient<T: Scalar>(ya2: f64, y2: T, ya4: f64, a: &[T], b: &[T], c: &[T]) -> Vec<T> {
+/// Written into `out`.
+pub fn gradient<T: Scalar>(ya2: f64, y2: T, ya4: f64, a: &[T], b: &[T], c: &[T], out: &mut [T]) {
     let p1 = ya4 - y2.abs2();
     let p2 = ya2;
     let y2c = y2.conj();
     let factor = 4.0 / (p2 * p2 * p2);
-    a.iter()
-        .zip(b)
-        .zip(c)
-        .map(|((&ai, &bi), &ci)| ((ai - bi * y2c).scale(p2) - ci.scale(p1)).scale(factor))
-        .collect()
+    for (o, ((&ai, &bi), &ci)) in out.iter_mut().zip(a.iter().zip(b).zip(c)) {
+        *o = ((ai - bi * y2c).scale(p2) - ci.scale(p1)).scale(factor);
+    }
 }
 
 /// The step polynomials: numerator `h` (degree 4), denominator root `i` (degree 2) of

@@ -10,8 +10,8 @@ use crate::stats::{moments, tensor_moments, Moments, TensorMoments};
 /// computed (data passes or moment tensor). Vectors are in x-space: `y = v^H (x − mean)`,
 /// `γ = u^H (x − mean)`.
 pub trait LineEngine<T: Scalar>: Sync {
-    /// `E|y|⁴` and `E{|y|² y* (x − mean)}`.
-    fn first(&self, v: &[T]) -> (f64, Vec<T>);
+    /// `E|y|⁴`, and `E{|y|² y* (x − mean)}` into `ax`.
+    fn first(&self, v: &[T], ax: &mut [T]) -> f64;
     /// Means of `|γ|⁴`, `|γ|² r`, `r²` and `|y|² |γ|²` with `r = Re(y γ*)`.
     fn second(&self, v: &[T], u: &[T]) -> Pass2Sums;
 }
@@ -42,8 +42,8 @@ impl IcaScalar for C64 {
 }
 
 impl LineEngine<f64> for TensorMoments {
-    fn first(&self, v: &[f64]) -> (f64, Vec<f64>) {
-        TensorMoments::first(self, v)
+    fn first(&self, v: &[f64], ax: &mut [f64]) -> f64 {
+        TensorMoments::first_into(self, v, ax)
     }
     fn second(&self, v: &[f64], u: &[f64]) -> Pass2Sums {
         TensorMoments::second(self, v, u)
@@ -67,7 +67,7 @@ struct DataPass<'a, T> {
 }
 
 impl<T: Scalar> LineEngine<T> for DataPass<'_, T> {
-    fn first(&self, v: &[T]) -> (f64, Vec<T>) {
+    fn first(&self, v: &[T], ax: &mut [T]) -> f64 {
         let vc: Vec<T> = v.iter().map(|x| x.conj()).collect();
         let kernel = Pass1Kernel {
             mean: &self.mean,
@@ -82,7 +82,10 @@ impl<T: Scalar> LineEngine<T> for DataPass<'_, T> {
             }
         }
         let inv = 1.0 / self.x.len() as f64;
-        (sum_ya4 * inv, sum_ax.iter().map(|s| s.scale(inv)).collect())
+        for (o, s) in ax.iter_mut().zip(&sum_ax) {
+            *o = s.scale(inv);
+        }
+        sum_ya4 * inv
     }
 
     fn second(&self, v: &[T], u: &[T]) -> Pass2Sums {

@@ -5,7 +5,7 @@ use crate::data::pages::advise_huge_pages;
 use crate::data::Samples;
 use crate::error::{CoreError, Result};
 use crate::ica::engine::{data_pass, IcaScalar, LineEngine};
-use crate::ica::extraction::{Problem, Stop};
+use crate::ica::extraction::{Buffers, Problem, Stop};
 use crate::ica::mixing::mixing;
 use crate::ica::options::{
     check_warm_start, Checked, Deflation, Mode, Options, AUTO_TENSOR_MAX_CHANNELS,
@@ -104,7 +104,8 @@ pub fn robustica_into<T: IcaScalar>(
             (mom, engine) = data_pass(samples)?;
         }
     }
-    let (sep, mom) = separate(mom, engine, len, opts, &checked, None)?;
+    let mut buffers = Buffers::new(n, checked.dim);
+    let (sep, mom) = separate(mom, &*engine, len, opts, &checked, None, &mut buffers)?;
     let vc_rows = sep.xspace.adjoint();
     advise_huge_pages(sources);
     let non_finite = T::write_sources(&samples, &mom.mean, &vc_rows.data, k, sources);
@@ -146,14 +147,15 @@ pub(crate) struct Separation<T> {
 /// RobustICA from the moments of `len` samples and an engine for their fourth-order statistics
 /// (data passes or moment tensor), with options already checked by [`Options::validate`].
 /// `xspace_init` (`n × k`, x-space vectors) overrides `opts.w_init` as the starting point: a
-/// warm start from an earlier separation.
-pub(crate) fn separate<'a, T: Scalar>(
+/// warm start from an earlier separation. The iterations work in `buffers`.
+pub(crate) fn separate<T: Scalar>(
     mom: Moments<T>,
-    engine: Box<dyn LineEngine<T> + 'a>,
+    engine: &dyn LineEngine<T>,
     len: usize,
     opts: &Options<T>,
     checked: &Checked,
     xspace_init: Option<&Dense<T>>,
+    buffers: &mut Buffers<T>,
 ) -> Result<(Separation<T>, Moments<T>)> {
     let (n, k) = (mom.mean.len(), checked.sources);
     mom.reject_constant()?;
@@ -212,7 +214,8 @@ pub(crate) fn separate<'a, T: Scalar>(
         if let Some(p) = &projector {
             w = p.mul_vec(&w);
         }
-        let (w, iters, stop) = problem.extract(&l, projector.as_ref(), w, checked.kurtsign[src])?;
+        let (w, iters, stop) =
+            problem.extract(&l, projector.as_ref(), w, checked.kurtsign[src], buffers)?;
         for (i, &wi) in w.iter().enumerate() {
             extracting[(i, src)] = wi;
         }

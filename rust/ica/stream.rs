@@ -15,7 +15,10 @@
 //!
 //! The pilot basis comes from the first `min(update_every, 4096)` samples, kept until then.
 //! A chunk is checked (finite, bounded) before anything changes, so a bad chunk is rejected
-//! whole. `push` allocates nothing: every buffer is made when the separator is.
+//! whole. Between updates `push` allocates nothing; the block update's buffers (moments,
+//! tensor, matching, model and transition, the iterations' vectors) are made with the separator
+//! and are not part of its state, so the update allocates only inside the RobustICA run's
+//! whitening and result matrices.
 // Channel loops index several per-channel arrays with the same index.
 #![allow(clippy::needless_range_loop)]
 // `!(v <= limit)` is meant: it is true for NaN as well.
@@ -23,6 +26,7 @@
 
 use crate::data::{Samples, CHUNK};
 use crate::error::{CoreError, Result};
+use crate::ica::extraction::Buffers;
 use crate::ica::options::{Checked, Deflation, Mode, Options};
 use crate::ica::robustica::separate;
 use crate::kernels::monomials::Monomials;
@@ -32,7 +36,8 @@ use crate::kernels::tensor::{
 use crate::linalg::Dense;
 use crate::simd::{dispatch, isa, Lanes, SimdKernel};
 use crate::stats::pilot::{pilot, Pilot};
-use crate::stats::tensor::{from_raw_sums, from_weighted_sums};
+use crate::stats::tensor::{from_weighted_sums_into, TensorMoments};
+use crate::stats::Moments;
 use faer::MatRef;
 use std::marker::PhantomData;
 
@@ -422,6 +427,19 @@ struct Model {
     cov: Dense<f64>,
 }
 
+impl Model {
+    fn zeros(n: usize, k: usize) -> Self {
+        Self {
+            w: vec![0.0; k * n],
+            c: vec![0.0; k],
+            xspace: Dense::zeros(n, k),
+            mixing: Dense::zeros(n, k),
+            mean: vec![0.0; n],
+            cov: Dense::zeros(n, n),
+        }
+    }
+}
+
 /// The output's transition from one separation to the next over `len` samples from `start`:
 /// `y = (W₀ xc − c₀) + α (D xc − d)`, `α = (t − start + 1) / len`.
 #[derive(Clone, Debug, PartialEq)]
@@ -434,12 +452,29 @@ struct Fade {
     dc: Vec<f64>,
 }
 
+impl Fade {
+    fn zeros(n: usize, k: usize) -> Self {
+        Self {
+            start: 0,
+            len: 1,
+            w0: vec![0.0; k * n],
+            c0: vec![0.0; k],
+            dw: vec![0.0; k * n],
+            dc: vec![0.0; k],
+        }
+    }
+}
+
 /// Online RobustICA over a stream of chunks (see the module documentation).
 pub struct StreamSeparator {
     opts: StreamOptions,
     k: usize,
     /// The RobustICA options of every update, validated when the separator is made.
+    ica: Options<f64>,
     checked: Checked,
+    /// The vectors of the update's iterations, and its other buffers.
+    buffers: Buffers<f64>,
+    scratch: UpdateScratch,
     elem: Elem,
     index: Monomials,
     plan: TilePlan,
@@ -479,21 +514,54 @@ fn chi2_quantile(dof: f64, z: f64) -> f64 {
     dof * (1.0 - a + z * a.sqrt()).powi(3)
 }
 
-/// Maximum-weight assignment on a `k × k` matrix (Hungarian method, `O(k³)`): `perm[r]` is the
-/// column given to row `r`.
-fn assignment(weight: &[f64], k: usize) -> Vec<usize> {
+/// The buffers of [`assignment`] for `k × k` matrices; `perm[r]` is the column given to row `r`.
+struct Assignment {
+    u: Vec<f64>,
+    v: Vec<f64>,
+    owner: Vec<usize>,
+    way: Vec<usize>,
+    minv: Vec<f64>,
+    used: Vec<bool>,
+    perm: Vec<usize>,
+}
+
+impl Assignment {
+    fn new(k: usize) -> Self {
+        Self {
+            u: vec![0.0; k + 1],
+            v: vec![0.0; k + 1],
+            owner: vec![0; k + 1],
+            way: vec![0; k + 1],
+            minv: vec![0.0; k + 1],
+            used: vec![false; k + 1],
+            perm: vec![0; k],
+        }
+    }
+}
+
+/// Maximum-weight assignment on a `k × k` matrix (Hungarian method, `O(k³)`) into `a.perm`.
+fn assignment(weight: &[f64], k: usize, a: &mut Assignment) {
     // Minimum cost with cost = −weight, potentials u (rows), v (columns), 1-based internally.
     let inf = f64::INFINITY;
     let cost = |i: usize, j: usize| -weight[(i - 1) * k + (j - 1)];
-    let mut u = vec![0.0; k + 1];
-    let mut v = vec![0.0; k + 1];
-    let mut owner = vec![0usize; k + 1];
-    let mut way = vec![0usize; k + 1];
+    let Assignment {
+        u,
+        v,
+        owner,
+        way,
+        minv,
+        used,
+        perm,
+    } = a;
+    u.fill(0.0);
+    v.fill(0.0);
+    owner.fill(0);
+    way.fill(0);
     for i in 1..=k {
         owner[0] = i;
         let mut j0 = 0;
-        let mut minv = vec![inf; k + 1];
-        let mut used = vec![false; k + 1];
+        minv.fill(inf);
+        used.fill(false);
         loop {
             used[j0] = true;
             let i0 = owner[j0];
@@ -534,11 +602,9 @@ fn assignment(weight: &[f64], k: usize) -> Vec<usize> {
             }
         }
     }
-    let mut perm = vec![0; k];
     for j in 1..=k {
         perm[owner[j] - 1] = j - 1;
     }
-    perm
 }
 
 impl StreamSeparator {
@@ -559,7 +625,8 @@ impl StreamSeparator {
         }
         // The options the stream shares with the batch RobustICA are checked by its validation,
         // with its words.
-        let checked = opts.ica_options().validate(n, opts.update_every)?;
+        let ica = opts.ica_options();
+        let checked = ica.validate(n, opts.update_every)?;
         let k = checked.sources;
         let blocks = match opts.memory {
             Memory::Adaptive => 0,
@@ -599,6 +666,9 @@ impl StreamSeparator {
         let pilot_len = opts.update_every.min(CHUNK);
         Ok(Self {
             k,
+            buffers: Buffers::new(n, checked.dim),
+            scratch: UpdateScratch::new(&index, k),
+            ica,
             checked,
             elem,
             zeros: vec![0.0; n],
@@ -1031,7 +1101,7 @@ impl StreamSeparator {
 
     /// Whether the completed block contradicts the current separation: its outputs correlated
     /// beyond chance (a χ² test on the off-diagonal output correlations, far tail).
-    fn changed(&self) -> bool {
+    fn changed(&mut self) -> bool {
         let Some(model) = &self.model else {
             return false;
         };
@@ -1040,24 +1110,41 @@ impl StreamSeparator {
             return false;
         }
         let pilot = self.pilot.as_ref().expect("pilot");
-        let Ok((mom, _)) = from_raw_sums(&self.index, pilot, &self.block, Vec::new()) else {
+        let s = &mut self.scratch;
+        let (mom, tensor) = (&mut s.block_moments, &mut s.block_tensor);
+        let count = self.block.count as f64;
+        if from_weighted_sums_into(&self.index, pilot, &self.block, count, mom, tensor).is_err() {
             return false;
-        };
+        }
         let n = self.opts.n_channels;
-        let w = Dense {
-            rows: k,
-            cols: n,
-            data: model.w.clone(),
-        };
-        let c = w.matmul(&mom.cov).matmul(&w.adjoint());
+        // C = (W Cov) W^T, in the order of `Dense::matmul`.
+        let (wc, c) = (&mut s.wc, &mut s.kk);
+        wc.fill(0.0);
+        for i in 0..k {
+            for l in 0..n {
+                let a = model.w[i * n + l];
+                for j in 0..n {
+                    wc[i * n + j] += a * mom.cov[(l, j)];
+                }
+            }
+        }
+        c.fill(0.0);
+        for i in 0..k {
+            for l in 0..n {
+                let a = wc[i * n + l];
+                for j in 0..k {
+                    c[i * k + j] += a * model.w[j * n + l];
+                }
+            }
+        }
         let mut stat = 0.0;
         for i in 0..k {
             for j in i + 1..k {
-                let r2 = c[(i, j)] * c[(i, j)] / (c[(i, i)] * c[(j, j)]);
+                let r2 = c[i * k + j] * c[i * k + j] / (c[i * k + i] * c[j * k + j]);
                 stat += r2;
             }
         }
-        stat *= self.block.count as f64;
+        stat *= count;
         let dof = (k * (k - 1) / 2) as f64;
         // Far tail (z = 7), doubled: whitened outputs that are not exactly independent have
         // E{y_i² y_j²} somewhat above 1.
@@ -1068,19 +1155,34 @@ impl StreamSeparator {
     fn update(&mut self) {
         self.n_updates += 1;
         let pilot = self.pilot.as_ref().expect("pilot");
-        let (mom, tensor) =
-            match from_weighted_sums(&self.index, pilot, &self.total, self.weight, Vec::new()) {
-                Ok(r) => r,
-                Err(e) => {
-                    self.last_error = Some(e.to_string());
-                    return;
-                }
-            };
-        let opts = self.opts.ica_options();
+        let s = &mut self.scratch;
+        let mut mom = s
+            .moments
+            .take()
+            .unwrap_or_else(|| moments_for(self.opts.n_channels));
+        if let Err(e) = from_weighted_sums_into(
+            &self.index,
+            pilot,
+            &self.total,
+            self.weight,
+            &mut mom,
+            &mut s.tensor,
+        ) {
+            s.moments = Some(mom);
+            self.last_error = Some(e.to_string());
+            return;
+        }
         let samples = (self.weight.round() as usize).clamp(2, TOL_SAMPLES_CAP);
         let warm = self.model.as_ref().map(|m| &m.xspace);
-        let (sep, mom) = match separate(mom, Box::new(tensor), samples, &opts, &self.checked, warm)
-        {
+        let (sep, mom) = match separate(
+            mom,
+            &s.tensor,
+            samples,
+            &self.ica,
+            &self.checked,
+            warm,
+            &mut self.buffers,
+        ) {
             Ok(r) => r,
             Err(e) => {
                 self.last_error = Some(e.to_string());
@@ -1094,51 +1196,125 @@ impl StreamSeparator {
         if let Some(old) = &self.model {
             // Output correlations of new source r with old source s: v_r^T C v_s (unit
             // variances), matched by assignment, then signs.
-            let cv = mom.cov.matmul(&old.xspace);
-            let corr = xspace.adjoint().matmul(&cv);
-            let abs: Vec<f64> = corr.data.iter().map(|v| v.abs()).collect();
-            let perm = assignment(&abs, k);
-            let mut vx = Dense::zeros(n, k);
-            let mut mx = Dense::zeros(n, k);
-            for (r, &s) in perm.iter().enumerate() {
-                let sign = if corr[(r, s)] < 0.0 { -1.0 } else { 1.0 };
-                for i in 0..n {
-                    vx[(i, s)] = sign * xspace[(i, r)];
-                    mx[(i, s)] = sign * mixing[(i, r)];
+            let (cv, corr) = (&mut s.nk, &mut s.kk);
+            // C V_old (n × k), then V_new^T (C V_old) (k × k), in the order of `Dense::matmul`.
+            cv.fill(0.0);
+            for i in 0..n {
+                for l in 0..n {
+                    let a = mom.cov[(i, l)];
+                    for j in 0..k {
+                        cv[i * k + j] += a * old.xspace[(l, j)];
+                    }
                 }
             }
-            xspace = vx;
-            mixing = mx;
+            corr.fill(0.0);
+            for i in 0..k {
+                for l in 0..n {
+                    let a = xspace[(l, i)];
+                    for j in 0..k {
+                        corr[i * k + j] += a * cv[l * k + j];
+                    }
+                }
+            }
+            for (a, &c) in s.abs.iter_mut().zip(corr.iter()) {
+                *a = c.abs();
+            }
+            assignment(&s.abs, k, &mut s.assign);
+            // The matched columns, written in place (`vx`/`mx` hold the previous columns).
+            s.vx.copy_from_slice(&xspace.data);
+            s.mx.copy_from_slice(&mixing.data);
+            for (r, &c) in s.assign.perm.iter().enumerate() {
+                let sign = if corr[r * k + c] < 0.0 { -1.0 } else { 1.0 };
+                for i in 0..n {
+                    xspace[(i, c)] = sign * s.vx[i * k + r];
+                    mixing[(i, c)] = sign * s.mx[i * k + r];
+                }
+            }
         }
         let m0 = &pilot.mean;
-        let mut w = vec![0.0; k * n];
-        let mut c = vec![0.0; k];
+        // The new model in the buffers of the oldest one (the fade keeps the previous).
+        let mut model = s.spare.take().unwrap_or_else(|| Model::zeros(n, k));
+        model.c.fill(0.0);
         for r in 0..k {
             for i in 0..n {
-                w[r * n + i] = xspace[(i, r)];
-                c[r] += xspace[(i, r)] * (mom.mean[i] - m0[i]);
+                model.w[r * n + i] = xspace[(i, r)];
+                model.c[r] += xspace[(i, r)] * (mom.mean[i] - m0[i]);
             }
         }
-        let model = Model {
-            w,
-            c,
-            xspace,
-            mixing,
-            mean: mom.mean.clone(),
-            cov: mom.cov.clone(),
-        };
-        self.fade = self.model.as_ref().map(|old| {
-            let (w0, c0) = (old.w.clone(), old.c.clone());
-            Fade {
-                start: self.pos,
-                len: (self.opts.update_every as u64 / 4).max(1),
-                dw: model.w.iter().zip(&w0).map(|(a, b)| a - b).collect(),
-                dc: model.c.iter().zip(&c0).map(|(a, b)| a - b).collect(),
-                w0,
-                c0,
+        model.xspace = xspace;
+        model.mixing = mixing;
+        model.mean.copy_from_slice(&mom.mean);
+        model.cov.data.copy_from_slice(&mom.cov.data);
+        s.moments = Some(mom);
+        match &self.model {
+            Some(old) => {
+                let f = self.fade.get_or_insert_with(|| Fade::zeros(n, k));
+                f.start = self.pos;
+                f.len = (self.opts.update_every as u64 / 4).max(1);
+                f.w0.copy_from_slice(&old.w);
+                f.c0.copy_from_slice(&old.c);
+                for ((d, a), b) in f.dw.iter_mut().zip(&model.w).zip(&old.w) {
+                    *d = a - b;
+                }
+                for ((d, a), b) in f.dc.iter_mut().zip(&model.c).zip(&old.c) {
+                    *d = a - b;
+                }
             }
-        });
-        self.model = Some(model);
+            None => self.fade = None,
+        }
+        s.spare = self.model.replace(model);
+    }
+}
+
+/// Zeroed first and second moments of `n` channels (an output of `from_weighted_sums_into`).
+fn moments_for(n: usize) -> Moments<f64> {
+    Moments {
+        samples: 0,
+        mean: vec![0.0; n],
+        cov: Dense::zeros(n, n),
+        pcov: Dense::zeros(n, n),
+        constant: Vec::new(),
+    }
+}
+
+/// The buffers of the block update, made with the separator (none of them is part of its
+/// state): the update allocates only inside the RobustICA run itself.
+struct UpdateScratch {
+    /// The memory's moments and tensor (the moments lent to the RobustICA run and returned).
+    moments: Option<Moments<f64>>,
+    tensor: TensorMoments,
+    /// The completed block's, for the change test.
+    block_moments: Moments<f64>,
+    block_tensor: TensorMoments,
+    /// `k × n`, `k × k`, `n × k` products; `|corr|`; the previous columns while matching.
+    wc: Vec<f64>,
+    kk: Vec<f64>,
+    nk: Vec<f64>,
+    abs: Vec<f64>,
+    vx: Vec<f64>,
+    mx: Vec<f64>,
+    assign: Assignment,
+    /// The model before the current one, its buffers reused by the next update.
+    spare: Option<Model>,
+}
+
+impl UpdateScratch {
+    fn new(index: &Monomials, k: usize) -> Self {
+        let n = index.n;
+        Self {
+            moments: Some(moments_for(n)),
+            tensor: TensorMoments::zeros(index),
+            block_moments: moments_for(n),
+            block_tensor: TensorMoments::zeros(index),
+            wc: vec![0.0; k * n],
+            kk: vec![0.0; k * k],
+            nk: vec![0.0; n * k],
+            abs: vec![0.0; k * k],
+            vx: vec![0.0; n * k],
+            mx: vec![0.0; n * k],
+            assign: Assignment::new(k),
+            spare: Some(Model::zeros(n, k)),
+        }
     }
 }
 
@@ -1596,9 +1772,15 @@ mod tests {
     #[test]
     fn assignment_is_the_best_permutation() {
         let w = [0.1, 0.9, 0.3, 0.8, 0.7, 0.2, 0.5, 0.6, 0.95];
-        assert_eq!(assignment(&w, 3), vec![1, 0, 2]);
+        let mut a3 = Assignment::new(3);
+        assignment(&w, 3, &mut a3);
+        assert_eq!(a3.perm, vec![1, 0, 2]);
         let w4: Vec<f64> = (0..16).map(|j| ((j * 37) % 11) as f64).collect();
-        let perm = assignment(&w4, 4);
+        let mut a4 = Assignment::new(4);
+        assignment(&w4, 4, &mut a4);
+        // the buffers' earlier contents do not matter
+        assignment(&w4, 4, &mut a4);
+        let perm = a4.perm.clone();
         let score = |p: &[usize]| {
             p.iter()
                 .enumerate()

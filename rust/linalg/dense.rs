@@ -81,6 +81,31 @@ impl<T: Scalar> Dense<T> {
         out
     }
 
+    /// `out = self · v`, the same operations as [`mul_vec`](Self::mul_vec).
+    pub fn mul_vec_into(&self, v: &[T], out: &mut [T]) {
+        assert_eq!(self.cols, v.len());
+        assert_eq!(self.rows, out.len());
+        for (i, o) in out.iter_mut().enumerate() {
+            let row = &self.data[i * self.cols..(i + 1) * self.cols];
+            *o = row
+                .iter()
+                .zip(v)
+                .fold(T::zero(), |acc, (&a, &b)| acc + a * b);
+        }
+    }
+
+    /// `out = self^H · v`, the same operations as [`adjoint_mul_vec`](Self::adjoint_mul_vec).
+    pub fn adjoint_mul_vec_into(&self, v: &[T], out: &mut [T]) {
+        assert_eq!(self.rows, v.len());
+        assert_eq!(self.cols, out.len());
+        out.fill(T::zero());
+        for (i, &vi) in v.iter().enumerate() {
+            for (j, o) in out.iter_mut().enumerate() {
+                *o += self[(i, j)].conj() * vi;
+            }
+        }
+    }
+
     pub fn col(&self, j: usize) -> Vec<T> {
         (0..self.rows).map(|i| self[(i, j)]).collect()
     }

@@ -79,12 +79,13 @@ pub fn poly_roots(coeffs: &[f64]) -> Roots {
     for (pk, &c) in p.iter_mut().zip(&coeffs[first..=last]) {
         *pk = c / lead;
     }
-    let bound = (1..=degree).fold(0.0f64, |m, k| m.max(p[k].abs().powf(1.0 / k as f64)));
-    let sigma = if bound > 0.0 && bound.is_finite() {
-        2f64.powi(bound.log2().round() as i32)
-    } else {
-        1.0
-    };
+    // The binary exponents suffice: σ = 2^max_k ⌊e_k / k⌉ with e_k that of p_k.
+    let exponent = (1..=degree)
+        .filter(|&k| p[k] != 0.0)
+        .map(|k| (binary_exponent(p[k]) as f64 / k as f64).round() as i32)
+        .max()
+        .unwrap_or(0);
+    let sigma = 2f64.powi(exponent);
     // Divided σ once per power: each intermediate lies between p_k and the result, so nothing
     // overflows, and dividing by a power of two is exact.
     for (k, pk) in p.iter_mut().enumerate().take(degree + 1) {
@@ -198,13 +199,24 @@ const ABERTH_STEPS: usize = 100;
 fn worst_backward_error(p: &[f64], roots: &[C64]) -> f64 {
     let mut worst = 0.0f64;
     for &z in roots {
-        let (mut v, mut s) = (C64::new(0.0, 0.0), 0.0);
-        let r = z.norm();
-        for &c in p {
-            v = v * z + c;
-            s = s * r + c.abs();
-        }
-        let e = if s > 0.0 { v.norm() / s } else { 0.0 };
+        let (v, s) = if z.im == 0.0 {
+            let (mut v, mut s) = (0.0f64, 0.0);
+            let r = z.re.abs();
+            for &c in p {
+                v = v * z.re + c;
+                s = s * r + c.abs();
+            }
+            (v.abs(), s)
+        } else {
+            let (mut v, mut s) = (C64::new(0.0, 0.0), 0.0);
+            let r = z.norm();
+            for &c in p {
+                v = v * z + c;
+                s = s * r + c.abs();
+            }
+            (v.norm(), s)
+        };
+        let e = if s > 0.0 { v / s } else { 0.0 };
         if !(e <= worst) {
             worst = e; // NaN propagates
         }
@@ -277,6 +289,17 @@ fn aberth(p: &[f64], z: &mut [C64]) {
         if !moved {
             break;
         }
+    }
+}
+
+/// The binary exponent of a finite nonzero `x` (`⌊log2 |x|⌋`, subnormals included).
+fn binary_exponent(x: f64) -> i32 {
+    let biased = ((x.to_bits() >> 52) & 0x7ff) as i32;
+    if biased == 0 {
+        // subnormal: scaled into the normal range first
+        binary_exponent(x * 2f64.powi(64)) - 64
+    } else {
+        biased - 1023
     }
 }
 
@@ -483,6 +506,31 @@ fn solve4(mut j: [[f64; 4]; 4], mut r: [f64; 4]) -> Option<[f64; 4]> {
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
+/// [`polish`] for a real root.
+fn polish_real(p: &[f64], mut x: f64) -> f64 {
+    let eval = |x: f64| {
+        let (mut value, mut deriv) = (p[0], 0.0);
+        for &c in &p[1..] {
+            deriv = deriv * x + value;
+            value = value * x + c;
+        }
+        (value, deriv)
+    };
+    let (mut value, mut deriv) = eval(x);
+    for _ in 0..NEWTON_STEPS {
+        if value == 0.0 || deriv == 0.0 {
+            break;
+        }
+        let candidate = x - value / deriv;
+        let (v, d) = eval(candidate);
+        if !(v.abs() < value.abs()) {
+            break;
+        }
+        (x, value, deriv) = (candidate, v, d);
+    }
+    x
+}
+
 /// `(p(x), p'(x))` by Horner's rule.
 fn eval_with_derivative(p: &[f64], x: C64) -> (C64, C64) {
     let mut value = C64::new(p[0], 0.0);
@@ -494,7 +542,12 @@ fn eval_with_derivative(p: &[f64], x: C64) -> (C64, C64) {
     (value, deriv)
 }
 
+/// Newton steps on `p` from `x`, kept while they reduce the residual (in real arithmetic for a
+/// real `x`).
 fn polish(p: &[f64], mut x: C64) -> C64 {
+    if x.im == 0.0 {
+        return C64::new(polish_real(p, x.re), 0.0);
+    }
     let (mut value, mut deriv) = eval_with_derivative(p, x);
     for _ in 0..NEWTON_STEPS {
         if value.norm_sqr() == 0.0 || deriv.norm_sqr() == 0.0 {

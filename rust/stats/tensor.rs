@@ -104,78 +104,163 @@ pub fn from_weighted_sums(
     constant: Vec<usize>,
 ) -> Result<(Moments<f64>, TensorMoments)> {
     let n = index.n;
+    let mut mom = Moments {
+        samples: 0,
+        mean: vec![0.0; n],
+        cov: Dense::zeros(n, n),
+        pcov: Dense::zeros(n, n),
+        constant,
+    };
+    let mut tensor = TensorMoments::zeros(index);
+    from_weighted_sums_into(index, pilot, sums, weight, &mut mom, &mut tensor)?;
+    Ok((mom, tensor))
+}
+
+/// [`from_weighted_sums`] into moments and a tensor made for `index` (by
+/// [`TensorMoments::zeros`]), without allocating; `mom.constant` is left as it is. On error
+/// the outputs hold partial values.
+pub fn from_weighted_sums_into(
+    index: &Monomials,
+    pilot: &Pilot,
+    sums: &RawSums,
+    weight: f64,
+    mom: &mut Moments<f64>,
+    tensor: &mut TensorMoments,
+) -> Result<()> {
+    let n = index.n;
     let inv = 1.0 / weight;
-    let mu: Vec<f64> = sums.s1.iter().map(|s| s * inv).collect();
-    let e2: Vec<f64> = sums.s2.iter().map(|s| s * inv).collect();
-    let e3: Vec<f64> = sums.s3.iter().map(|s| s * inv).collect();
-    let pair = |i: usize, j: usize| e2[index.pair(i, j)];
-    let triple = |i: usize, j: usize, k: usize| e3[index.triple(i, j, k)];
+    let mu = |i: usize| sums.s1[i] * inv;
+    let pair = |i: usize, j: usize| sums.s2[index.pair(i, j)] * inv;
+    let triple = |i: usize, j: usize, k: usize| sums.s3[index.triple(i, j, k)] * inv;
     // E{∏(z_t − μ_t)} = E4 − Σ μ E3 + Σ μμ E2 − 3 μμμμ (with E{z} = μ).
-    let weighted: Vec<f64> = index
-        .quads
-        .iter()
-        .zip(&sums.s4)
-        .map(|(q, &s4)| {
-            let [i, j, k, l] = *q;
-            let (a, b, c, d) = (mu[i], mu[j], mu[k], mu[l]);
-            let central = s4 * inv
-                - (a * triple(j, k, l)
-                    + b * triple(i, k, l)
-                    + c * triple(i, j, l)
-                    + d * triple(i, j, k))
-                + (a * b * pair(k, l)
-                    + a * c * pair(j, l)
-                    + a * d * pair(j, k)
-                    + b * c * pair(i, l)
-                    + b * d * pair(i, k)
-                    + c * d * pair(i, j))
-                - 3.0 * a * b * c * d;
-            multiplicity(q) * central
-        })
-        .collect();
+    for ((q, &s4), out) in index.quads.iter().zip(&sums.s4).zip(&mut tensor.weighted) {
+        let [i, j, k, l] = *q;
+        let (a, b, c, d) = (mu(i), mu(j), mu(k), mu(l));
+        let central = s4 * inv
+            - (a * triple(j, k, l)
+                + b * triple(i, k, l)
+                + c * triple(i, j, l)
+                + d * triple(i, j, k))
+            + (a * b * pair(k, l)
+                + a * c * pair(j, l)
+                + a * d * pair(j, k)
+                + b * c * pair(i, l)
+                + b * d * pair(i, k)
+                + c * d * pair(i, j))
+            - 3.0 * a * b * c * d;
+        *out = multiplicity(q) * central;
+    }
     let q = &pilot.inverse;
-    let m2c = Dense::from_fn(n, n, |i, j| pair(i, j) - mu[i] * mu[j]);
-    let cov = q.matmul(&m2c).matmul(&q.adjoint());
-    let cov = Dense::from_fn(n, n, |i, j| 0.5 * (cov[(i, j)] + cov[(j, i)]));
-    let shift = q.mul_vec(&mu);
-    let mean: Vec<f64> = pilot.mean.iter().zip(&shift).map(|(m, s)| m + s).collect();
-    if !cov
+    // cov = Q M Q^T (M the central second moments), symmetrised; `pcov` holds M, then Q M.
+    for i in 0..n {
+        for j in 0..n {
+            mom.pcov[(i, j)] = pair(i, j) - mu(i) * mu(j);
+        }
+    }
+    // Q M, in the order of `Dense::matmul`.
+    mom.cov.data.fill(0.0);
+    for i in 0..n {
+        for l in 0..n {
+            let a = q[(i, l)];
+            for j in 0..n {
+                mom.cov[(i, j)] += a * mom.pcov[(l, j)];
+            }
+        }
+    }
+    // (Q M) Q^T, the same order.
+    mom.pcov.data.fill(0.0);
+    for i in 0..n {
+        for l in 0..n {
+            let a = mom.cov[(i, l)];
+            for j in 0..n {
+                mom.pcov[(i, j)] += a * q[(j, l)];
+            }
+        }
+    }
+    for i in 0..n {
+        for j in 0..n {
+            mom.cov[(i, j)] = 0.5 * (mom.pcov[(i, j)] + mom.pcov[(j, i)]);
+        }
+    }
+    mom.pcov.data.copy_from_slice(&mom.cov.data);
+    for i in 0..n {
+        let row = &q.data[i * n..(i + 1) * n];
+        let shift = row
+            .iter()
+            .enumerate()
+            .fold(0.0, |acc, (j, &qij)| acc + qij * mu(j));
+        mom.mean[i] = pilot.mean[i] + shift;
+    }
+    tensor.inverse.data.copy_from_slice(&q.data);
+    mom.samples = weight.round() as usize;
+    if !mom
+        .cov
         .data
         .iter()
-        .chain(&mean)
-        .chain(&weighted)
+        .chain(&mom.mean)
+        .chain(&tensor.weighted)
         .all(|v| v.is_finite())
     {
         return Err(CoreError::Overflow);
     }
-    Ok((
-        Moments {
-            samples: weight.round() as usize,
-            mean,
-            pcov: cov.clone(),
-            cov,
-            constant,
-        },
-        TensorMoments {
-            n,
-            quads: index.quads.clone(),
-            weighted,
-            inverse: q.clone(),
-        },
-    ))
+    Ok(())
 }
 
 impl TensorMoments {
-    /// `v_z = Q^T v`.
-    fn to_pilot(&self, v: &[f64]) -> Vec<f64> {
-        self.inverse.adjoint_mul_vec(v)
+    /// A tensor of zeros for the monomials of `index` (an output of
+    /// [`from_weighted_sums_into`]).
+    pub fn zeros(index: &Monomials) -> Self {
+        let n = index.n;
+        Self {
+            n,
+            quads: index.quads.clone(),
+            weighted: vec![0.0; index.quads.len()],
+            inverse: Dense::zeros(n, n),
+        }
+    }
+}
+
+/// Channels up to which the contractions keep their pilot-basis vectors on the stack.
+const STACK_CHANNELS: usize = 64;
+
+/// `f` with two zeroed buffers of `n` values: on the stack up to [`STACK_CHANNELS`].
+#[inline(always)]
+fn with_two<R>(n: usize, f: impl FnOnce(&mut [f64], &mut [f64]) -> R) -> R {
+    let mut stack = [0.0f64; 2 * STACK_CHANNELS];
+    let mut heap = Vec::new();
+    let buf = if n <= STACK_CHANNELS {
+        &mut stack[..2 * n]
+    } else {
+        heap.resize(2 * n, 0.0);
+        &mut heap[..]
+    };
+    let (a, b) = buf.split_at_mut(n);
+    f(a, b)
+}
+
+impl TensorMoments {
+    /// `E|y|⁴` and `E{|y|² y* (x − mean)}` for `y = v^T (x − mean)` (x-space `v`).
+    #[cfg(test)]
+    pub fn first(&self, v: &[f64]) -> (f64, Vec<f64>) {
+        let mut a = vec![0.0; self.n];
+        let ya4 = self.first_into(v, &mut a);
+        (ya4, a)
     }
 
-    /// `E|y|⁴` and `E{|y|² y* (x − mean)}` for `y = v^T (x − mean)` (x-space `v`).
-    pub fn first(&self, v: &[f64]) -> (f64, Vec<f64>) {
-        let v = self.to_pilot(v);
+    /// `E|y|⁴`, and `E{|y|² y* (x − mean)}` into `ax` (no allocation up to 64 channels).
+    pub fn first_into(&self, v: &[f64], ax: &mut [f64]) -> f64 {
+        with_two(self.n, |vz, a| {
+            // v_z = Q^T v
+            self.inverse.adjoint_mul_vec_into(v, vz);
+            let ya4 = self.contract_first(vz, a);
+            // E{y³ x_c} = Q E{y³ z_c}.
+            self.inverse.mul_vec_into(a, ax);
+            ya4
+        })
+    }
+
+    fn contract_first(&self, v: &[f64], a: &mut [f64]) -> f64 {
         let mut ya4 = 0.0;
-        let mut a = vec![0.0; self.n];
         for (q, &w) in self.quads.iter().zip(&self.weighted) {
             let [i, j, k, l] = *q;
             let ij = v[i] * v[j];
@@ -189,14 +274,19 @@ impl TensorMoments {
             a[k] += wij * v[l];
             a[l] += wij * v[k];
         }
-        // E{y³ x_c} = Q E{y³ z_c}.
-        (ya4, self.inverse.mul_vec(&a))
+        ya4
     }
 
     /// Means of `|γ|⁴`, `|γ|² r`, `r²` and `|y|² |γ|²` with `r = y γ`, `γ = u^T (x − mean)`.
     pub fn second(&self, v: &[f64], u: &[f64]) -> Pass2Sums {
-        let v = self.to_pilot(v);
-        let u = self.to_pilot(u);
+        with_two(self.n, |vz, uz| {
+            self.inverse.adjoint_mul_vec_into(v, vz);
+            self.inverse.adjoint_mul_vec_into(u, uz);
+            self.contract_second(vz, uz)
+        })
+    }
+
+    fn contract_second(&self, v: &[f64], u: &[f64]) -> Pass2Sums {
         // Coefficients c_p of E{(y + s γ)⁴} = Σ_p s^p C(4, p) E{y^(4−p) γ^p}.
         let mut c = [0.0; 5];
         for (q, &w) in self.quads.iter().zip(&self.weighted) {
