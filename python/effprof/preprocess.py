@@ -74,10 +74,23 @@ def detrend(x: np.ndarray, order: int = 1, *, abscissa: np.ndarray | None = None
         if t.shape != (n,) or not np.all(np.isfinite(t)) or not t[-1] > t[0]:
             raise ValueError(f"abscissa must be {n} finite increasing values, got {t.shape}")
         u = 2.0 * (t - t[0]) / (t[-1] - t[0]) - 1.0
-    basis = np.polynomial.legendre.legvander(u, int(order))  # (n, order+1)
+    return _remove_trend(arr, u, int(order), in_place=False)
+
+
+def _remove_trend(arr: np.ndarray, u: np.ndarray, order: int, *, in_place: bool) -> np.ndarray:
+    """``arr`` minus its least-squares Legendre trend in ``u`` (in ``arr`` itself when
+    ``in_place``: a long record's stage then holds no second copy of it)."""
+    n = arr.shape[-1]
+    basis = np.polynomial.legendre.legvander(u, order)  # (n, order+1)
+    del u
     flat = arr.reshape(-1, n)
     coef, *_ = np.linalg.lstsq(basis, flat.T, rcond=None)
-    return cast("np.ndarray", (flat - (basis @ coef).T).reshape(arr.shape))
+    trend = (basis @ coef).T
+    del basis
+    if in_place and np.may_share_memory(flat, arr):  # a view of arr (not a reshaped copy)
+        flat -= trend
+        return arr
+    return cast("np.ndarray", (flat - trend).reshape(arr.shape))
 
 
 def butter_sos(kind: str, cutoff: Any, fs: float, order: int = 4) -> np.ndarray:
@@ -189,9 +202,18 @@ def integrate_twice(accel: np.ndarray, fs: float, detrend_order: int = 3) -> np.
     fs = _check_positive(fs, "fs")
     dt = 1.0 / fs
     centred = arr - arr.mean(axis=-1, keepdims=True)
+    # each intermediate freed as soon as the next exists, the trend removed in place: the
+    # stage holds two copies of the channels at most
     velocity = integrate.cumulative_trapezoid(centred, dx=dt, axis=-1, initial=0.0)
+    del centred
     displacement = integrate.cumulative_trapezoid(velocity, dx=dt, axis=-1, initial=0.0)
-    return detrend(displacement, detrend_order)
+    del velocity
+    displacement = _as_signal(displacement, "x", min_samples=2)  # as detrend checks it
+    n = displacement.shape[-1]
+    if not isinstance(detrend_order, (int, np.integer)) or not 0 <= detrend_order < n:
+        return detrend(displacement, detrend_order)  # its message
+    u = np.linspace(-1.0, 1.0, n)
+    return _remove_trend(displacement, u, int(detrend_order), in_place=True)
 
 
 def accel_to_displacement(
