@@ -485,3 +485,12 @@ def test_uniform_times_replace_the_read_ones_only_in_arrays_that_are_ours(tmp_pa
     shared = read(toml)
     np.testing.assert_array_equal(shared.time_s, run.time_s)
     np.testing.assert_allclose(shared.speed_mps, 4.0 / 3.6)
+
+
+def test_time_steps_beyond_float32_are_judged_exactly():
+    # the median step is kept in float32 for memory; steps it cannot hold take float64
+    data = signals()
+    times = np.arange(N) * 1e35
+    times[N // 2 :] += 5e36  # one step 51x the others
+    with pytest.raises(RunError, match="not uniformly sampled.*median step is 1e\\+35"):
+        Run.from_arrays(data["acc_l"], data["acc_r"], time_s=times, speed_kmh=4.0)

@@ -789,7 +789,8 @@ def _fs_from_time(t: np.ndarray, column: str, table: Table) -> float:
         stop = min(n - 1, start + _CHUNK)
         chunk = t[start + 1 : stop + 1] - t[start:stop]
         largest, smallest = max(largest, float(chunk.max())), min(smallest, float(chunk.min()))
-        steps[start:stop] = chunk
+        with np.errstate(over="ignore"):  # beyond float32: the float64 steps below
+            steps[start:stop] = chunk
     if steps.size and smallest <= 0:
         bad = int(np.argmax(np.diff(t) <= 0)) + 1
         raise RunError(
@@ -797,6 +798,8 @@ def _fs_from_time(t: np.ndarray, column: str, table: Table) -> float:
             f"{t[bad]:g} s at {table.where(bad)} follows {t[bad - 1]:g} s; sort the rows or "
             "remove duplicates."
         )
+    if not _FLOAT32_SAFE[0] < smallest <= largest < _FLOAT32_SAFE[1]:
+        steps = np.diff(t)  # steps float32 would round to 0 or inf (no real clock's)
     median = float(np.median(steps, overwrite_input=True))
     del steps
     # |step - median| / median is largest at the largest or the smallest step
@@ -824,6 +827,8 @@ def _fs_from_time(t: np.ndarray, column: str, table: Table) -> float:
     return 1.0 / (math.fsum(products) / math.fsum(squares))
 
 
+#: step sizes (s) float32 holds with its full relative precision
+_FLOAT32_SAFE = (1e-30, 1e30)
 #: samples per chunk where a long record is worked through in pieces
 _CHUNK = 1 << 18
 
