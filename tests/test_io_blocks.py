@@ -132,3 +132,23 @@ def test_no_data_rows_and_bad_arguments(tmp_path, reader):
     with pytest.raises(ValueError, match="at least one column"):
         iter_blocks(path, [])
     assert list(iter_blocks(path, ["acc_l"], options=CsvOptions(delimiter=",")))[0]["acc_l"] == [1]
+
+
+@pytest.mark.parametrize("long_first", [True, False])
+def test_whole_file_read_when_the_first_lines_misjudge_the_row_count(tmp_path, reader, long_first):
+    # the columns are sized from the first 64 KiB: long rows first make them grow (in place),
+    # short rows first leave them too long (shrunk at the end); either way the careful
+    # parser's values
+    rng = np.random.default_rng(4)
+    values = rng.standard_normal((30000, 2))
+    lines = ["a,b"]
+    for i, (x, y) in enumerate(values):
+        wide = (i < 3000) == long_first
+        lines.append(f"{x:.17f},{y:.17f}" if wide else f"{x:.2f},{y:.2f}")
+    path = tmp_path / "mixed.csv"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    fast = csv_reader.read_csv(path, False)
+    careful = csv_reader.read_csv_slowly(path, False)
+    for name in ("a", "b"):
+        assert fast.columns[name].size == 30000 and fast.columns[name].flags.owndata
+        np.testing.assert_array_equal(fast.columns[name], careful.columns[name])

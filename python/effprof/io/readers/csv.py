@@ -194,19 +194,20 @@ def _read_fast(
     """The ``wanted`` columns by the block reader (pyarrow's streaming reader, else numpy's)
     and the time origins; None when the file holds no data rows.
 
-    The rows are counted first (line ends in the bytes, a pass over the file at disk/cache
-    speed) so that each column is allocated once at its final size and the blocks are copied
-    in: reading holds the columns plus one block (and pyarrow's read-ahead), where growing
-    the arrays geometrically would hold the old and the new array at every growth (up to 2.5x
-    the columns). Line ends over-count by the header and comment lines (trimmed at the end);
-    an encoding whose line end is not the byte 0x0A just grows the arrays."""
+    Each column is allocated once for the rows the file's size and its first 64 KiB imply
+    (plus 10 %), grown by half when that is exceeded and shrunk to the rows read at the end,
+    always in place (``ndarray.resize``: realloc, which glibc does by remapping the pages
+    of a large block, no copy). Pages never written are never resident, so reading holds the
+    columns plus one block (and pyarrow's read-ahead); a whole Arrow table, or arrays grown by
+    copying (old and new at once: up to 2.5x the columns), would hold much more. A first pass
+    counting the rows would cost a read of the file."""
     # imported here: csv_blocks builds on this module's header parsing and careful parser
     from effprof.io.readers.csv_blocks import CsvBlocks
 
     blocks = CsvBlocks(path, wanted, options, time_column, _READ_BLOCK_BYTES)
     if blocks._careful is not None:
         raise _Irregular("the careful parser reads this file")
-    capacity = _count_line_ends(path) + 1
+    capacity = _estimated_rows(path)
     out = {n: np.empty(capacity) for n in wanted}
     n = 0
     bar = None
@@ -245,17 +246,20 @@ def _read_fast(
 _READ_BLOCK_BYTES = 1 << 19
 
 
-def _count_line_ends(path: Path) -> int:
-    count = 0
+def _estimated_rows(path: Path) -> int:
+    """Rows the file's size implies at the line length of its first 64 KiB, plus 10 %."""
     with open(path, "rb") as handle:
-        while chunk := handle.read(1 << 24):
-            count += chunk.count(b"\n")
-    return count
+        head = handle.read(1 << 16)
+    lines = head.count(b"\n")
+    size = path.stat().st_size
+    if lines == 0 or len(head) >= size:
+        return lines + 1
+    return int(size / (len(head) / lines) * 1.1) + 1
 
 
 def _resized(values: np.ndarray, n: int) -> np.ndarray:
-    """``values`` with ``n`` elements: in place when it owns its memory (a shrinking realloc
-    does not copy), else a copy."""
+    """``values`` with ``n`` elements: in place when it owns its memory (realloc), else a
+    copy."""
     try:
         values.resize(n, refcheck=False)
     except ValueError:
