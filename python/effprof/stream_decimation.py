@@ -114,8 +114,10 @@ class BlockDecimator:
             ]
             self._next_centre += k * self.q
             result = out
-        # keep the last `h` samples as the next piece's history (regions may overlap)
-        work[:, :h] = work[:, m : m + h].copy() if m < h else work[:, m : m + h]
+        # keep the last `h` samples as the next piece's history, row by row: NumPy moves a 1-D
+        # slice onto an overlapping one without a temporary (a 2-D assignment copies first)
+        for row in work:
+            row[:h] = row[m : m + h]
         if upto is not None:
             self._n_in -= m  # the padding is not input
         return result

@@ -22,7 +22,16 @@ final profile, C, W, ISO 8608 class, RMS) are updated from the emitted stretches
 segments of ``psd_segment_m``.
 
 Memory is bounded: every buffer is allocated at the first chunk with a size set by the rate,
-the latency and ``max_window_s``, whatever the stream's length. ``benches/stream_profiles.py``
+the latency and ``max_window_s``, whatever the stream's length. Between block computations a
+push allocates no array: the chunk is copied once into a staging buffer, the integration and
+the distances run in work buffers sized by the longest chunk so far (grown geometrically), the
+buffers are compacted in place; only a chunk with samples that do not advance (stops) allocates
+the kept samples' indices. A block computation (every ``hop`` samples, every noise block) runs
+the batch stages on one block, which allocate work arrays of that block's size and free them.
+The arrays of a returned :class:`ProfileBlock` are new for every push that emits points (the
+caller may keep and modify them); a push that emits nothing returns one shared block of
+read-only empty arrays. ``tests/test_stream_estimator_alloc.py`` and
+``benches/stream_estimator_alloc.py`` measure this with tracemalloc. ``benches/stream_profiles.py``
 measures the agreement with the batch estimate by latency (``DEFAULT_LATENCY_S`` was chosen
 there), ``benches/stream_throughput.py`` the speed and peak memory of ``effprof stream``.
 """
@@ -35,7 +44,6 @@ from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
-from scipy import integrate
 
 from effprof import decimation, dynamics, noise_model, preprocess, psd, roughness_stats, stages
 from effprof.methods import kinematic
@@ -91,9 +99,36 @@ class ProfileBlock:
         return int(self.distance_m.size)
 
 
-def _empty_block() -> ProfileBlock:
+def _read_only_empty() -> np.ndarray:
     empty = np.empty(0)
-    return ProfileBlock(empty, empty.copy(), empty.copy())
+    empty.flags.writeable = False
+    return empty
+
+
+#: what a push returns when nothing became final: one shared block of read-only empty arrays
+#: (nothing to write into, so sharing it is safe and a quiet push allocates nothing)
+_EMPTY_BLOCK = ProfileBlock(_read_only_empty(), _read_only_empty(), _read_only_empty())
+
+
+def _empty_block() -> ProfileBlock:
+    return _EMPTY_BLOCK
+
+
+def _grown(capacity: int, needed: int) -> int:
+    """A buffer capacity of at least ``needed``, grown geometrically (so a stream of varying
+    chunk lengths reallocates a bounded number of times, never per chunk)."""
+    return max(needed, 2 * capacity, 256)
+
+
+def _move_left(buffer: np.ndarray, src: int, n: int) -> None:
+    """``buffer[..., :n] = buffer[..., src:src + n]`` row by row, in place: NumPy copies a 1-D
+    slice onto an overlapping one of the same direction without a temporary (a 2-D assignment
+    with overlapping bounds copies the source first)."""
+    if buffer.ndim == 1:
+        buffer[:n] = buffer[src : src + n]
+        return
+    for row in buffer:
+        row[:n] = row[src : src + n]
 
 
 class RunningRoughness:
@@ -300,6 +335,27 @@ class _GridStream:
         self._s_dv = np.empty((n_channels + 2, self._s_cap))
         self._s_x = np.empty(self._s_cap)
         self._g = np.empty((n_channels + 2, self._g_cap))  # the same on the grid
+        self._w_cap = 0  # work buffers of one chunk, grown geometrically by _reserve
+        self._reserve(1)
+
+    def _reserve(self, m: int) -> None:
+        """Work buffers for a chunk of ``m`` samples (the integration's terms, the samples'
+        distances, the kept-sample mask): reused by every chunk, grown only for a longer one."""
+        if m <= self._w_cap:
+            return
+        cap = _grown(self._w_cap, m)
+        nch = self._t_acc.shape[0]
+        # the trapezoid's time steps exactly as np.diff(np.arange(m + 1) / fs) gives them
+        self._w_dt = np.diff(np.arange(cap + 1) / self.fs_hz)
+        self._w_index = np.arange(cap, dtype=np.float64)
+        self._w_x = np.empty(cap)
+        self._w_term = np.empty(cap)
+        self._w_keep = np.empty(cap, dtype=bool)
+        self._w_a = np.empty((nch, cap + 1))
+        self._w_vel = np.empty((nch, cap + 1))
+        self._w_dis = np.empty((nch, cap + 1))
+        self._w_trap = np.empty((nch, cap))
+        self._w_cap = cap
 
     # ------------------------------------------------------------------------------ properties
 
@@ -336,10 +392,19 @@ class _GridStream:
         if self._names is None:
             self._names = list(names)
             self._allocate(len(self._names))
-        # distance of every new sample (trapezoidal, continuing from the previous sample)
-        t = np.arange(v.size + 1) / self.fs_hz
+        # distance of every new sample (trapezoidal, continuing from the previous sample):
+        # the arithmetic of preprocess.distance_from_speed, in the reused buffers
+        m = v.size
+        self._reserve(m)
         first = self._v_last if self._total else v[0]
-        x = self._x_last + preprocess.distance_from_speed(t, np.r_[first, v])[1:]
+        x = self._w_x[:m]
+        term = self._w_term[:m]
+        term[0] = v[0] + first
+        np.add(v[1:], v[:-1], out=term[1:])
+        np.multiply(self._w_dt[:m], term, out=term)
+        np.divide(term, 2.0, out=term)
+        np.cumsum(term, out=x)
+        np.add(self._x_last, x, out=x)
         if self._total == 0:
             x -= x[0]
         self._speed_min = min(self._speed_min, float(v.min()))
@@ -385,8 +450,7 @@ class _GridStream:
         self._t_v[sl] = v
         self._t_x[sl] = x
         self._t_fill += m
-        idx = np.arange(self._total, self._total + m) % self._ring.size
-        self._ring[idx] = x
+        _ring_write(self._ring, self._total, x)
         self._total += m
         self._x_last, self._v_last = float(x[-1]), float(v[-1])
         if self._bias is not None:
@@ -402,29 +466,59 @@ class _GridStream:
     def _integrate(self, acc: np.ndarray, x: np.ndarray, v: np.ndarray) -> None:
         """Double integration continued from the previous sample (cumulative trapezoid)."""
         assert self._bias is not None
+        m = v.size
+        self._reserve(m)
         dt = 1.0 / self.fs_hz
-        a = np.concatenate([self._a_prev[:, None], acc - self._bias[:, None]], axis=1)
-        vel = self._vel[:, None] + integrate.cumulative_trapezoid(a, dx=dt, axis=-1, initial=0.0)
-        dis = self._dis[:, None] + integrate.cumulative_trapezoid(vel, dx=dt, axis=-1, initial=0.0)
-        self._a_prev, self._vel, self._dis = a[:, -1].copy(), vel[:, -1].copy(), dis[:, -1].copy()
+        # the arithmetic of scipy's cumulative_trapezoid(y, dx=dt, initial=0), in the reused
+        # buffers: y[0] is the previous sample's, the sums continue from the previous sample
+        # (row by row: NumPy buffers a 2-D ufunc over strided views or a broadcast operand)
+        a = self._w_a[:, : m + 1]
+        vel = self._w_vel[:, : m + 1]
+        dis = self._w_dis[:, : m + 1]
+        for i in range(a.shape[0]):
+            a[i, 0] = self._a_prev[i]
+            np.subtract(acc[i], self._bias[i], out=a[i, 1:])
+            for y, start, out in ((a[i], self._vel[i], vel[i]), (vel[i], self._dis[i], dis[i])):
+                trap = self._w_trap[i, :m]
+                np.add(y[1:], y[:-1], out=trap)
+                np.multiply(dt, trap, out=trap)
+                np.divide(trap, 2.0, out=trap)
+                np.cumsum(trap, out=out[1:])
+                np.add(start, out[1:], out=out[1:])
+                out[0] = start + 0.0
+        self._a_prev[:] = a[:, -1]
+        self._vel[:] = vel[:, -1]
+        self._dis[:] = dis[:, -1]
         first = self._integrated
-        self._integrated += v.size
+        self._integrated += m
         # samples where the vehicle does not advance are dropped (as the batch resampling does)
-        prev = np.concatenate([[self._s_kept_x], x[:-1]])
-        keep = x > prev
+        keep = self._w_keep[:m]
+        keep[0] = x[0] > self._s_kept_x
+        np.greater(x[1:], x[:-1], out=keep[1:])
         n_keep = int(np.count_nonzero(keep))
-        self._count.stationary_samples += v.size - n_keep
+        self._count.stationary_samples += m - n_keep
         if n_keep == 0:
             return
         if self._s_n + n_keep > self._s_cap:
             self._compact_samples(n_keep)
         sl = slice(self._s_n, self._s_n + n_keep)
-        self._s_dv[:-2, sl] = dis[:, 1:][:, keep]
-        self._s_dv[-2, sl] = v[keep]
-        self._s_dv[-1, sl] = (first + np.flatnonzero(keep)) / self.fs_hz
-        self._s_x[sl] = x[keep]
+        times = self._s_dv[-1, sl]
+        if n_keep == m:
+            self._s_dv[:-2, sl] = dis[:, 1:]
+            self._s_dv[-2, sl] = v
+            np.add(self._w_index[:m], first, out=times)
+            self._s_x[sl] = x
+        else:
+            for i in range(dis.shape[0]):
+                np.compress(keep, dis[i, 1:], out=self._s_dv[i, sl])
+            np.compress(keep, v, out=self._s_dv[-2, sl])
+            np.compress(keep, self._w_index[:m], out=times)
+            np.add(times, first, out=times)
+            np.compress(keep, x, out=self._s_x[sl])
+        np.divide(times, self.fs_hz, out=times)
         self._s_n += n_keep
-        self._s_kept_x = float(x[keep][-1])
+        # x never decreases, so every sample after the last kept one has its distance
+        self._s_kept_x = float(x[-1])
 
     def _compact_samples(self, incoming: int) -> None:
         first_needed = (self._last_rk + 1) * self.config.dx_m - 2 * self.resample_margin_m
@@ -436,8 +530,8 @@ class _GridStream:
         if keep <= 0:
             return
         n_left = self._s_n - keep
-        self._s_dv[:, :n_left] = self._s_dv[:, keep : self._s_n]
-        self._s_x[:n_left] = self._s_x[keep : self._s_n]
+        _move_left(self._s_dv, keep, n_left)
+        _move_left(self._s_x, keep, n_left)
         self._s_n = n_left
 
     def _time_block(self) -> None:
@@ -568,7 +662,7 @@ class _GridStream:
         if keep <= 0:
             return
         n_left = self._g_n - keep
-        self._g[:, :n_left] = self._g[:, keep : self._g_n]
+        _move_left(self._g, keep, n_left)
         self._g_k0 += keep
         self._g_n = n_left
 
@@ -656,10 +750,13 @@ class _GridStream:
         for_stats = stages.statistics_profiles(left, right, unshrunk, inverse, cfg)
         self._count.blocks += 1
         self._warn(warnings)
-        k = self._g_k0 + np.arange(lo, hi)
-        sel = (k > self._last_k) & (k <= k_to)
-        out = ProfileBlock(k[sel] * dx, left[sel].copy(), right[sel].copy())
-        self._last_k = int(k[sel][-1])
+        # the grid indices of the window are consecutive: the new points are one slice
+        k_lo = self._g_k0 + lo
+        sel = slice(max(0, self._last_k + 1 - k_lo), min(hi - lo, k_to + 1 - k_lo))
+        distance = np.arange(k_lo + sel.start, k_lo + sel.stop, dtype=np.float64)
+        distance *= dx
+        out = ProfileBlock(distance, left[sel].copy(), right[sel].copy())
+        self._last_k = k_lo + sel.stop - 1
         for track in ("left", "right"):
             self._rough[track].update(for_stats[track][sel])
         return out
@@ -855,6 +952,8 @@ class StreamEstimator:
         self._faster_than_planned = 0
         self._plan_n = max(1, int(round(PLAN_S * self.fs_hz)))
         self._plan_fill = 0
+        self._stage: np.ndarray | None = None
+        self._masks = np.empty((2, 0), dtype=bool)
         if not cfg.decimate or self._factor(0.0) == 1:
             self._start(1, None, "no decimation" if cfg.decimate else "decimate = false")
         elif self.top_speed_mps is not None:
@@ -971,11 +1070,11 @@ class StreamEstimator:
                 )
         if size == 0:
             raise ValueError("empty chunk: push at least one sample per channel")
-        block = np.empty((len(rows) + 1, size))
+        block, mask, _ = self._staging(len(rows) + 1, size)
         for i, (name, arr) in enumerate(rows):
             block[i] = arr
-            if not np.all(np.isfinite(block[i])):
-                j = int(np.argmax(~np.isfinite(block[i])))
+            if not np.isfinite(block[i], out=mask).all():
+                j = int(np.argmax(~mask))
                 raise ValueError(f"channel {name!r} has NaN or inf at chunk sample {j}")
         v = block[-1]
         if speed is None:
@@ -993,29 +1092,48 @@ class StreamEstimator:
                     f"{given.shape}"
                 )
             v[:] = given
-            if not np.all(np.isfinite(v)):
+            if not np.isfinite(v, out=mask).all():
                 raise ValueError("speed contains NaN or inf")
-            if np.any(v < 0):
-                j = int(np.argmax(v < 0))
+            if np.less(v, 0, out=mask).any():
+                j = int(np.argmax(mask))
                 raise ValueError(
                     f"speed is negative at chunk sample {j} ({v[j]:g} m/s): reversing is not "
                     "supported"
                 )
         return block
 
+    def _staging(self, rows: int, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The chunk's (rows x size) staging block and two masks of ``size``: views of buffers
+        reused by every push (grown geometrically for a longer chunk), so a push copies the
+        chunk once and allocates nothing. The block is scratch: every stage copies from it."""
+        if self._stage is None or self._stage.shape[0] != rows or self._stage.shape[1] < size:
+            cap = _grown(0 if self._stage is None else self._stage.shape[1], size)
+            self._stage = np.empty((rows, cap))
+            self._masks = np.empty((2, cap), dtype=bool)
+        return self._stage[:, :size], self._masks[0, :size], self._masks[1, :size]
+
     def _apply_stops(self, v: np.ndarray) -> None:
         """Speeds below stop_speed_mps -> 0 (in place), counted as the batch counts them."""
         threshold = self.config.stop_speed_mps
-        stopped = v < threshold if threshold > 0 else v <= 0
+        _, stopped, other = self._staging(self._stage.shape[0], v.size)
+        if threshold > 0:
+            np.less(v, threshold, out=stopped)
+        else:
+            np.less_equal(v, 0, out=stopped)
         n_stopped = int(np.count_nonzero(stopped))
         if n_stopped:
-            starts = int(np.count_nonzero(stopped[1:] & ~stopped[:-1]))
+            starts_at = other[: v.size - 1]
+            np.invert(stopped[:-1], out=starts_at)
+            np.logical_and(stopped[1:], starts_at, out=starts_at)
+            starts = int(np.count_nonzero(starts_at))
             starts += int(bool(stopped[0]) and not self._was_stopped)
             self._stops["stretches"] += starts
             self._stops["stopped_samples"] += n_stopped
-            creeping = stopped & (v > 0)
+            creeping = other
+            np.greater(v, 0, out=creeping)
+            np.logical_and(stopped, creeping, out=creeping)
             self._stops["creeping_samples"] += int(np.count_nonzero(creeping))
-            v[creeping] = 0.0
+            np.copyto(v, 0.0, where=creeping)
         self._was_stopped = bool(stopped[-1])
 
     def push(self, left: Any, right: Any, noise: Any = None, speed: Any = None) -> ProfileBlock:
@@ -1063,7 +1181,11 @@ class StreamEstimator:
         if self._decimator is None:
             self._decimator = BlockDecimator(nch, 1, self._decimation["factor"])
         if self._planned_top_mps is not None:
-            self._faster_than_planned += int(np.count_nonzero(block[nch] > self._planned_top_mps))
+            n = block.shape[1]
+            # the staging mask when it is long enough (the first PLAN_S seconds may not be)
+            faster = self._masks[0, :n] if self._masks.shape[1] >= n else np.empty(n, bool)
+            np.greater(block[nch], self._planned_top_mps, out=faster)
+            self._faster_than_planned += int(np.count_nonzero(faster))
         return _concat(
             [core.feed(d[:nch], d[nch], self._names) for d in self._decimator.push(block)]
         )
@@ -1171,6 +1293,19 @@ class StreamEstimator:
                 "false"
             )
         return report
+
+
+def _ring_write(ring: np.ndarray, position: int, values: np.ndarray) -> None:
+    """Write ``values`` at absolute positions ``position, position + 1, ...`` of a ring buffer
+    (position modulo its size; of more values than fit, the last ones stay)."""
+    size = ring.size
+    if values.size > size:
+        position += values.size - size
+        values = values[-size:]
+    start = position % size
+    head = min(size - start, values.size)
+    ring[start : start + head] = values[:head]
+    ring[: values.size - head] = values[head:]
 
 
 def _concat(blocks: list[ProfileBlock]) -> ProfileBlock:
