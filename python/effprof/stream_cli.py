@@ -55,12 +55,13 @@ by block) and OUT/report.json at the end (roughness statistics, stream summary);
 also OUT/sources.csv (time_s,source_1,...: the left/right/noise accelerations separated online,
 one row per input sample, written block by block; NaN until the separator is ready).
 
-a CSV run (TOML with a .csv file, or a bare .csv with --left/--right/...) is read block by
-block, in memory that does not grow with the file; every block is checked with the messages of
-'effprof estimate' (gaps, limits, time steps, negative speed, a distance going back). What
-needs the whole record is judged on the first block (~8 000 rows): the gravity/unit warnings,
-the speed plausibility warnings and the rate from the time column (the batch fits the whole
-column). [reference]/[truth] profiles are not read. NPZ/MAT/TDMS/HDF5 runs are read whole.
+a CSV or HDF5 run (TOML with a .csv/.h5 file, or a bare one with --left/--right/...) is read
+block by block (HDF5: dataset slices), in memory that does not grow with the file; every block
+is checked with the messages of 'effprof estimate' (gaps, limits, time steps, negative speed, a
+distance going back). What needs the whole record is judged on the first block (~8 000 rows):
+the gravity/unit warnings, the speed plausibility warnings and the rate from the time column
+(the batch fits the whole column). [reference]/[truth] profiles are not read. NPZ/MAT/TDMS
+runs are read whole.
 
 --stop-speed-mps and --no-decimate act as in 'effprof estimate': speeds below the threshold
 are stops (dropped from the grid; report.json stream.stops), and a stream sampled >= 6x above
@@ -244,7 +245,7 @@ class _Source:
             from effprof.stream_input import streams_incrementally
 
             if streams_incrementally(source, overrides):
-                self._open_csv_run(source, overrides)
+                self._open_block_run(source, overrides)
                 return
             from effprof.io import read_run
 
@@ -263,19 +264,19 @@ class _Source:
             self.name = run.name
         self._source = source
 
-    def _open_csv_run(self, source: str, overrides: dict[str, Any]) -> None:
-        """A CSV run, read block by block (effprof.stream_input)."""
+    def _open_block_run(self, source: str, overrides: dict[str, Any]) -> None:
+        """A CSV or HDF5 run, read block by block (effprof.stream_input)."""
         import warnings
 
         from effprof.io import RunWarning
-        from effprof.stream_input import CsvRunStream
+        from effprof.stream_input import RunStream
 
-        run = CsvRunStream(source, overrides)
+        run = RunStream(source, overrides)
         for message in run.warns:
             warnings.warn(f"{run.name}: {message}", RunWarning, stacklevel=2)
-        self._csv_run = run
+        self._block_run = run
         self._run = None
-        self._kind = "csv"
+        self._kind = "blocks"
         self._source = source
         self.fs_hz = run.fs_hz
         self.speed_kmh = None
@@ -286,7 +287,7 @@ class _Source:
         self.scale = 1.0
         self.description = {
             "input": str(source),
-            "format": "csv",
+            "format": run.meta["format"],
             "read": run.meta["read"],
             "speed": run.meta["speed"],
             "warnings": list(run.warns),
@@ -294,8 +295,8 @@ class _Source:
         self.name = run.name
 
     def blocks(self) -> Iterator[dict[str, np.ndarray]]:
-        if self._kind == "csv":
-            yield from self._csv_run.blocks()
+        if self._kind == "blocks":
+            yield from self._block_run.blocks()
             return
         if self._kind == "run":
             run = self._run

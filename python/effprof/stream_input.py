@@ -1,4 +1,4 @@
-"""A CSV run read block by block for ``effprof stream``: the run assembly of
+"""A CSV or HDF5 run read block by block for ``effprof stream``: the run assembly of
 :func:`effprof.io.read_run` done from the first block and then per block, so a recording far
 longer than memory streams in bounded memory.
 
@@ -22,7 +22,12 @@ stream report's ``stops`` entry; the ``[reference]`` and ``[truth]`` profiles ar
 A distance column's speed is its derivative over 0.2 s as in the batch: the last samples of
 each block wait for the next (0.1 s). A ``[speed]`` column of the run's own file (gappy, on its
 own time base) is interpolated as the batch does: the samples after its last value so far wait
-for the next one. Other formats (NPZ, MAT, TDMS, HDF5) are read whole, as before.
+for the next one.
+
+An HDF5 run (``.h5``/``.hdf5``/``.hdf``: the columns are its numeric datasets, the fields of a
+compound dataset, the channels of a 2-D dataset, as :func:`effprof.io.readers.hdf5.read_hdf5`
+names them) is read the same way, through h5py dataset slices of a block's rows
+(:class:`Hdf5Blocks`). Other formats (NPZ, MAT, TDMS) are read whole, as before.
 """
 
 from __future__ import annotations
@@ -49,7 +54,12 @@ from effprof.io.units import (
     resolve_unit,
 )
 
-__all__ = ["CsvRunStream", "streams_incrementally"]
+__all__ = ["CsvRunStream", "Hdf5Blocks", "RunStream", "streams_incrementally"]
+
+#: data files read block by block, by suffix
+BLOCK_FORMATS = {".csv": "csv", ".h5": "hdf5", ".hdf5": "hdf5", ".hdf": "hdf5"}
+#: HDF5 datasets: the fewest rows one block reads
+MIN_HDF5_BLOCK_ROWS = 1024
 
 #: distance column: the batch's smoothing window (s) before the derivative
 DISTANCE_SMOOTHING_S = 0.2
@@ -58,9 +68,9 @@ OWN_SPEED_KEPT = 4
 
 
 def streams_incrementally(path: str, overrides: dict[str, Any]) -> bool:
-    """Whether ``effprof stream PATH`` reads this run block by block (a CSV data file whose
-    speed is not a ``[speed]`` column of the same file)."""
-    if path == "-" or Path(path).suffix.lower() not in (".toml", ".csv"):
+    """Whether ``effprof stream PATH`` reads this run block by block (a CSV or HDF5 data
+    file, see :data:`BLOCK_FORMATS`)."""
+    if path == "-" or Path(path).suffix.lower() not in (".toml", *BLOCK_FORMATS):
         return False
     try:
         desc, source, toml_path, overrides = assembly._description(path, dict(overrides))
@@ -69,7 +79,7 @@ def streams_incrementally(path: str, overrides: dict[str, Any]) -> bool:
         return False  # the batch reader names the problem
     channels = desc.get("channels", {})
     return (
-        data_path.suffix.lower() == ".csv"
+        data_path.suffix.lower() in BLOCK_FORMATS
         and data_path.is_file()
         and bool(channels.get("left") and channels.get("right"))
     )
@@ -98,8 +108,129 @@ class _BlockTable(Table):
         return super().where(index + self.offset)
 
 
-class CsvRunStream:
-    """The run of a TOML description (or a bare CSV plus overrides), block by block.
+class Hdf5Blocks:
+    """The ``wanted`` columns of an HDF5 file, ``block_bytes`` of them at a time.
+
+    Columns are named as :func:`effprof.io.readers.hdf5.read_hdf5` names them (a dataset's
+    path, ``NAME_1``... for the channels of a 2-D dataset, whose samples run along its longer
+    axis, ``NAME.FIELD`` for a compound dataset's fields) and read by h5py slices of the
+    block's rows: a dataset giving several columns is read once per block. The file stays open
+    while the blocks are read. ``units`` come from the datasets' ``units``/``unit``/
+    ``unit_string`` attributes, ``names`` lists every column the file offers.
+    """
+
+    first_data_line = None
+
+    def __init__(self, path: Path, wanted: Any, *, block_bytes: int) -> None:
+        from effprof.io.readers.extras import import_extra
+        from effprof.io.table import declared_names, nfc, wanted_by
+        from effprof.io.units import clean_unit
+
+        h5py = import_extra("h5py", "hdf5", "HDF5 files")
+        self.path = path
+        self.time_origins_ns: dict[str, int] = {}
+        self.units: dict[str, str] = {}
+        self.names: list[str] = []
+        wanted = [nfc(w) for w in wanted]
+        try:
+            self._file = h5py.File(path, "r")
+        except OSError as exc:
+            raise RunError(f"cannot read {str(path)!r} as HDF5 ({exc}).") from exc
+        # dataset -> (sample axis, index of the channel axis or None, {column: field/channel})
+        self._reads: list[tuple[Any, int, int | None, dict[str, Any]]] = []
+
+        def visit(name: str, node: Any) -> None:
+            if not isinstance(node, h5py.Dataset) or name.startswith("#refs#"):
+                return
+            name = nfc(name)
+            shape = tuple(node.shape)
+            if node.dtype.names:  # a compound (table) dataset: each numeric field a column
+                fields = {
+                    f"{name}.{f}": f for f in node.dtype.names if node.dtype[f].kind in "biuf"
+                }
+                self.names.extend(f"{name}.{f}" for f in node.dtype.names)
+                used = {c: f for c, f in fields.items() if wanted_by(c, wanted)}
+                if used and len(shape) == 1:
+                    self._check_stored(name, node)
+                    self._reads.append((node, 0, None, used))
+                return
+            if node.dtype.kind not in "biuf":
+                return
+            self.names.extend(declared_names(name, shape))
+            if not wanted_by(name, wanted):
+                return
+            axes = [i for i, d in enumerate(shape) if d != 1]
+            if len(axes) == 1:
+                used = {name: None}
+                sample_axis, channel_axis = axes[0], None
+            elif len(axes) == 2:
+                # samples run along the longer axis (the whole-file reader's rule)
+                first, second = axes
+                sample_axis = first if shape[first] >= shape[second] else second
+                channel_axis = second if sample_axis == first else first
+                used = {f"{name}_{j + 1}": j for j in range(shape[channel_axis])}
+                used = {c: j for c, j in used.items() if c in wanted}
+            else:
+                return
+            if not used:
+                return
+            self._check_stored(name, node)
+            self._reads.append((node, sample_axis, channel_axis, used))
+            for key in ("units", "unit", "unit_string"):
+                if key in node.attrs:
+                    unit = node.attrs[key]
+                    unit = unit.decode() if isinstance(unit, bytes) else str(unit)
+                    for column in used:
+                        self.units[column] = clean_unit(unit)
+                    break
+
+        self._file.visititems(visit)
+        lengths = {node.name.lstrip("/"): node.shape[axis] for node, axis, _, _ in self._reads}
+        if len(set(lengths.values())) > 1:
+            listed = ", ".join(f"{n!r} {k}" for n, k in lengths.items())
+            raise RunError(
+                f"{path.name}: the datasets of the run's columns differ in length ({listed} "
+                "samples); a run's columns need one length: cut them to the common part."
+            )
+        self.n_rows = next(iter(lengths.values()), 0)
+        n_columns = sum(len(used) for *_, used in self._reads)
+        self.block_rows = max(MIN_HDF5_BLOCK_ROWS, block_bytes // (8 * max(n_columns, 1)))
+
+    def _check_stored(self, name: str, node: Any) -> None:
+        if node.size and node.id.get_storage_size() == 0:
+            raise RunError(
+                f"{self.path.name}: dataset {name!r} declares shape {node.shape} but holds no "
+                "stored data (never written); write the data or name another dataset."
+            )
+
+    def __iter__(self) -> Iterator[dict[str, np.ndarray]]:
+        try:
+            for lo in range(0, self.n_rows, self.block_rows):
+                rows = slice(lo, min(lo + self.block_rows, self.n_rows))
+                block: dict[str, np.ndarray] = {}
+                for node, sample_axis, channel_axis, used in self._reads:
+                    index = [0] * node.ndim
+                    index[sample_axis] = rows
+                    if channel_axis is not None:
+                        index[channel_axis] = slice(None)
+                    data = node[tuple(index)]
+                    if channel_axis is not None and channel_axis < sample_axis:
+                        data = data.T  # samples first
+                    for column, part in used.items():
+                        if part is None:
+                            values = data
+                        elif channel_axis is None:
+                            values = data[part]  # a compound dataset's field
+                        else:
+                            values = data[:, part]
+                        block[column] = np.asarray(values, dtype=np.float64)
+                yield block
+        finally:
+            self._file.close()
+
+
+class RunStream:
+    """The run of a TOML description (or a bare CSV/HDF5 file plus overrides), block by block.
 
     ``fs_hz``, ``name``, ``vehicle``, ``roles`` (the acceleration roles and ``speed``),
     ``meta`` and ``warns`` are known when it is made (from the first block); ``blocks()`` yields
@@ -138,18 +269,28 @@ class CsvRunStream:
             for key, what in (("time_column", "[speed] time"), ("column", "[speed] speed")):
                 if speed_section.get(key):
                     named.setdefault(speed_section[key], what)
-        self._reader = iter_blocks(
-            data_path,
-            named,
-            options=assembly._csv_options(desc),
-            time_column=run_section.get("time_column"),
-            block_bytes=block_bytes or DEFAULT_BLOCK_BYTES,
-        )
+        self.format = BLOCK_FORMATS.get(data_path.suffix.lower(), "csv")
+        reader: Any
+        if self.format == "hdf5":
+            reader = Hdf5Blocks(data_path, named, block_bytes=block_bytes or DEFAULT_BLOCK_BYTES)
+        else:
+            reader = iter_blocks(
+                data_path,
+                named,
+                options=assembly._csv_options(desc),
+                time_column=run_section.get("time_column"),
+                block_bytes=block_bytes or DEFAULT_BLOCK_BYTES,
+            )
+        self._reader = reader
         reader = self._reader
         self._iter = iter(reader)
         first = next(self._iter, None)
         if first is None:
-            raise RunError(f"{data_path.name} has a header but no data rows.")
+            raise RunError(
+                f"{data_path.name} has no samples in the run's columns."
+                if self.format == "hdf5"
+                else f"{data_path.name} has a header but no data rows."
+            )
         self.data_path = data_path
         self._units = dict(reader.units)
         table = self._table(first, 0)
@@ -190,7 +331,7 @@ class CsvRunStream:
         self.warns = asm.warns
         self.meta = {
             "file": str(data_path.resolve()),
-            "format": "csv",
+            "format": self.format,
             "toml": str(toml_path.resolve()) if toml_path else None,
             "channels": dict(roles),
             "units": dict(channel_units),
@@ -227,7 +368,7 @@ class CsvRunStream:
         assert reader is not None
         table = _BlockTable(
             self.data_path,
-            "csv",
+            self.format,
             block,
             self._units,
             first_data_line=reader.first_data_line,
@@ -576,3 +717,7 @@ class CsvRunStream:
             yield {**held, "speed": speed}
         if not state.moving:
             raise RunError(f"{name}: [speed] column {section['column']!r} is zero throughout.")
+
+
+#: the name this class had when it read CSV runs only
+CsvRunStream = RunStream
