@@ -15,12 +15,16 @@ outside the medians: the resident set high-water mark above the level before the
 allocations made by native code. That call runs on fresh pages; its time is reported as "first
 call" (what a one-off call costs). The timed calls follow one more untimed call each and run
 without that reset, as in a program that calls the method repeatedly. Separation quality is the
-Amari index of the global matrix (estimated unmixing times true mixing).
+Amari index of the global matrix (estimated unmixing times true mixing). The NumPy reference
+runs with BLAS limited to one thread (with threadpoolctl installed, part of the bench extra):
+its result then does not depend on how BLAS splits its sums, so its Amari index, which the
+targets compare effprof's with, is the same in every run.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -137,8 +141,20 @@ def _effprof(mode: str) -> Callable[[np.ndarray], tuple[np.ndarray, int]]:
     return run
 
 
+def one_blas_thread() -> contextlib.AbstractContextManager:
+    """BLAS limited to one thread (threadpoolctl, an optional bench dependency), so that the
+    NumPy reference sums in the same order, and so gives the same result, in every run; without
+    threadpoolctl, as NumPy is configured."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def run_reference(x: np.ndarray) -> tuple[np.ndarray, int]:
-    r = reference.robustica(x)
+    with one_blas_thread():
+        r = reference.robustica(x)
     return r.sources, int(np.sum(r.n_iter))
 
 

@@ -105,7 +105,7 @@ pub fn robustica_into<T: IcaScalar>(
         }
     }
     let mut buffers = Buffers::new(n, checked.dim);
-    let (sep, mom) = separate(mom, &*engine, len, opts, &checked, None, &mut buffers)?;
+    let (sep, mom) = separate(mom, &*engine, len, opts, &checked, None, &mut buffers, true)?;
     let vc_rows = sep.xspace.adjoint();
     advise_huge_pages(sources);
     let non_finite = T::write_sources(&samples, &mom.mean, &vc_rows.data, k, sources);
@@ -147,7 +147,9 @@ pub(crate) struct Separation<T> {
 /// RobustICA from the moments of `len` samples and an engine for their fourth-order statistics
 /// (data passes or moment tensor), with options already checked by [`Options::validate`].
 /// `xspace_init` (`n × k`, x-space vectors) overrides `opts.w_init` as the starting point: a
-/// warm start from an earlier separation. The iterations work in `buffers`.
+/// warm start from an earlier separation. The iterations work in `buffers`. Without
+/// `with_mixing` the separation's `mixing` is left empty (`0 × 0`; see [`mixing`]).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn separate<T: Scalar>(
     mom: Moments<T>,
     engine: &dyn LineEngine<T>,
@@ -156,6 +158,7 @@ pub(crate) fn separate<T: Scalar>(
     checked: &Checked,
     xspace_init: Option<&Dense<T>>,
     buffers: &mut Buffers<T>,
+    with_mixing: bool,
 ) -> Result<(Separation<T>, Moments<T>)> {
     let (n, k) = (mom.mean.len(), checked.sources);
     mom.reject_constant()?;
@@ -258,7 +261,11 @@ pub(crate) fn separate<T: Scalar>(
             }
         }
     }
-    let mixing = mixing(&problem.mom.cov, &xspace)?;
+    let mixing = if with_mixing {
+        mixing(&problem.mom.cov, &xspace)?
+    } else {
+        Dense::zeros(0, 0)
+    };
     Ok((
         Separation {
             extracting,

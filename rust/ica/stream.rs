@@ -27,6 +27,7 @@
 use crate::data::{Samples, CHUNK};
 use crate::error::{CoreError, Result};
 use crate::ica::extraction::Buffers;
+use crate::ica::mixing::mixing;
 use crate::ica::options::{Checked, Deflation, Mode, Options};
 use crate::ica::robustica::separate;
 use crate::kernels::monomials::Monomials;
@@ -421,8 +422,6 @@ struct Model {
     c: Vec<f64>,
     /// `n × k` extracting vectors (columns), the warm start of the next update.
     xspace: Dense<f64>,
-    /// `n × k` mixing.
-    mixing: Dense<f64>,
     mean: Vec<f64>,
     cov: Dense<f64>,
 }
@@ -433,7 +432,6 @@ impl Model {
             w: vec![0.0; k * n],
             c: vec![0.0; k],
             xspace: Dense::zeros(n, k),
-            mixing: Dense::zeros(n, k),
             mean: vec![0.0; n],
             cov: Dense::zeros(n, n),
         }
@@ -760,9 +758,15 @@ impl StreamSeparator {
         self.model.as_ref().map(|m| m.mean.clone())
     }
 
-    /// The mixing matrix of the latest update (`n × k`, row-major).
+    /// The mixing matrix of the latest update (`n × k`, row-major): the least-squares mixing
+    /// of its extracting vectors and covariance, computed when asked for (the updates do not
+    /// need it).
     pub fn mixing(&self) -> Option<Vec<f64>> {
-        self.model.as_ref().map(|m| m.mixing.data.clone())
+        let m = self.model.as_ref()?;
+        Some(match mixing(&m.cov, &m.xspace) {
+            Ok(h) => h.data,
+            Err(_) => vec![f64::NAN; m.xspace.data.len()],
+        })
     }
 
     /// Back to the state of a new separator (same options).
@@ -1182,6 +1186,7 @@ impl StreamSeparator {
             &self.checked,
             warm,
             &mut self.buffers,
+            false,
         ) {
             Ok(r) => r,
             Err(e) => {
@@ -1192,7 +1197,6 @@ impl StreamSeparator {
         self.last_error = None;
         let (n, k) = (self.opts.n_channels, self.k);
         let mut xspace = sep.xspace;
-        let mut mixing = sep.mixing;
         if let Some(old) = &self.model {
             // Output correlations of new source r with old source s: v_r^T C v_s (unit
             // variances), matched by assignment, then signs.
@@ -1220,14 +1224,12 @@ impl StreamSeparator {
                 *a = c.abs();
             }
             assignment(&s.abs, k, &mut s.assign);
-            // The matched columns, written in place (`vx`/`mx` hold the previous columns).
+            // The matched columns, written in place (`vx` holds the previous ones).
             s.vx.copy_from_slice(&xspace.data);
-            s.mx.copy_from_slice(&mixing.data);
             for (r, &c) in s.assign.perm.iter().enumerate() {
                 let sign = if corr[r * k + c] < 0.0 { -1.0 } else { 1.0 };
                 for i in 0..n {
                     xspace[(i, c)] = sign * s.vx[i * k + r];
-                    mixing[(i, c)] = sign * s.mx[i * k + r];
                 }
             }
         }
@@ -1242,7 +1244,6 @@ impl StreamSeparator {
             }
         }
         model.xspace = xspace;
-        model.mixing = mixing;
         model.mean.copy_from_slice(&mom.mean);
         model.cov.data.copy_from_slice(&mom.cov.data);
         s.moments = Some(mom);
@@ -1292,7 +1293,6 @@ struct UpdateScratch {
     nk: Vec<f64>,
     abs: Vec<f64>,
     vx: Vec<f64>,
-    mx: Vec<f64>,
     assign: Assignment,
     /// The model before the current one, its buffers reused by the next update.
     spare: Option<Model>,
@@ -1311,7 +1311,6 @@ impl UpdateScratch {
             nk: vec![0.0; n * k],
             abs: vec![0.0; k * k],
             vx: vec![0.0; n * k],
-            mx: vec![0.0; n * k],
             assign: Assignment::new(k),
             spare: Some(Model::zeros(n, k)),
         }
@@ -1438,7 +1437,7 @@ impl StreamSeparator {
                 out.push(("model_w", Array(m.w.clone())));
                 out.push(("model_c", Array(m.c.clone())));
                 out.push(("model_xspace", Array(m.xspace.data.clone())));
-                out.push(("model_mixing", Array(m.mixing.data.clone())));
+                out.push(("model_mixing", Array(self.mixing().expect("model"))));
                 out.push(("model_mean", Array(m.mean.clone())));
                 out.push(("model_cov", Array(m.cov.data.clone())));
             }
@@ -1604,11 +1603,12 @@ impl StreamSeparator {
                 let data = array(key, rows * cols)?.ok_or_else(|| bad(key))?;
                 Ok(Dense { rows, cols, data })
             };
+            // Saved for readers of the state; it is recomputed from the vectors and covariance.
+            dense("model_mixing", n, k)?;
             s.model = Some(Model {
                 w,
                 c: array("model_c", k)?.ok_or_else(|| bad("model_c"))?,
                 xspace: dense("model_xspace", n, k)?,
-                mixing: dense("model_mixing", n, k)?,
                 mean: array("model_mean", n)?.ok_or_else(|| bad("model_mean"))?,
                 cov: dense("model_cov", n, n)?,
             });

@@ -444,8 +444,10 @@ fn refine_factors(a: f64, b: f64, c: f64, d: f64, f: &mut [f64; 4]) {
     let size = |v: &[f64; 4]| v.iter().map(|x| x * x).sum::<f64>();
     let mut res = factor_residual(a, b, c, d, f);
     let mut err = size(&res);
+    // Residuals at the rounding of the coefficients themselves cannot improve.
+    let floor = (4.0 * f64::EPSILON).powi(2) * (1.0 + a * a + b * b + c * c + d * d);
     for _ in 0..FACTOR_STEPS {
-        if !(err > 0.0) {
+        if !(err > floor) {
             break;
         }
         let [a1, b1, a2, b2] = *f;
