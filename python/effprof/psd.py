@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from typing import Any, cast
 
 import numpy as np
-from scipy import optimize, signal, stats
+from scipy import optimize, signal, special
 
 from effprof.preprocess import bandpass
 
@@ -461,7 +461,7 @@ def _class_probabilities(log_gd: float, se: float) -> dict[str, float]:
         lo = -math.inf if i == 0 else math.log(mean / 2.0)
         hi = math.inf if letter == "H" else math.log(2.0 * mean)
         if se > 0:
-            p = float(stats.norm.cdf((hi - log_gd) / se) - stats.norm.cdf((lo - log_gd) / se))
+            p = float(special.ndtr((hi - log_gd) / se) - special.ndtr((lo - log_gd) / se))
         else:
             p = 1.0 if lo <= log_gd < hi else 0.0
         if p >= 1e-3:
@@ -494,9 +494,10 @@ def _fit_power_law_ml(
 
     def nll(theta: np.ndarray) -> float:
         mu = 10.0 ** theta[0] * n ** theta[1] + noise
-        if np.any(mu <= 0):
+        # array methods, not np.any/np.sum: the same reductions without their dispatch cost
+        if (mu <= 0).any():
             return math.inf
-        return float(np.sum(half_dof * (np.log(mu) + raw / mu)))
+        return float((half_dof * (np.log(mu) + raw / mu)).sum())
 
     result = optimize.minimize(
         nll, start, method="Nelder-Mead", options={"xatol": 1e-7, "fatol": 1e-10, "maxiter": 2000}
@@ -553,13 +554,7 @@ def roughness(
     rms_band = band if rms_band_cpm is None else _check_band(rms_band_cpm, "rms_band_cpm")
     nperseg = segment_length(arr.size, min_segments)
     seg_len = nperseg * dx
-    warnings = []
-    if 2.0 / seg_len > band[0]:
-        warnings.append(
-            f"Welch segments of {seg_len:.3g} m give a resolution of {1 / seg_len:.3g} cycles/m, "
-            f"coarse at the band's lower edge {band[0]:g} cycles/m; the lowest fitted bins are "
-            f"uncertain (a record of at least {(min_segments + 1) / band[0]:.0f} m avoids this)"
-        )
+    warnings = _resolution_warnings(seg_len, band, min_segments)
     n, G = welch_psd(arr, dx, nperseg=nperseg)
     n_segments = (arr.size - nperseg) // (nperseg - nperseg // 2) + 1
     return roughness_from_spectrum(
@@ -585,6 +580,94 @@ def roughness(
         max_fit_reason=max_fit_reason,
         warnings=warnings,
     )
+
+
+def _resolution_warnings(seg_len: float, band: tuple[float, float], min_segments: int) -> list[str]:
+    if 2.0 / seg_len <= band[0]:
+        return []
+    return [
+        f"Welch segments of {seg_len:.3g} m give a resolution of {1 / seg_len:.3g} cycles/m, "
+        f"coarse at the band's lower edge {band[0]:g} cycles/m; the lowest fitted bins are "
+        f"uncertain (a record of at least {(min_segments + 1) / band[0]:.0f} m avoids this)"
+    ]
+
+
+def roughness_of_stretches(
+    profiles: list[np.ndarray],
+    dx_m: float,
+    band_cpm: tuple[float, float] = DEFAULT_BAND_CPM,
+    *,
+    rms_band_cpm: tuple[float, float] | None = None,
+    min_segments: int = DEFAULT_MIN_SEGMENTS,
+    filter_order: int = 4,
+    **fit_options: Any,
+) -> list[Roughness | ValueError]:
+    """:func:`roughness` of each of ``profiles`` (e.g. consecutive stretches of one track),
+    or the ``ValueError`` it raises for that profile.
+
+    The same numbers as calling :func:`roughness` on each (bit for bit: the same operations
+    per profile); the band-passed RMS of the profiles of one length is computed in one
+    filter call over all of them. ``fit_options`` are those of
+    :func:`roughness` after ``filter_order``.
+    """
+    band = _check_band(band_cpm)
+    rms_band = band if rms_band_cpm is None else _check_band(rms_band_cpm, "rms_band_cpm")
+    results: list[Roughness | ValueError | None] = [None] * len(profiles)
+    by_length: dict[int, list[int]] = {}
+    checked: list[np.ndarray] = []
+    dx = float(dx_m)
+    for i, profile in enumerate(profiles):
+        try:
+            arr, dx = _check_profile(profile, dx_m)
+            segment_length(arr.size, min_segments)
+        except ValueError as exc:
+            results[i] = exc
+            checked.append(np.empty(0))
+            continue
+        checked.append(arr)
+        by_length.setdefault(arr.size, []).append(i)
+    for size, rows in by_length.items():
+        stack = np.stack([checked[i] for i in rows])
+        nperseg = segment_length(size, min_segments)
+        seg_len = nperseg * dx
+        rms = _band_rms_rows(stack, dx, rms_band, filter_order)
+        n_segments = (size - nperseg) // (nperseg - nperseg // 2) + 1
+        for row, i in enumerate(rows):
+            # one Welch call per row: scipy's linear detrend of a 2-D batch rounds differently
+            n, G = welch_psd(stack[row], dx, nperseg=nperseg)
+            try:
+                results[i] = roughness_from_spectrum(
+                    n,
+                    G,
+                    dx,
+                    n_segments=int(n_segments),
+                    segment_length_m=seg_len,
+                    band_cpm=band,
+                    rms_m=float(rms[row]),
+                    rms_band_cpm=rms_band,
+                    rms_band_filtered=True,
+                    filter_order=filter_order,
+                    warnings=_resolution_warnings(seg_len, band, min_segments),
+                    **fit_options,
+                )
+            except ValueError as exc:
+                results[i] = exc
+    return cast("list[Roughness | ValueError]", results)
+
+
+def _band_rms_rows(
+    rows: np.ndarray, dx: float, band_cpm: tuple[float, float], filter_order: int
+) -> np.ndarray:
+    """:func:`band_rms` of each row of a 2-D array (the zero-phase filter runs along rows)."""
+    lo, hi = band_cpm
+    centred = rows - rows.mean(axis=1, keepdims=True)
+    if hi >= 0.5 / dx:
+        from effprof.preprocess import highpass
+
+        filtered = highpass(centred, 1.0 / dx, lo, filter_order)
+    else:
+        filtered = bandpass(centred, 1.0 / dx, (lo, hi), filter_order)
+    return cast("np.ndarray", np.sqrt(np.mean(filtered**2, axis=1)))
 
 
 def roughness_from_spectrum(
@@ -706,10 +789,12 @@ def roughness_from_spectrum(
     dof = max(xs.size - 2, 1)
     inflation = max(1.0, chi2_red)
     cov = cov * inflation
+    # special.stdtrit / ndtri are what stats.t.ppf / stats.norm.ppf evaluate, without their
+    # per-call argument handling
     quantile = float(
-        stats.t.ppf(0.5 + confidence / 2, dof)
+        special.stdtrit(dof, 0.5 + confidence / 2)
         if chi2_red > 1
-        else stats.norm.ppf(0.5 + confidence / 2)
+        else special.ndtri(0.5 + confidence / 2)
     )
     intercept, slope = float(coef[0]), float(coef[1])
     se_a, se_b = math.sqrt(cov[0, 0]), math.sqrt(cov[1, 1])
@@ -723,7 +808,7 @@ def roughness_from_spectrum(
     se_log_gd = math.sqrt(float(np.sum(fit_cov)) * math.log(10.0) ** 2 * inflation) / fit_n.size
     gd_fixed = math.exp(log_gd)
     gd_free = C * ISO_N0_CPM ** (-W)
-    z_gd = float(stats.norm.ppf(0.5 + confidence / 2))
+    z_gd = float(special.ndtri(0.5 + confidence / 2))
     probs = _class_probabilities(log_gd, se_log_gd)
     iso = iso8608_class(gd_fixed)
     # RMS: the band-passed profile's, with the noise's share removed

@@ -281,19 +281,21 @@ def segments(
         "note": "noise-corrected fit per stretch; the lowest frequencies a stretch resolves "
         "limit its fit band",
     }
+    spans = list(zip(edges[:-1], edges[1:], strict=True))
     for track, y in tracks.items():
+        # as track_roughness per stretch, with the stretches' spectra computed together
+        fits = psd.roughness_of_stretches(
+            [y[a:b] for a, b in spans],
+            cfg.dx_m,
+            cfg.psd_band_cpm,
+            min_segments=SEGMENT_MIN_WELCH,
+            **_fit_options(cfg, noises[track] if noises else None),
+        )
         rows = []
-        for a, b in zip(edges[:-1], edges[1:], strict=True):
+        for (a, b), r in zip(spans, fits, strict=True):
             start, end = float(distance_m[a]), float(distance_m[b - 1])
-            try:
-                r = track_roughness(
-                    y[a:b],
-                    cfg,
-                    noises[track] if noises else None,
-                    min_segments=SEGMENT_MIN_WELCH,
-                )
-            except ValueError as exc:
-                rows.append(_segment_entry(start, end, None, str(exc)))
+            if isinstance(r, ValueError):
+                rows.append(_segment_entry(start, end, None, str(r)))
             else:
                 rows.append(_segment_entry(start, end, r))
         out[track] = rows
