@@ -494,3 +494,12 @@ def test_time_steps_beyond_float32_are_judged_exactly():
     times[N // 2 :] += 5e36  # one step 51x the others
     with pytest.raises(RunError, match="not uniformly sampled.*median step is 1e\\+35"):
         Run.from_arrays(data["acc_l"], data["acc_r"], time_s=times, speed_kmh=4.0)
+
+
+def test_stop_share_never_reads_zero_or_all():
+    from effprof.io.assembly import _share_text
+
+    assert _share_text(3, 100_000) == "3 of the 100000 samples (< 0.1 %)"
+    assert _share_text(99_998, 100_000) == "all but 2 of the 100000 samples (> 99.9 %)"
+    assert _share_text(12_345, 100_000) == "12.3 % of the samples"
+    assert _share_text(100, 100) == "100.0 % of the samples"

@@ -209,7 +209,7 @@ class Hdf5Blocks:
                 rows = slice(lo, min(lo + self.block_rows, self.n_rows))
                 block: dict[str, np.ndarray] = {}
                 for node, sample_axis, channel_axis, used in self._reads:
-                    index = [0] * node.ndim
+                    index: list[int | slice] = [0] * node.ndim
                     index[sample_axis] = rows
                     if channel_axis is not None:
                         index[channel_axis] = slice(None)

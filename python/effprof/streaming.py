@@ -1115,6 +1115,7 @@ class StreamEstimator:
     def _apply_stops(self, v: np.ndarray) -> None:
         """Speeds below stop_speed_mps -> 0 (in place), counted as the batch counts them."""
         threshold = self.config.stop_speed_mps
+        assert self._stage is not None  # push stages the chunk before its stops
         _, stopped, other = self._staging(self._stage.shape[0], v.size)
         if threshold > 0:
             np.less(v, threshold, out=stopped)

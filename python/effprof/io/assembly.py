@@ -570,6 +570,17 @@ class _Assembly:
             return DEFAULT_STOP_SPEED_MPS  # EstimateConfig names the bad value
         return float(value)
 
+    def _note_stops(self, speed_mps: np.ndarray) -> None:
+        """Warn of the samples below stop_speed_mps, which the estimate drops from its grid."""
+        threshold = self._stop_speed_mps()
+        stopped = int(np.count_nonzero(speed_mps < threshold))
+        if stopped:
+            self.warns.append(
+                f"the vehicle stands still (below stop_speed_mps = {threshold:g} m/s) for "
+                f"{_share_text(stopped, speed_mps.size)}; those stretches add "
+                "no distance and are dropped from the distance grid"
+            )
+
     def _speed_from_distance(self, n: int, column: str) -> tuple[np.ndarray, str]:
         """A distance (encoder) column: the speed is its smoothed time derivative (over 0.2 s,
         so an encoder's counting steps do not read as stops)."""
@@ -606,14 +617,7 @@ class _Assembly:
         window = max(1, int(round(0.2 * fs_hz)))
         speed_mps = np.gradient(uniform_filter1d(x, window, mode="nearest"), self.time_s)
         np.clip(speed_mps, 0.0, None, out=speed_mps)
-        threshold = self._stop_speed_mps()
-        stopped = float(np.mean(speed_mps < threshold))
-        if stopped > 0:
-            self.warns.append(
-                f"the vehicle stands still (below stop_speed_mps = {threshold:g} m/s) for "
-                f"{100 * stopped:.1f} % of the "
-                "samples; those stretches add no distance and are dropped from the distance grid"
-            )
+        self._note_stops(speed_mps)
         self._check_speed_column(column, speed_mps, "m/s", table)
         return speed_mps, (
             f"from distance column {column!r} ({unit}), {x[-1] - x[0]:.1f} m: its time "
@@ -682,14 +686,7 @@ class _Assembly:
         speed_mps = np.interp(time_s, t, v)
         if not np.mean(speed_mps) > 0:
             raise RunError(f"{table.path.name}: [speed] column {column!r} is zero throughout.")
-        threshold = self._stop_speed_mps()
-        stopped = float(np.mean(speed_mps < threshold))
-        if stopped > 0:
-            self.warns.append(
-                f"the vehicle stands still (below stop_speed_mps = {threshold:g} m/s) for "
-                f"{100 * stopped:.1f} % of the "
-                "samples; those stretches add no distance and are dropped from the distance grid"
-            )
+        self._note_stops(speed_mps)
         self._check_speed_column(column, speed_mps, unit, table)
         rate = 1.0 / step
         return speed_mps, (
@@ -842,3 +839,13 @@ def _uniform_times(start: float, n: int, fs_hz: float, out: np.ndarray | None = 
         np.divide(np.arange(first, first + piece.size), fs_hz, out=piece)
         piece += start
     return out
+
+
+def _share_text(part: int, whole: int) -> str:
+    """``part`` of ``whole`` samples in words that never read 0 % or 100 % when it is not."""
+    percent = 100.0 * part / whole
+    if 0 < percent < 0.1:
+        return f"{part} of the {whole} samples (< 0.1 %)"
+    if 99.9 < percent < 100:
+        return f"all but {whole - part} of the {whole} samples (> 99.9 %)"
+    return f"{percent:.1f} % of the samples"
