@@ -31,6 +31,7 @@ import numpy as np
 from scipy import optimize, signal, special
 
 from effprof.preprocess import bandpass
+from effprof.spectra import welch_rows
 
 #: ISO 8608 reference spatial frequency, cycles/m
 ISO_N0_CPM = 0.1
@@ -412,31 +413,46 @@ def _log_bins(
     k = len(groups)
     scaled_raw = raw / gain  # what each Welch value contributes, on the corrected scale
     scaled_noise = noise / gain
-    # membership matrix (bins x Welch bins) of the averages
-    members = inside
-    pos = {int(j): t for t, j in enumerate(members)}
-    A = np.zeros((k, members.size))
-    for b, grp in enumerate(groups):
-        for j in grp:
-            A[b, pos[int(j)]] = 1.0 / grp.size
-    lag = np.abs(np.subtract.outer(members, members))
-    rho = np.zeros(lag.shape)
-    for d, r in enumerate(_HANN_BIN_CORRELATION):
-        rho[lag == d] = r
+    members = np.concatenate(groups) if groups else inside[:0]
+    label = np.repeat(np.arange(k), [grp.size for grp in groups])
+    weight = np.repeat([1.0 / grp.size for grp in groups], [grp.size for grp in groups])
     sd = scaled_raw[members] * math.sqrt(2.0 / segment_dof)  # chi-square: var = 2 mean² / dof
-    cov_values = rho * np.outer(sd, sd)
-    cov = A @ cov_values @ A.T
-    noise_means = A @ scaled_noise[members]
+    cov = _banded_group_cov(members, label, weight * sd, k)
+    noise_means = _group_sums(label, weight * scaled_noise[members], k)
     cov += noise_rel_se**2 * np.outer(noise_means, noise_means)
-    g = A @ corrected[members]
+    g = _group_sums(label, weight * corrected[members], k)
     centres = np.array([math.exp(float(np.mean(np.log(n[grp])))) for grp in groups])
     with np.errstate(divide="ignore", invalid="ignore"):
         scale = np.where(g > 0, 1.0 / (g * math.log(10.0)), np.inf)
         cov_log = cov * np.outer(scale, scale)
         snr = np.where(noise_means > 0, g / noise_means, np.inf)
-    raw_means = A @ scaled_raw[members]
+    raw_means = _group_sums(label, weight * scaled_raw[members], k)
     dofs = np.array([band_average_dof(grp.size, segment_dof) for grp in groups])
     return _Bins(centres, g, cov_log, snr, raw_means, noise_means, dofs)
+
+
+def _group_sums(label: np.ndarray, values: np.ndarray, k: int) -> np.ndarray:
+    return np.bincount(label, weights=values, minlength=k)
+
+
+def _banded_group_cov(
+    members: np.ndarray, label: np.ndarray, wsd: np.ndarray, k: int
+) -> np.ndarray:
+    """``A (rho * sd sd') A'`` of the band averages without the Welch-bin x Welch-bin matrices:
+    ``rho`` (the Hann correlations) is zero beyond 2 bins apart, so only those pairs add."""
+    cov = np.zeros((k, k))
+    order = np.argsort(members, kind="stable")
+    sorted_members = members[order]
+    for d, r in enumerate(_HANN_BIN_CORRELATION):
+        if d >= sorted_members.size:
+            break
+        i, j = order[: -d or None], order[d:]
+        pairs = sorted_members[d:] - sorted_members[: sorted_members.size - d] == d
+        i, j = i[pairs], j[pairs]
+        np.add.at(cov, (label[i], label[j]), r * wsd[i] * wsd[j])
+        if d:
+            np.add.at(cov, (label[j], label[i]), r * wsd[i] * wsd[j])
+    return cov
 
 
 def _usable_run(ok: np.ndarray) -> slice | None:
@@ -605,10 +621,10 @@ def roughness_of_stretches(
     """:func:`roughness` of each of ``profiles`` (e.g. consecutive stretches of one track),
     or the ``ValueError`` it raises for that profile.
 
-    The same numbers as calling :func:`roughness` on each (bit for bit: the same operations
-    per profile); the band-passed RMS of the profiles of one length is computed in one
-    filter call over all of them. ``fit_options`` are those of
-    :func:`roughness` after ``filter_order``.
+    The same numbers as calling :func:`roughness` on each up to rounding (and the fit's
+    stopping tolerance); the Welch PSDs (:func:`effprof.spectra.welch_rows`) and the
+    band-passed RMS of the profiles of one length are computed in one call over all of
+    them. ``fit_options`` are those of :func:`roughness` after ``filter_order``.
     """
     band = _check_band(band_cpm)
     rms_band = band if rms_band_cpm is None else _check_band(rms_band_cpm, "rms_band_cpm")
@@ -631,14 +647,14 @@ def roughness_of_stretches(
         nperseg = segment_length(size, min_segments)
         seg_len = nperseg * dx
         rms = _band_rms_rows(stack, dx, rms_band, filter_order)
+        n, G = welch_rows(stack, 1.0 / dx, nperseg)
+        n, G = n[1:], G[:, 1:]
         n_segments = (size - nperseg) // (nperseg - nperseg // 2) + 1
         for row, i in enumerate(rows):
-            # one Welch call per row: scipy's linear detrend of a 2-D batch rounds differently
-            n, G = welch_psd(stack[row], dx, nperseg=nperseg)
             try:
                 results[i] = roughness_from_spectrum(
                     n,
-                    G,
+                    G[row],
                     dx,
                     n_segments=int(n_segments),
                     segment_length_m=seg_len,

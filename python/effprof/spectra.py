@@ -6,7 +6,8 @@ computes the same estimate (Hann window, 50 % overlap, each segment's mean remov
 density, mean over segments) a block of segments at a time, equal to scipy's up to rounding
 (~1e-15 relative). Records of up to :data:`SCIPY_UP_TO_SEGMENTS` segments (about 8 minutes at
 the noise estimate's one-second segments) still go through scipy, so their results stay exactly
-what they were.
+what they were. :func:`welch_rows` is the PSD of each row of a 2-D array at once (the
+per-stretch roughness of a long record: hundreds of short records of one length).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-__all__ = ["csd"]
+__all__ = ["csd", "welch_rows"]
 
 #: records with at most this many segments are left to scipy.signal.csd
 SCIPY_UP_TO_SEGMENTS = 1000
@@ -68,3 +69,32 @@ def _transform(segments: np.ndarray, window: np.ndarray) -> np.ndarray:
     centred = segments - segments.mean(axis=1, keepdims=True)
     centred *= window
     return np.fft.rfft(centred, axis=1)
+
+
+def welch_rows(rows: np.ndarray, fs: float, nperseg: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(f, Pxx)``: ``scipy.signal.welch(row, fs=fs, nperseg=nperseg, detrend="linear")`` of
+    each row of 2-D ``rows`` (Hann window, 50 % overlap, one-sided density), equal to it up
+    to rounding; the linear detrend is the closed-form least-squares line of each segment."""
+    from scipy import signal
+
+    rows = np.asarray(rows, dtype=np.float64)
+    nperseg = int(nperseg)
+    if rows.ndim != 2 or not 2 <= nperseg <= rows.shape[1]:
+        raise ValueError(f"need 2-D rows of at least nperseg = {nperseg} samples, got {rows.shape}")
+    step = nperseg - nperseg // 2
+    segments = sliding_window_view(rows, nperseg, axis=1)[:, ::step]
+    t = np.arange(nperseg, dtype=np.float64)
+    t -= t.mean()
+    centred = segments - segments.mean(axis=2, keepdims=True)
+    slope = centred @ t / float(t @ t)
+    centred -= slope[..., None] * t
+    window = signal.get_window("hann", nperseg)
+    centred *= window
+    spectrum = np.fft.rfft(centred, axis=2)
+    power = (spectrum.real**2 + spectrum.imag**2).mean(axis=1)
+    power /= fs * float(np.sum(window**2))
+    if nperseg % 2:
+        power[:, 1:] *= 2
+    else:
+        power[:, 1:-1] *= 2
+    return np.fft.rfftfreq(nperseg, 1.0 / fs), power
