@@ -79,6 +79,22 @@ pub fn poly_roots(coeffs: &[f64]) -> Roots {
     for (pk, &c) in p.iter_mut().zip(&coeffs[first..=last]) {
         *pk = c / lead;
     }
+    // One root far larger than the others (a leading coefficient near zero): it is −p₁ to
+    // rounding, and the others are those of the polynomial without the leading term (the
+    // perturbation is below rounding). Split before scaling, where the small roots' terms would
+    // underflow.
+    if degree >= 2 {
+        let others = (2..=degree).fold(0.0f64, |m, k| {
+            m.max((p[k].abs() / p[1].abs()).powf(1.0 / (k - 1) as f64))
+        });
+        if p[1] != 0.0 && p[1].abs() > ISOLATED_ROOT * others {
+            roots.push(C64::new(-p[1], 0.0));
+            for &z in poly_roots(&coeffs[first + 1..=last]).iter() {
+                roots.push(z);
+            }
+            return roots;
+        }
+    }
     // The binary exponents suffice: σ = 2^max_k ⌊e_k / k⌉ with e_k that of p_k.
     let exponent = (1..=degree)
         .filter(|&k| p[k] != 0.0)
@@ -189,6 +205,9 @@ fn deflate_largest(p: &[f64], found: &[C64], out: &mut [C64]) -> bool {
     }
     true
 }
+
+/// A root this many times larger than all the others is split off directly.
+const ISOLATED_ROOT: f64 = 1e17;
 
 /// Backward errors up to this are accepted from the closed forms (a few units of rounding).
 const ACCEPTED_BACKWARD_ERROR: f64 = 8.0 * f64::EPSILON;
@@ -925,6 +944,11 @@ mod tests {
             for c in &cases {
                 compare(c, false);
             }
+            // an isolated huge root: all four roots found (not one small root three times)
+            let (r2, s2) = (r.abs() + 0.5, -(s.abs() + 0.5));
+            let mut c = from_roots(1.0, &[r2, s2, r2 + 1.0], &[]);
+            c.insert(0, 10f64.powf(-20.0 - 80.0 * rng.uniform()) * rng.normal());
+            compare(&c, true);
         }
     }
 }
