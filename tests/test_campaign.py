@@ -338,6 +338,18 @@ def _processes_in_group(group: int) -> list[int]:
     return found
 
 
+def _described(pids: list[int]) -> str:
+    """Each process's command line, so that a failure says which processes it saw."""
+    lines = []
+    for pid in pids:
+        try:
+            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            cmdline = "(ended)"
+        lines.append(f"{pid}: {cmdline.strip()}")
+    return "; ".join(lines) or "none"
+
+
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
 def test_ctrl_c_stops_every_worker_and_the_batch_resumes(campaign, local, tmp_path):
     """A real SIGINT to ``effprof batch``'s process group (what Ctrl-C in a terminal sends)."""
@@ -358,7 +370,8 @@ def test_ctrl_c_stops_every_worker_and_the_batch_resumes(campaign, local, tmp_pa
             assert batch.poll() is None, batch.communicate()
             assert time.monotonic() < deadline, "no run finished within 120 s"
             time.sleep(0.02)
-        assert len(_processes_in_group(batch.pid)) >= 3  # effprof and its two workers
+        group = _processes_in_group(batch.pid)
+        assert len(group) >= 3, _described(group)  # effprof and its two workers
         os.killpg(batch.pid, signal.SIGINT)
         _, stderr = batch.communicate(timeout=60)
     finally:
@@ -370,13 +383,15 @@ def test_ctrl_c_stops_every_worker_and_the_batch_resumes(campaign, local, tmp_pa
     deadline = time.monotonic() + 10
     while _processes_in_group(batch.pid) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert _processes_in_group(batch.pid) == [], "a worker process outlived the batch"
+    left = _processes_in_group(batch.pid)
+    assert left == [], f"a process outlived the batch: {_described(left)}"
 
     # consistent: every finished run is in the table, the journal and a complete folder
     rows = _table(out)
     finished = [r for r in rows if r["status"] == "ok"]
-    assert finished and len(finished) < len(rows)
-    assert {r["status"] for r in rows} == {"ok", "pending"}
+    said = f"statuses {[r['status'] for r in rows]}; stderr: {stderr}"
+    assert finished and len(finished) < len(rows), said
+    assert {r["status"] for r in rows} == {"ok", "pending"}, said
     journal_entries = [json.loads(line) for line in journal.read_text().splitlines()]
     assert sorted(e["name"] for e in journal_entries if e["status"] == "ok") == sorted(
         Path(r["output"]).name for r in finished
