@@ -1,4 +1,5 @@
 //! Micro-benchmarks of the core kernels: `cargo bench --bench kernels`.
+mod common;
 use _core::bench::{
     map_chunks, pilot, poly_roots, raw_sums, tensor_moments, Monomials, Pass1Kernel, Pass2Kernel,
     Samples,
@@ -11,28 +12,7 @@ use std::time::Duration;
 
 /// Deterministic test mixture (n × len, row-major): uniform, Laplacian-like, binary sources.
 fn mixture(n: usize, len: usize) -> Vec<f64> {
-    let mut state = 0x2545_F491_4F6C_DD1Du64;
-    let mut uniform = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let mut s = vec![0.0; n * len];
-    for (idx, v) in s.iter_mut().enumerate() {
-        let u = uniform();
-        *v = match (idx / len) % 3 {
-            0 => u - 0.5,
-            1 => (u.max(1e-300)).ln() * if uniform() < 0.5 { -1.0 } else { 1.0 },
-            _ => {
-                if u < 0.5 {
-                    -1.0
-                } else {
-                    1.0
-                }
-            }
-        };
-    }
+    let s = common::sources(n, len);
     let mut x = vec![0.0; n * len];
     for i in 0..n {
         for j in 0..n {

@@ -6,6 +6,7 @@
 //! chunk, the update's cost (the difference) and the allocations per chunk (a counting
 //! allocator). `cargo bench --bench stream -- N LOOPS` sets
 //! the channel count and the number of sweeps (for a profiler, e.g. `perf record`).
+mod common;
 use _core::{Chunk, Elem, Out, StreamOptions, StreamSeparator};
 use faer::{MatMut, MatRef};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -51,28 +52,7 @@ fn cpu_now() -> f64 {
 
 /// Independent non-Gaussian sources (uniform, Laplacian-like, binary) mixed into `n` channels.
 fn mixture(n: usize, len: usize) -> Vec<f64> {
-    let mut state = 0x2545_F491_4F6C_DD1Du64;
-    let mut uniform = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let mut s = vec![0.0; n * len];
-    for (idx, v) in s.iter_mut().enumerate() {
-        let u = uniform();
-        *v = match (idx / len) % 3 {
-            0 => u - 0.5,
-            1 => (u.max(1e-300)).ln() * if uniform() < 0.5 { -1.0 } else { 1.0 },
-            _ => {
-                if u < 0.5 {
-                    -1.0
-                } else {
-                    1.0
-                }
-            }
-        };
-    }
+    let s = common::sources(n, len);
     let mut x = vec![0.0; n * len];
     for i in 0..n {
         for j in 0..n {
