@@ -9,10 +9,10 @@ import warnings
 
 import numpy as np
 import pytest
+from streamed import stream_whole
 
 from effprof import io, simulate
 from effprof.stream_input import CsvRunStream, streams_incrementally
-from effprof.streaming import StreamEstimator
 
 FS = 500.0
 
@@ -66,24 +66,6 @@ def _profiles(out):
     return np.loadtxt(out / "profiles.csv", delimiter=",", skiprows=1)
 
 
-def _stream_whole(run):
-    """The stream of the run read whole (what `effprof stream` did before)."""
-    est = StreamEstimator(sample_rate_hz=run.fs_hz, vehicle=run.vehicle)
-    a, v = run.accel, run.speed_mps
-    step = 65536
-    blocks = [
-        est.push(a["left"][i : i + step], a["right"][i : i + step], a["noise"][i : i + step],
-                 speed=v[i : i + step])
-        for i in range(0, v.size, step)
-    ] + [est.flush()]  # fmt: skip
-    return np.column_stack(
-        [
-            np.concatenate([getattr(b, f) for b in blocks])
-            for f in ("distance_m", "left_m", "right_m")
-        ]
-    )
-
-
 @pytest.mark.parametrize("kind", ["column", "distance", "gnss"])
 def test_csv_run_streams_block_by_block_like_the_whole_read(csv_run, tmp_path, kind, monkeypatch):
     _, paths, _ = csv_run
@@ -102,7 +84,7 @@ def test_csv_run_streams_block_by_block_like_the_whole_read(csv_run, tmp_path, k
     out = tmp_path / "out"
     assert _main(["stream", toml, "-o", str(out), "-q"]) == 0
     monkeypatch.undo()
-    got, ref = _profiles(out), _stream_whole(whole)
+    got, ref = _profiles(out), stream_whole(whole)
     assert got.shape == ref.shape
     scale = np.abs(ref[:, 1:]).max()
     np.testing.assert_allclose(got[:, 0], ref[:, 0], rtol=0, atol=1e-6)

@@ -8,11 +8,11 @@ import json
 
 import numpy as np
 import pytest
+from streamed import stream_whole
 
 from effprof import io, simulate
 from effprof.io.errors import RunError
 from effprof.stream_input import RunStream, streams_incrementally
-from effprof.streaming import StreamEstimator
 
 h5py = pytest.importorskip("h5py")
 
@@ -47,23 +47,6 @@ def hdf5_run(tmp_path_factory):
     return d
 
 
-def _stream_whole(run):
-    est = StreamEstimator(sample_rate_hz=run.fs_hz, vehicle=run.vehicle)
-    a, v = run.accel, run.speed_mps
-    step = 65536
-    blocks = [
-        est.push(a["left"][i : i + step], a["right"][i : i + step], a["noise"][i : i + step],
-                 speed=v[i : i + step])
-        for i in range(0, v.size, step)
-    ] + [est.flush()]  # fmt: skip
-    return np.column_stack(
-        [
-            np.concatenate([getattr(b, f) for b in blocks])
-            for f in ("distance_m", "left_m", "right_m")
-        ]
-    )
-
-
 def test_hdf5_run_streams_block_by_block_like_the_whole_read(hdf5_run, tmp_path, monkeypatch):
     from effprof.cli import main
 
@@ -84,7 +67,7 @@ def test_hdf5_run_streams_block_by_block_like_the_whole_read(hdf5_run, tmp_path,
     assert main(["stream", toml, "-o", str(out), "-q"]) == 0
     monkeypatch.undo()
     got = np.loadtxt(out / "profiles.csv", delimiter=",", skiprows=1)
-    ref = _stream_whole(whole)
+    ref = stream_whole(whole)
     assert got.shape == ref.shape
     np.testing.assert_allclose(got[:, 0], ref[:, 0], rtol=0, atol=1e-6)
     np.testing.assert_allclose(got[:, 1:], ref[:, 1:], rtol=0, atol=1e-4 * np.abs(ref[:, 1:]).max())
