@@ -359,6 +359,9 @@ def test_ctrl_c_stops_every_worker_and_the_batch_resumes(campaign, local, tmp_pa
     batch = subprocess.Popen(
         [*argv, "--workers", "2", "--no-figures", "-q"],
         start_new_session=True,  # its own process group, as a terminal's foreground job
+        # with Ctrl-C at its default disposition, as in a terminal: a test run started in the
+        # background (`pytest &`) ignores SIGINT, and a child inherits that through exec
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
